@@ -1,0 +1,78 @@
+"""The ``pneuctl`` command line.
+
+    pneuctl demo                      open-loop valve sequence, printed as a table
+    pneuctl reproduce [--out DIR]     the paper's experiments: plots + summary
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from . import _core
+from .physics import force, stiffness
+
+
+def _demo(args: argparse.Namespace) -> int:
+    p = _core.ActuatorParams()
+    plant = _core.Plant(p, dt=args.dt)
+    a = p.valve_area_max * args.opening
+    phases = [
+        ("fill a, vent b", a, -a),
+        ("hold (valves closed)", 0.0, 0.0),
+        ("vent a, fill b", -a, a),
+        ("both to supply", a, a),
+    ]
+    per_phase = int(round(args.phase / args.dt))
+    rows_per_phase = 4
+    print(f"pneuctl {_core.__version__}: open-loop demo, Table 1 actuator, RK4 dt = {args.dt:g} s, "
+          f"valve opening {args.opening:.0%} of {p.valve_area_max * 1e6:.2f} mm^2")
+    header = f"{'t [s]':>7} {'phase':<22} {'x [mm]':>8} {'v [m/s]':>8} {'p_a [kPa]':>9} {'p_b [kPa]':>9} " \
+             f"{'F [N]':>8} {'K [kN/m]':>8}"
+    print(header)
+    print("-" * len(header))
+    for name, area_a, area_b in phases:
+        for _ in range(rows_per_phase):
+            s = plant.step(area_a, area_b, n=per_phase // rows_per_phase)
+            print(f"{plant.t:7.3f} {name:<22} {s[0] * 1e3:8.2f} {s[1]:8.3f} {s[2] / 1e3:9.1f} {s[3] / 1e3:9.1f} "
+                  f"{force(s, p):8.1f} {stiffness(s, p) / 1e3:8.2f}")
+    ma, mb = plant.mass_in
+    print(f"net air into chamber a {ma * 1e3:+.3f} g, into chamber b {mb * 1e3:+.3f} g")
+    return 0
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    from .scenarios import reproduce
+
+    return reproduce(out=args.out, only=args.only, quiet=args.quiet)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``pneuctl`` command."""
+    ap = argparse.ArgumentParser(prog="pneuctl", description="Independent force/stiffness control of pneumatic actuators.")
+    ap.add_argument("--version", action="version", version=f"pneuctl {_core.__version__}")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+
+    d = sub.add_parser("demo", help="open-loop valve sequence on the Table 1 actuator, printed as a table")
+    d.add_argument("--dt", type=float, default=1e-4, help="RK4 step, s (default 1e-4)")
+    d.add_argument("--phase", type=float, default=0.4, help="duration of each valve phase, s (default 0.4)")
+    d.add_argument("--opening", type=float, default=0.15, help="valve opening as a fraction of full (default 0.15)")
+    d.set_defaults(func=_demo)
+
+    r = sub.add_parser("reproduce", help="run the paper's experiments (Figs. 4-8 and more), write plots and a summary")
+    r.add_argument("--out", default="pneuctl-results", help="output directory (default ./pneuctl-results)")
+    r.add_argument("--only", nargs="+", metavar="NAME", help="run only these scenarios (e.g. fig4 fig6)")
+    r.add_argument("--quiet", action="store_true", help="no progress display")
+    r.set_defaults(func=_reproduce)
+
+    args = ap.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except _core.PneuctlError as e:
+        print(f"pneuctl: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,79 @@
+"""Model functions that broadcast over numpy arrays (for plotting maps).
+
+Scalars go straight to the compiled core; arrays are broadcast here and
+evaluated in Rust in one call.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from . import _core
+from ._core import ActuatorParams, PneuctlTypeError
+
+__all__ = ["force", "mass_flow", "stiffness"]
+
+
+def _is_scalar(*xs: Any) -> bool:
+    return all(np.ndim(x) == 0 for x in xs)
+
+
+def mass_flow(p_up: Any, p_down: Any, area: Any, params: ActuatorParams) -> Any:
+    """Eq. (4): mass flow through an orifice from ``p_up`` to ``p_down``, kg/s.
+
+    Choked when p_down/p_up <= C_r, unchoked otherwise; negative when
+    p_down > p_up (the flow runs from the higher to the lower pressure).
+
+    Args:
+        p_up: upstream pressure, Pa absolute (> 0); float or array.
+        p_down: downstream pressure, Pa absolute (> 0); float or array.
+        area: orifice area, m^2 (>= 0); float or array.
+        params: gas and valve constants.
+
+    Returns:
+        float, or an array of the broadcast shape.
+    """
+    if _is_scalar(p_up, p_down, area):
+        return _core.mass_flow(float(p_up), float(p_down), float(area), params)
+    u, d, a = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64) for v in (p_up, p_down, area)))
+    flat = [np.ascontiguousarray(v).ravel() for v in (u, d, a)]
+    return _core.mass_flow_array(*flat, params).reshape(u.shape)
+
+
+def _states(state: Any) -> np.ndarray | None:
+    arr = np.asarray(state, dtype=np.float64) if not isinstance(state, tuple) else None
+    if arr is None or arr.ndim == 1:
+        return None
+    if arr.ndim != 2 or arr.shape[1] != 4:
+        raise PneuctlTypeError(f"states must have shape (N, 4) (x, v, p_a, p_b), got {arr.shape}")
+    return np.ascontiguousarray(arr)
+
+
+def force(state: Any, params: ActuatorParams) -> Any:
+    """Eq. (1): F = p_a A_a - p_b A_b - p_atm A_r, N.
+
+    Args:
+        state: one state (x, v, p_a, p_b) or an (N, 4) array of states.
+        params: the actuator.
+
+    Returns:
+        float for one state, a length-N array for N states.
+    """
+    arr = _states(state)
+    return _core.force(state, params) if arr is None else _core.force_array(arr, params)
+
+
+def stiffness(state: Any, params: ActuatorParams) -> Any:
+    """Eq. (18), general n: K = n (p_a A_a / l_a + p_b A_b / l_b), N/m.
+
+    Args:
+        state: one state (x, v, p_a, p_b) or an (N, 4) array of states.
+        params: the actuator.
+
+    Returns:
+        float for one state, a length-N array for N states.
+    """
+    arr = _states(state)
+    return _core.stiffness(state, params) if arr is None else _core.stiffness_array(arr, params)

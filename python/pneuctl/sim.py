@@ -1,0 +1,148 @@
+"""Closed-loop simulation: :func:`simulate` and its result object."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from . import _core
+from ._core import ActuatorParams, PositionController, Reference, SlidingModeController
+
+__all__ = ["SimResult", "simulate"]
+
+_ARRAYS = (
+    "t", "x", "v", "p_a", "p_b", "x_d", "f", "f_d", "k", "k_d", "k_min", "k_max",
+    "area_a", "area_b", "mdot_a", "mdot_b", "f_env", "saturated", "infeasible",
+)
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """A sampled closed-loop trajectory: one entry per controller sample,
+    taken at the sample instant, before the command it produced acts.
+
+    Attributes (numpy arrays of equal length, SI units):
+        t (s), x (m), v (m/s), p_a and p_b (Pa absolute), x_d (m; NaN in
+        force control), f and f_d (N), k and k_d (N/m), k_min and k_max (the
+        feasible band at (x, F_d), N/m), area_a and area_b (commanded signed
+        valve areas, m^2), mdot_a and mdot_b (allocated inflows, kg/s),
+        f_env (wall force, N), saturated and infeasible (bool flags).
+        final_state: plant state after the last command.
+        dt_control: the controller period, s.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    v: np.ndarray
+    p_a: np.ndarray
+    p_b: np.ndarray
+    x_d: np.ndarray
+    f: np.ndarray
+    f_d: np.ndarray
+    k: np.ndarray
+    k_d: np.ndarray
+    k_min: np.ndarray
+    k_max: np.ndarray
+    area_a: np.ndarray
+    area_b: np.ndarray
+    mdot_a: np.ndarray
+    mdot_b: np.ndarray
+    f_env: np.ndarray
+    saturated: np.ndarray
+    infeasible: np.ndarray
+    final_state: tuple[float, float, float, float]
+    dt_control: float
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def _from_core(cls, d: dict[str, Any], dt_control: float, meta: dict[str, Any] | None = None) -> SimResult:
+        return cls(**{k: d[k] for k in _ARRAYS}, final_state=tuple(d["final_state"]),
+                   dt_control=dt_control, meta=dict(meta or {}))
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def metrics(self, skip: float = 1.0) -> dict[str, float]:
+        """Tracking errors after the first ``skip`` seconds.
+
+        Returns:
+            dict with rms_x, max_x (m; NaN in force control), rms_f, max_f
+            (N), rms_k, max_k (N/m), rms_k_rel (RMS stiffness error over the
+            mean demand), time_saturated and time_infeasible (s, over the
+            whole run).
+        """
+        sel = self.t >= skip
+        if not np.any(sel):
+            raise _core.InputError(f"argument skip = {skip} is invalid: must be < the run length {self.t[-1]} s")
+
+        def rms(e: np.ndarray) -> float:
+            return float(np.sqrt(np.mean(e * e)))
+
+        ex = (self.x - self.x_d)[sel]
+        ef = (self.f - self.f_d)[sel]
+        ek = (self.k - self.k_d)[sel]
+        has_x = bool(np.all(np.isfinite(ex)))
+        mean_kd = float(np.mean(np.abs(self.k_d[sel])))
+        return {
+            "rms_x": rms(ex) if has_x else float("nan"),
+            "max_x": float(np.max(np.abs(ex))) if has_x else float("nan"),
+            "rms_f": rms(ef),
+            "max_f": float(np.max(np.abs(ef))),
+            "rms_k": rms(ek),
+            "max_k": float(np.max(np.abs(ek))),
+            "rms_k_rel": rms(ek) / mean_kd if mean_kd > 0 else float("nan"),
+            "time_saturated": float(np.count_nonzero(self.saturated)) * self.dt_control,
+            "time_infeasible": float(np.count_nonzero(self.infeasible)) * self.dt_control,
+        }
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The trajectory as a dict of arrays (for numpy.savez, pandas, ...)."""
+        return {k: getattr(self, k) for k in _ARRAYS}
+
+
+def simulate(
+    params: ActuatorParams,
+    controller: SlidingModeController,
+    *,
+    duration: float,
+    x_ref: Reference | float | None = None,
+    f_ref: Reference | float | None = None,
+    k_ref: Reference | float | None = None,
+    position: PositionController | None = None,
+    dt_control: float = 1e-3,
+    substeps: int = 10,
+    state: Any = None,
+    f_ext: Reference | float | None = None,
+    wall: tuple[float, float, float] | None = None,
+) -> SimResult:
+    """Run plant and controllers in Rust (GIL released) and sample the loop.
+
+    Every ``dt_control`` seconds the controller reads the plant state, the
+    position loop (if ``x_ref``) turns the position reference into (F_d,
+    dF_d), the sliding-mode controller turns (F_d, dF_d, K_d, dK_d) into
+    valve areas, and those are held over ``substeps`` RK4 steps of
+    ``dt_control / substeps`` (zero-order hold).
+
+    Args:
+        params: the plant's parameters (the controller carries its own model).
+        controller: the inner force/stiffness controller.
+        duration: simulated time, s (whole controller samples).
+        x_ref: position reference, m (position control), or
+        f_ref: force reference, N (force control); exactly one of the two.
+        k_ref: stiffness reference, N/m (required in mode "track").
+        position: the outer loop (default: PositionController(controller.params, lam=20)).
+        dt_control: controller period, s (default 1e-3, 1 kHz).
+        substeps: RK4 steps per controller period (default 10).
+        state: initial plant state (default: at rest at x = 0, F = 0).
+        f_ext: external load on the plant, N (opposing +x).
+        wall: (x_wall m, k_env N/m, b_env N s/m): a unilateral wall.
+
+    Returns:
+        SimResult
+    """
+    d = _core.simulate(params, controller, duration=duration, k_ref=k_ref, x_ref=x_ref, f_ref=f_ref,
+                       position=position, dt_control=dt_control, substeps=substeps, state=state,
+                       f_ext=f_ext, wall=wall)
+    return SimResult._from_core(d, dt_control)

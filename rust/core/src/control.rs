@@ -1,0 +1,362 @@
+//! Controllers (SPEC 4): the MIMO sliding-mode force/stiffness law
+//! (30)-(32) with the single allocation mechanism of Sec. VI / Fig. 3, and
+//! the outer PD position loop of Sec. VII.
+//!
+//! A controller is its own system: `step` takes a measured state and
+//! references and returns a valve command; it never reaches into the plant.
+//! Its command is held (zero-order hold) over the plant steps until the next
+//! controller sample.
+
+use nalgebra::Vector2;
+
+use crate::error::{finite, non_negative, positive, CoreError, Result};
+use crate::model::{
+    check_state, control_matrices, force, force_range, stiffness, stiffness_band_unchecked,
+    PortGains, State,
+};
+use crate::params::Params;
+
+/// How the stiffness degree of freedom is used.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Track K_d: the exact 2x2 solution of (31) when the valves allow it,
+    /// otherwise force first and stiffness as close as the valves allow.
+    Track,
+    /// Force control with the highest stiffness: point B of Fig. 3, (38)-(39).
+    MaxStiffness,
+    /// Force control with the lowest stiffness: point A of Fig. 3, (40)-(41).
+    MinStiffness,
+}
+
+impl Mode {
+    /// Parse "track", "max_stiffness" or "min_stiffness".
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "track" => Ok(Self::Track),
+            "max_stiffness" => Ok(Self::MaxStiffness),
+            "min_stiffness" => Ok(Self::MinStiffness),
+            _ => Err(CoreError::InvalidChoice {
+                name: "mode",
+                given: s.to_string(),
+                choices: "\"track\", \"max_stiffness\", \"min_stiffness\"",
+            }),
+        }
+    }
+
+    /// The public name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Track => "track",
+            Self::MaxStiffness => "max_stiffness",
+            Self::MinStiffness => "min_stiffness",
+        }
+    }
+}
+
+/// What the last controller step saw and decided.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Diagnostics {
+    /// measured force F (1), N
+    pub f: f64,
+    /// measured stiffness K (18), N/m
+    pub k: f64,
+    /// sliding variables (30) `[s1, s2] = [F - F_d, K - K_d]`, N and N/m
+    pub s: Vector2<f64>,
+    /// allocated net inflows `[mdot_a, mdot_b]`, kg/s
+    pub mdot: Vector2<f64>,
+    /// the commanded signed valve areas `[A_v,a, A_v,b]`, m^2
+    pub area: Vector2<f64>,
+    /// the exact solution of (31) was outside the box (36)-(37), or the force
+    /// line (35) missed it (then force tracking is also compromised)
+    pub saturated: bool,
+    /// the force line (35) missed the box: even force could not be tracked
+    pub force_saturated: bool,
+    /// K_d outside the feasible band at (x, F_d), or F_d out of reach
+    pub infeasible: bool,
+    /// the feasible stiffness band `[K_min, K_max]` at (x, F_d), N/m
+    pub band: (f64, f64),
+}
+
+/// The MIMO sliding-mode force/stiffness controller, Eqs. (30)-(32) with
+/// boundary layers and the allocation of Sec. VI.
+///
+/// `U = B̂⁻¹ (Ẋ_d - T̂ - κ sat(S/Φ))` (31)-(32), with `S = [F - F_d, K - K_d]`
+/// (30), κ = (k1, k2) in N/s and N/(m s), Φ = (φ1, φ2) in N and N/m
+/// (Φ = 0 gives the paper's sgn). B̂, T̂ come from the controller's own
+/// model parameters, which may differ from the plant's.
+#[derive(Debug, Clone)]
+pub struct SlidingModeController {
+    model: Params,
+    kappa: Vector2<f64>,
+    phi: Vector2<f64>,
+    mode: Mode,
+    last: Diagnostics,
+}
+
+/// sat(y) = clamp(y, -1, 1), and sgn when the layer φ is 0.
+#[inline]
+fn sat(s: f64, phi: f64) -> f64 {
+    if phi > 0.0 {
+        (s / phi).clamp(-1.0, 1.0)
+    } else if s > 0.0 {
+        1.0
+    } else if s < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
+}
+
+impl SlidingModeController {
+    /// Robustness gains κ = (k1 N/s, k2 N/(m s)) >= 0, boundary layers
+    /// Φ = (φ1 N, φ2 N/m) >= 0.
+    pub fn new(model: Params, kappa: [f64; 2], phi: [f64; 2], mode: Mode) -> Result<Self> {
+        non_negative("k[0]", kappa[0])?;
+        non_negative("k[1]", kappa[1])?;
+        non_negative("phi[0]", phi[0])?;
+        non_negative("phi[1]", phi[1])?;
+        Ok(Self {
+            model,
+            kappa: Vector2::new(kappa[0], kappa[1]),
+            phi: Vector2::new(phi[0], phi[1]),
+            mode,
+            last: Diagnostics::default(),
+        })
+    }
+
+    /// The controller's model.
+    pub fn model(&self) -> &Params {
+        &self.model
+    }
+    /// Robustness gains κ.
+    pub fn kappa(&self) -> [f64; 2] {
+        [self.kappa[0], self.kappa[1]]
+    }
+    /// Boundary layers Φ.
+    pub fn phi(&self) -> [f64; 2] {
+        [self.phi[0], self.phi[1]]
+    }
+    /// Allocation mode.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+    /// Diagnostics of the last step.
+    pub fn last(&self) -> &Diagnostics {
+        &self.last
+    }
+
+    /// One controller sample: measured `state`, force demand `f_d` (N) and
+    /// its rate `df_d` (N/s), stiffness demand `k_d` (N/m) and its rate
+    /// `dk_d` (N/(m s); both ignored in the min/max modes). Returns the
+    /// signed valve areas `[A_v,a, A_v,b]`, m^2, within ±A_v,max.
+    pub fn step(
+        &mut self,
+        state: &State,
+        f_d: f64,
+        df_d: f64,
+        k_d: f64,
+        dk_d: f64,
+    ) -> Result<[f64; 2]> {
+        check_state(&self.model, state)?;
+        finite("f_d", f_d)?;
+        finite("df_d", df_d)?;
+        finite("k_d", k_d)?;
+        finite("dk_d", dk_d)?;
+        Ok(self.step_unchecked(state, f_d, df_d, k_d, dk_d))
+    }
+
+    /// [`SlidingModeController::step`] for arguments already checked.
+    pub fn step_unchecked(
+        &mut self,
+        state: &State,
+        f_d: f64,
+        df_d: f64,
+        k_d: f64,
+        dk_d: f64,
+    ) -> [f64; 2] {
+        let p = &self.model;
+        let f = force(p, state);
+        let k = stiffness(p, state);
+        let s = Vector2::new(f - f_d, k - k_d);
+        let (t, b) = control_matrices(p, state);
+        // Right-hand sides of the two rows of B U = Ẋ_d - T - κ sat(S/Φ).
+        let c1 = df_d - t[0] - self.kappa[0] * sat(s[0], self.phi[0]);
+        let c2 = dk_d - t[1] - self.kappa[1] * sat(s[1], self.phi[1]);
+        // One pair of flow evaluations per chamber serves the bounds and the inversion.
+        let g_a = PortGains::at(p, state.p_a);
+        let g_b = PortGains::at(p, state.p_b);
+        let (ma_lo, ma_hi) = g_a.bounds(p.a_v_max);
+        let (mb_lo, mb_hi) = g_b.bounds(p.a_v_max);
+        let (b11, b12, b21, b22) = (b[(0, 0)], b[(0, 1)], b[(1, 0)], b[(1, 1)]);
+
+        // Fig. 3: the force row (35) b11 ma + b12 mb = c1 has positive slope
+        // (b11 > 0 > b12); over the box its left side ranges in [h_min, h_max].
+        let h_max = b11 * ma_hi + b12 * mb_lo;
+        let h_min = b11 * ma_lo + b12 * mb_hi;
+        let (mdot_a, mdot_b, saturated, force_saturated) = if c1 > h_max {
+            // The line passes below-right of the box: the corner that raises F hardest.
+            (ma_hi, mb_lo, true, true)
+        } else if c1 < h_min {
+            (ma_lo, mb_hi, true, true)
+        } else {
+            // Segment AB: ma in [lo, hi], mb = (c1 - b11 ma)/b12 rising with ma.
+            let lo = ma_lo.max((c1 - b12 * mb_lo) / b11);
+            let hi = ma_hi.min((c1 - b12 * mb_hi) / b11);
+            // G = b21 ma + b22 mb (33) increases toward B (= hi).
+            let (ma, clamped) = match self.mode {
+                Mode::MaxStiffness => (hi, false),
+                Mode::MinStiffness => (lo, false),
+                Mode::Track => {
+                    // The ma of the exact 2x2 solution (Cramer) is where G = c2 on the line.
+                    let ma_exact = (c1 * b22 - b12 * c2) / (b11 * b22 - b12 * b21);
+                    let ma = ma_exact.clamp(lo, hi);
+                    (ma, ma != ma_exact)
+                }
+            };
+            let mb = ((c1 - b11 * ma) / b12).clamp(mb_lo, mb_hi);
+            (ma, mb, clamped, false)
+        };
+        let area = [
+            g_a.area_for(mdot_a, p.a_v_max),
+            g_b.area_for(mdot_b, p.a_v_max),
+        ];
+
+        let (f_lo, f_hi) = force_range(p);
+        let f_reach = f_d.clamp(f_lo, f_hi);
+        let band = stiffness_band_unchecked(p, state.x, f_reach);
+        let infeasible =
+            f_reach != f_d || (self.mode == Mode::Track && !(k_d >= band.0 && k_d <= band.1));
+        self.last = Diagnostics {
+            f,
+            k,
+            s,
+            mdot: Vector2::new(mdot_a, mdot_b),
+            area: Vector2::new(area[0], area[1]),
+            saturated,
+            force_saturated,
+            infeasible,
+            band,
+        };
+        area
+    }
+}
+
+/// One sample of a reference: value and its first three time derivatives.
+pub type RefSample = [f64; 4];
+
+/// Outer PD position loop of Sec. VII: makes the force demand
+///
+/// `F_d = M (ẍ_d - 2λ ė - λ² e) + B v`, e = x - x_d, ė = v - ẋ_d,
+///
+/// so that with F = F_d the error obeys ë + 2λė + λ²e = 0 (critically
+/// damped, bandwidth λ). Its rate is analytic, with no numerical
+/// differentiation of a measured signal: the acceleration comes from the
+/// model and the measured force, a = (F - B v)/M, so
+///
+/// `Ḟ_d = M (x_d''' - 2λ (a - ẍ_d) - λ² (v - ẋ_d)) + B a`.
+#[derive(Debug, Clone, Copy)]
+pub struct PositionController {
+    model: Params,
+    lam: f64,
+}
+
+impl PositionController {
+    /// Loop with bandwidth `lam` (λ, 1/s; Table 1: 20) on the model `model`.
+    pub fn new(model: Params, lam: f64) -> Result<Self> {
+        positive("lam", lam)?;
+        Ok(Self { model, lam })
+    }
+
+    /// Bandwidth λ, 1/s.
+    pub fn lam(&self) -> f64 {
+        self.lam
+    }
+
+    /// The controller's model.
+    pub fn model(&self) -> &Params {
+        &self.model
+    }
+
+    /// `(F_d, Ḟ_d)` in N and N/s from the measured `state` and the position
+    /// reference `x_ref = [x_d, ẋ_d, ẍ_d, x_d''']` (m, m/s, m/s², m/s³).
+    #[inline]
+    pub fn step(&self, state: &State, x_ref: &RefSample) -> (f64, f64) {
+        let p = &self.model;
+        let lam = self.lam;
+        let e = state.x - x_ref[0];
+        let de = state.v - x_ref[1];
+        let f_d = p.m * (x_ref[2] - 2.0 * lam * de - lam * lam * e) + p.b * state.v;
+        let a = (force(p, state) - p.b * state.v) / p.m;
+        let df_d = p.m * (x_ref[3] - 2.0 * lam * (a - x_ref[2]) - lam * lam * de) + p.b * a;
+        (f_d, df_d)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::flow_bounds;
+
+    #[test]
+    fn exact_solution_when_inside_the_box() {
+        let p = Params::default();
+        let mut c = SlidingModeController::new(p, [0.0, 0.0], [1.0, 1.0], Mode::Track).unwrap();
+        let s = State::new(0.01, 0.05, 3.5e5, 3.2e5);
+        let f = force(&p, &s);
+        let k = stiffness(&p, &s);
+        c.step(&s, f, 50.0, k, 100.0).unwrap();
+        let d = *c.last();
+        assert!(!d.saturated);
+        let (t, b) = control_matrices(&p, &s);
+        let xdot = t + b * d.mdot;
+        assert!(
+            (xdot[0] - 50.0).abs() < 1e-8 && (xdot[1] - 100.0).abs() < 1e-6,
+            "{xdot}"
+        );
+    }
+
+    #[test]
+    fn modes_order_stiffness_rate_and_keep_force_row() {
+        let p = Params::default();
+        let s = State::new(-0.02, -0.1, 4.0e5, 2.5e5);
+        let (t, b) = control_matrices(&p, &s);
+        let (lo, hi) = flow_bounds(&p, &s);
+        let mut g = [0.0; 3];
+        for (i, mode) in [Mode::MinStiffness, Mode::Track, Mode::MaxStiffness]
+            .into_iter()
+            .enumerate()
+        {
+            let mut c = SlidingModeController::new(p, [100.0, 100.0], [1.0, 10.0], mode).unwrap();
+            c.step(&s, force(&p, &s) + 3.0, 10.0, 6e3, 0.0).unwrap();
+            let d = *c.last();
+            assert!(!d.force_saturated);
+            let row = b * d.mdot + t;
+            // Force row holds in every mode.
+            let want = 10.0 - 100.0 * (-3.0_f64 / 1.0).clamp(-1.0, 1.0);
+            assert!(
+                (row[0] - want).abs() < 1e-6 * want.abs().max(1.0),
+                "{row} vs {want}"
+            );
+            for j in 0..2 {
+                assert!(d.mdot[j] >= lo[j] - 1e-15 && d.mdot[j] <= hi[j] + 1e-15);
+            }
+            g[i] = row[1];
+        }
+        assert!(g[0] <= g[1] && g[1] <= g[2], "{g:?}");
+    }
+
+    #[test]
+    fn line_missing_box_takes_the_corner() {
+        let p = Params::default();
+        let mut c = SlidingModeController::new(p, [1e9, 0.0], [0.0, 0.0], Mode::Track).unwrap();
+        let s = State::new(0.0, 0.0, 3e5, 3e5);
+        // Huge force demand above: fill a, vent b, fully open.
+        let a = c.step(&s, 1e3, 0.0, 5e3, 0.0).unwrap();
+        assert!(c.last().force_saturated);
+        assert!(
+            (a[0] - p.a_v_max).abs() < 1e-15 && (a[1] + p.a_v_max).abs() < 1e-15,
+            "{a:?}"
+        );
+        assert!(c.last().infeasible, "1 kN is out of reach");
+    }
+}

@@ -1,0 +1,28 @@
+//! # pneuctl-core
+//!
+//! Physics, control and integration of a double-acting pneumatic cylinder
+//! driven by two 3-way proportional valves, after "Independent Stiffness and
+//! Force Control of Pneumatic Actuators for Contact Stability during Robot
+//! Manipulation". Equation numbers `(N)` are the paper's; `SPEC` is the
+//! project's model contract, which corrects the paper's typesetting.
+//!
+//! Layers: [`params`] (validated, immutable constants), [`model`] (pure
+//! algebra on a `Copy` [`model::State`]), [`plant`] (derivative and RK4),
+//! [`control`] (sliding-mode and position controllers), [`reference`]
+//! (signals with derivatives), [`sim`] (closed loops). No Python here.
+
+pub mod control;
+pub mod error;
+pub mod model;
+pub mod params;
+pub mod plant;
+pub mod reference;
+pub mod sim;
+
+pub use control::{Diagnostics, Mode, PositionController, SlidingModeController};
+pub use error::{CoreError, Result};
+pub use model::State;
+pub use params::{ParamValues, Params};
+pub use plant::{Input, Plant, Wall};
+pub use reference::Reference;
+pub use sim::{simulate, simulate_batch, ForceDemand, Setup, Trace};

@@ -1,0 +1,398 @@
+//! Algebraic model of the actuator: orifice flow (4), the 3-way valve, force
+//! (1), stiffness (18), the control-affine form (21)-(29), the flow bounds
+//! (36)-(37), the feasible stiffness band and the valve inversion.
+//!
+//! All functions are pure: `f(params, state, ...)`. SI units, pressures absolute.
+
+use nalgebra::{Matrix2, Vector2, Vector4};
+
+use crate::error::{CoreError, Result};
+use crate::params::Params;
+
+/// State of the plant (SPEC 2). `Copy`, 32 bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct State {
+    /// piston position x, m (x > 0 grows chamber a; stroke [-L/2, L/2])
+    pub x: f64,
+    /// piston velocity v = dx/dt, m/s
+    pub v: f64,
+    /// chamber a pressure P_a, Pa absolute
+    pub p_a: f64,
+    /// chamber b pressure P_b, Pa absolute
+    pub p_b: f64,
+}
+
+impl State {
+    /// New state from its four components.
+    pub const fn new(x: f64, v: f64, p_a: f64, p_b: f64) -> Self {
+        Self { x, v, p_a, p_b }
+    }
+
+    /// As a column `[x, v, p_a, p_b]`.
+    pub fn to_vector(self) -> Vector4<f64> {
+        Vector4::new(self.x, self.v, self.p_a, self.p_b)
+    }
+
+    /// From a column `[x, v, p_a, p_b]`.
+    pub fn from_vector(y: &Vector4<f64>) -> Self {
+        Self::new(y[0], y[1], y[2], y[3])
+    }
+
+    /// As an array `[x, v, p_a, p_b]`.
+    pub fn to_array(self) -> [f64; 4] {
+        [self.x, self.v, self.p_a, self.p_b]
+    }
+
+    /// All four components finite.
+    pub fn is_finite(&self) -> bool {
+        self.x.is_finite() && self.v.is_finite() && self.p_a.is_finite() && self.p_b.is_finite()
+    }
+
+    /// Default initial state: at rest at x = 0, P_a halfway between P_atm
+    /// and P_s, P_b such that F = 0 in (1).
+    pub fn rest(p: &Params) -> Self {
+        let p_a = 0.5 * (p.p_atm + p.p_s);
+        let p_b = (p_a * p.a_a - p.p_atm * p.a_r) / p.a_b;
+        Self::new(0.0, 0.0, p_a, p_b)
+    }
+}
+
+/// Chamber lengths `(l_a, l_b) = (x_mid,a + x, x_mid,b - x)`, m (Eqs. (9), (14)).
+#[inline]
+pub fn chamber_lengths(p: &Params, x: f64) -> (f64, f64) {
+    (p.x_mid_a + x, p.x_mid_b - x)
+}
+
+/// Check a measured or given state: finite, positive pressures, and both
+/// chamber lengths positive (|x| < L/2 + l_dead). States a little past the
+/// stroke, as the end stops compress, are accepted here.
+pub fn check_state(p: &Params, s: &State) -> Result<()> {
+    for (name, v) in [
+        ("state.x", s.x),
+        ("state.v", s.v),
+        ("state.p_a", s.p_a),
+        ("state.p_b", s.p_b),
+    ] {
+        if !v.is_finite() {
+            return Err(CoreError::arg(name, v, "finite"));
+        }
+    }
+    if s.p_a <= 0.0 {
+        return Err(CoreError::arg("state.p_a", s.p_a, "> 0 Pa (absolute)"));
+    }
+    if s.p_b <= 0.0 {
+        return Err(CoreError::arg("state.p_b", s.p_b, "> 0 Pa (absolute)"));
+    }
+    let lim = p.x_mid_a.min(p.x_mid_b);
+    if s.x <= -p.x_mid_a || s.x >= p.x_mid_b {
+        return Err(CoreError::arg(
+            "state.x",
+            s.x,
+            format!("inside the cylinder, |x| < L/2 + dead_length = {lim} m"),
+        ));
+    }
+    Ok(())
+}
+
+/// Check a state that starts a simulation: [`check_state`] and |x| <= L/2.
+pub fn check_initial_state(p: &Params, s: &State) -> Result<()> {
+    check_state(p, s)?;
+    let h = p.half_stroke();
+    if s.x.abs() > h {
+        return Err(CoreError::arg(
+            "state.x",
+            s.x,
+            format!("within the stroke [-{h}, {h}] m"),
+        ));
+    }
+    Ok(())
+}
+
+/// Eq. (4), corrected per SPEC 2: mass flow through an orifice of area
+/// `area` (m^2) from `p_u` to `p_d` (Pa, `p_u >= p_d > 0`), kg/s.
+///
+/// - choked, r = p_d/p_u <= C_r: `C_f A_v p_u sqrt(k/(RT) (2/(k+1))^((k+1)/(k-1)))`
+/// - unchoked: `C_f A_v p_u sqrt(2k/(RT(k-1))) sqrt(r^(2/k) - r^((k+1)/k))`
+///
+/// One `powf`: q = r^(1/k), then r^(2/k) = q^2 and r^((k+1)/k) = r q.
+#[inline]
+fn orifice_forward(p: &Params, p_u: f64, p_d: f64, area: f64) -> f64 {
+    let r = p_d / p_u;
+    if r <= p.c_r {
+        p.choked_coef * area * p_u
+    } else {
+        let q = r.powf(p.inv_k);
+        let s = (q * q - r * q).max(0.0);
+        p.unchoked_coef * area * p_u * s.sqrt()
+    }
+}
+
+/// Eq. (4) for either direction: mass flow from `p_up` toward `p_down`
+/// through `area` (m^2), kg/s. Negative when `p_down > p_up` (the flow then
+/// runs backwards, from the higher to the lower pressure).
+#[inline]
+pub fn mass_flow(p: &Params, p_up: f64, p_down: f64, area: f64) -> f64 {
+    if p_up >= p_down {
+        orifice_forward(p, p_up, p_down, area)
+    } else {
+        -orifice_forward(p, p_down, p_up, area)
+    }
+}
+
+/// Flow gains of a 3-way valve at chamber pressure `p_c`: net mass flow
+/// into the chamber per m^2 of opening, kg/(s m^2), through the supply port
+/// (`g_s`, area > 0) and the exhaust port (`g_e`, area < 0).
+/// Normally g_s > 0 > g_e; g_s < 0 when the chamber is above supply.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PortGains {
+    /// into the chamber from supply, per m^2 of supply opening
+    pub g_s: f64,
+    /// into the chamber from exhaust, per m^2 of exhaust opening
+    pub g_e: f64,
+}
+
+impl PortGains {
+    /// Gains at chamber pressure `p_c` (Pa absolute), Eq. (4) twice.
+    #[inline]
+    pub fn at(p: &Params, p_c: f64) -> Self {
+        Self {
+            g_s: mass_flow(p, p.p_s, p_c, 1.0),
+            g_e: mass_flow(p, p.p_atm, p_c, 1.0),
+        }
+    }
+
+    /// Net flow into the chamber for signed valve area `a_v` (m^2): > 0
+    /// connects to supply, < 0 to exhaust (SPEC 2), kg/s.
+    #[inline]
+    pub fn flow(self, a_v: f64) -> f64 {
+        if a_v >= 0.0 {
+            a_v * self.g_s
+        } else {
+            -a_v * self.g_e
+        }
+    }
+
+    /// Eqs. (36)-(37): the range of net inflow over a_v in
+    /// [-A_v,max, A_v,max], kg/s, as `(mdot_min, mdot_max)`.
+    #[inline]
+    pub fn bounds(self, a_v_max: f64) -> (f64, f64) {
+        (
+            a_v_max * self.g_s.min(self.g_e).min(0.0),
+            a_v_max * self.g_s.max(self.g_e).max(0.0),
+        )
+    }
+
+    /// Valve inversion: the signed area (m^2) that gives net inflow `mdot`
+    /// (kg/s), through the port whose flow has the sign wanted (the larger
+    /// one when both do), clipped to [-A_v,max, A_v,max]. Zero when no port
+    /// can give that sign.
+    #[inline]
+    pub fn area_for(self, mdot: f64, a_v_max: f64) -> f64 {
+        let supply_ok = mdot * self.g_s > 0.0;
+        let exhaust_ok = mdot * self.g_e > 0.0;
+        let a = match (supply_ok, exhaust_ok) {
+            (true, true) if self.g_e.abs() > self.g_s.abs() => -mdot / self.g_e,
+            (true, _) => mdot / self.g_s,
+            (false, true) => -mdot / self.g_e,
+            (false, false) => 0.0,
+        };
+        a.clamp(-a_v_max, a_v_max)
+    }
+}
+
+/// Net flow into a chamber at `p_c` through a 3-way valve of signed area `a_v`, kg/s.
+#[inline]
+pub fn valve_flow(p: &Params, p_c: f64, a_v: f64) -> f64 {
+    PortGains::at(p, p_c).flow(a_v)
+}
+
+/// Eq. (1): actuator force `F = P_a A_a - P_b A_b - P_atm A_r`, N.
+#[inline]
+pub fn force(p: &Params, s: &State) -> f64 {
+    s.p_a * p.a_a - s.p_b * p.a_b - p.p_atm * p.a_r
+}
+
+/// Eq. (18) for polytropic exponent n (SPEC 3):
+/// `K = n (P_a A_a / l_a + P_b A_b / l_b)`, N/m.
+#[inline]
+pub fn stiffness(p: &Params, s: &State) -> f64 {
+    let (l_a, l_b) = chamber_lengths(p, s.x);
+    p.n * (s.p_a * p.a_a / l_a + s.p_b * p.a_b / l_b)
+}
+
+/// Eqs. (21)-(29), general n (SPEC 3): `d/dt [F, K] = T + B [mdot_a, mdot_b]`.
+///
+/// - `t1 = n(-P_a A_a V̇_a/V_a + P_b A_b V̇_b/V_b)`, V̇_a = A_a v, V̇_b = -A_b v   (24)
+/// - `t2 = n(n+1)(-P_a A_a v/l_a² + P_b A_b v/l_b²)`                              (25)
+/// - `b11 = n R T A_a/V_a`, `b12 = -n R T A_b/V_b`                                (26)-(27)
+/// - `b21 = n² R T/l_a²`, `b22 = n² R T/l_b²`                                      (28)-(29)
+///
+/// Units: t1 N/s, t2 N/(m s), B row 1 N/kg, row 2 N/(m kg).
+#[inline]
+pub fn control_matrices(p: &Params, s: &State) -> (Vector2<f64>, Matrix2<f64>) {
+    let n = p.n;
+    let (l_a, l_b) = chamber_lengths(p, s.x);
+    // V̇_a / V_a = v / l_a and V̇_b / V_b = -v / l_b.
+    let t1 = n * (-s.p_a * p.a_a * s.v / l_a - s.p_b * p.a_b * s.v / l_b);
+    let (la2, lb2) = (l_a * l_a, l_b * l_b);
+    let t2 = n * (n + 1.0) * (-s.p_a * p.a_a * s.v / la2 + s.p_b * p.a_b * s.v / lb2);
+    let nrt = n * p.rt;
+    // A_a / V_a = 1 / l_a, A_b / V_b = 1 / l_b.
+    let b11 = nrt / l_a;
+    let b12 = -nrt / l_b;
+    let b21 = n * nrt / la2;
+    let b22 = n * nrt / lb2;
+    (Vector2::new(t1, t2), Matrix2::new(b11, b12, b21, b22))
+}
+
+/// Closed form of det B (SPEC 3): `(n² R T)(n R T)(l_a + l_b)/(l_a l_b)²`.
+#[inline]
+pub fn det_b(p: &Params, x: f64) -> f64 {
+    let (l_a, l_b) = chamber_lengths(p, x);
+    let nrt = p.n * p.rt;
+    p.n * nrt * nrt * (l_a + l_b) / (l_a * l_b * l_a * l_b)
+}
+
+/// Eqs. (36)-(37) for both chambers:
+/// `([mdot_a,min, mdot_b,min], [mdot_a,max, mdot_b,max])`, kg/s.
+#[inline]
+pub fn flow_bounds(p: &Params, s: &State) -> (Vector2<f64>, Vector2<f64>) {
+    let (a_lo, a_hi) = PortGains::at(p, s.p_a).bounds(p.a_v_max);
+    let (b_lo, b_hi) = PortGains::at(p, s.p_b).bounds(p.a_v_max);
+    (Vector2::new(a_lo, b_lo), Vector2::new(a_hi, b_hi))
+}
+
+/// Range of actuator force reachable with both pressures in [P_atm, P_s], N.
+#[inline]
+pub fn force_range(p: &Params) -> (f64, f64) {
+    let off = p.p_atm * p.a_r;
+    (
+        p.p_atm * p.a_a - p.p_s * p.a_b - off,
+        p.p_s * p.a_a - p.p_atm * p.a_b - off,
+    )
+}
+
+/// Feasible stiffness band `[K_min, K_max](x, F)`, N/m (SPEC 3): with F held
+/// and both pressures in [P_atm, P_s], F' = F + P_atm A_r, P_b A_b ranges
+/// over `[max(P_atm A_b, P_atm A_a - F'), min(P_s A_b, P_s A_a - F')]` and
+/// `K = n((F' + P_b A_b)/l_a + P_b A_b/l_b)` (18) increases along it.
+///
+/// Errors with [`CoreError::Infeasible`] when F itself is out of reach.
+pub fn stiffness_band(p: &Params, x: f64, f: f64) -> Result<(f64, f64)> {
+    let (f_lo, f_hi) = force_range(p);
+    if !(f >= f_lo && f <= f_hi) {
+        return Err(CoreError::Infeasible(format!(
+            "force f = {f} N is out of reach: with pressures in [p_atm, p_supply] it lies in [{f_lo}, {f_hi}] N"
+        )));
+    }
+    Ok(stiffness_band_unchecked(p, x, f))
+}
+
+/// [`stiffness_band`] for an F already inside [`force_range`].
+#[inline]
+pub fn stiffness_band_unchecked(p: &Params, x: f64, f: f64) -> (f64, f64) {
+    let (l_a, l_b) = chamber_lengths(p, x);
+    let fp = f + p.p_atm * p.a_r;
+    let y_lo = (p.p_atm * p.a_b).max(p.p_atm * p.a_a - fp);
+    let y_hi = (p.p_s * p.a_b).min(p.p_s * p.a_a - fp);
+    let k_of = |y: f64| p.n * ((fp + y) / l_a + y / l_b);
+    (k_of(y_lo), k_of(y_hi))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rel(a: f64, b: f64) -> f64 {
+        (a - b).abs() / a.abs().max(b.abs()).max(1e-300)
+    }
+
+    #[test]
+    fn flow_is_continuous_at_critical_ratio() {
+        let p = Params::default();
+        let p_u = 600e3;
+        let below = mass_flow(&p, p_u, p_u * p.c_r * (1.0 - 1e-12), 1e-5);
+        let above = mass_flow(&p, p_u, p_u * p.c_r * (1.0 + 1e-12), 1e-5);
+        assert!(rel(below, above) < 1e-9, "{below} vs {above}");
+    }
+
+    #[test]
+    fn flow_is_zero_at_equal_pressures_and_reverses() {
+        let p = Params::default();
+        assert_eq!(mass_flow(&p, 3e5, 3e5, 1e-5), 0.0);
+        let fwd = mass_flow(&p, 4e5, 3e5, 1e-5);
+        let rev = mass_flow(&p, 3e5, 4e5, 1e-5);
+        assert!(fwd > 0.0);
+        assert_eq!(fwd, -rev);
+        // Tends to zero as r -> 1.
+        assert!(mass_flow(&p, 3e5, 3e5 * (1.0 - 1e-10), 1e-5) < 1e-3 * fwd);
+    }
+
+    #[test]
+    fn choked_flow_matches_formula() {
+        let p = Params::default();
+        let (k, rt) = (1.4_f64, 287.0 * 293.15);
+        let expect = 0.8
+            * 12.57e-6
+            * 653e3
+            * (k / rt * (2.0 / (k + 1.0)).powf((k + 1.0) / (k - 1.0))).sqrt();
+        let got = mass_flow(&p, 653e3, 101_325.0, 12.57e-6);
+        assert!(rel(got, expect) < 1e-14);
+        // About 15.4 g/s for the default valve.
+        assert!((got - 0.01543).abs() < 1e-4, "{got}");
+    }
+
+    #[test]
+    fn unchoked_flow_matches_straightforward_formula() {
+        let p = Params::default();
+        let (k, rt) = (1.4_f64, 287.0 * 293.15);
+        for r in [0.6_f64, 0.75, 0.9, 0.99] {
+            let p_u = 500e3;
+            let expect = 0.8
+                * 1e-5
+                * p_u
+                * (2.0 * k / (rt * (k - 1.0))).sqrt()
+                * (r.powf(2.0 / k) - r.powf((k + 1.0) / k)).sqrt();
+            assert!(rel(mass_flow(&p, p_u, r * p_u, 1e-5), expect) < 1e-12);
+        }
+    }
+
+    #[test]
+    fn sign_structure_and_det_closed_form() {
+        for n in [1.0, 1.2, 1.4] {
+            let p = Params::with(&[("polytropic_n", n)]).unwrap();
+            for i in 0..=20 {
+                let x = -0.05 + 0.005 * f64::from(i);
+                let s = State::new(x, 0.3, 4e5, 2.5e5);
+                let (_, b) = control_matrices(&p, &s);
+                assert!(b[(0, 0)] > 0.0 && b[(0, 1)] < 0.0 && b[(1, 0)] > 0.0 && b[(1, 1)] > 0.0);
+                assert!(rel(b.determinant(), det_b(&p, x)) < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn band_at_center_matches_spec() {
+        let p = Params::default();
+        let (lo, hi) = stiffness_band(&p, 0.0, 0.0).unwrap();
+        assert!((lo - 2.05e3).abs() < 50.0, "{lo}");
+        assert!((hi - 12.9e3).abs() < 50.0, "{hi}");
+        assert!(stiffness_band(&p, 0.0, 1e4).is_err());
+    }
+
+    #[test]
+    fn valve_inversion_roundtrips() {
+        let p = Params::default();
+        for p_c in [1.2e5, 3e5, 6e5] {
+            let g = PortGains::at(&p, p_c);
+            for a in [-1e-5, -3e-6, 0.0, 2e-6, 1.2e-5] {
+                let m = g.flow(a);
+                assert!((g.area_for(m, p.a_v_max) - a).abs() < 1e-18);
+            }
+        }
+        // Above supply: no inflow possible, outflow through exhaust.
+        let g = PortGains::at(&p, 7e5);
+        assert_eq!(g.area_for(1e-3, p.a_v_max), 0.0);
+        assert!(g.area_for(-1e-3, p.a_v_max) < 0.0);
+    }
+}

@@ -1,0 +1,299 @@
+//! The validated parameter set of the actuator (SPEC section 1, paper Table 1).
+//!
+//! Each parameter is declared once, in the `params!` table below, with its
+//! public name, symbol, unit, default and bound; construction checks every
+//! bound and the cross-field conditions, then folds the constants the flow
+//! law (4) needs so that a step does no redundant arithmetic.
+
+use crate::error::{CoreError, Result};
+
+/// The bound a single parameter must satisfy (checked at construction).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Bound {
+    /// finite and > 0
+    Positive,
+    /// finite and >= 0
+    NonNegative,
+    /// finite and > the given value
+    Above(f64),
+    /// finite and in (0, 1]
+    UnitInterval,
+}
+
+impl Bound {
+    fn check(self, name: &'static str, value: f64) -> Result<()> {
+        let (ok, words) = match self {
+            Bound::Positive => (value > 0.0, "finite and > 0".to_string()),
+            Bound::NonNegative => (value >= 0.0, "finite and >= 0".to_string()),
+            Bound::Above(lo) => (value > lo, format!("finite and > {lo}")),
+            Bound::UnitInterval => (
+                value > 0.0 && value <= 1.0,
+                "finite and in (0, 1]".to_string(),
+            ),
+        };
+        if ok && value.is_finite() {
+            Ok(())
+        } else {
+            Err(CoreError::InvalidParameter {
+                name,
+                value,
+                bound: words,
+            })
+        }
+    }
+}
+
+/// Declaration of one parameter: public name, symbol, unit, meaning, default, bound.
+#[derive(Debug, Clone, Copy)]
+pub struct FieldSpec {
+    /// Public name (the Python keyword).
+    pub name: &'static str,
+    /// Symbol in SPEC / the paper.
+    pub symbol: &'static str,
+    /// SI unit.
+    pub unit: &'static str,
+    /// Meaning, one line.
+    pub doc: &'static str,
+    /// Default value (SPEC section 1).
+    pub default: f64,
+    /// Bound checked at construction.
+    pub bound: Bound,
+}
+
+macro_rules! params {
+    ($( $(#[doc = $fdoc:literal])* $field:ident : $name:literal, $symbol:literal, $unit:literal, $doc:literal, $default:expr, $bound:expr; )*) => {
+        /// Raw, unvalidated parameter values (SI units, pressures absolute).
+        /// Build a [`Params`] from it with [`Params::new`].
+        #[derive(Debug, Clone, Copy, PartialEq)]
+        pub struct ParamValues {
+            $( $(#[doc = $fdoc])* pub $field: f64, )*
+        }
+
+        impl Default for ParamValues {
+            fn default() -> Self {
+                Self { $( $field: $default, )* }
+            }
+        }
+
+        impl ParamValues {
+            /// Every parameter's declaration, in declaration order.
+            pub const FIELDS: &'static [FieldSpec] = &[
+                $( FieldSpec { name: $name, symbol: $symbol, unit: $unit, doc: $doc, default: $default, bound: $bound }, )*
+            ];
+
+            /// Value of the parameter with public name `name`.
+            pub fn get(&self, name: &str) -> Result<f64> {
+                match name {
+                    $( $name => Ok(self.$field), )*
+                    _ => Err(Self::unknown(name)),
+                }
+            }
+
+            /// Set the parameter with public name `name` (validated later, by [`Params::new`]).
+            pub fn set(&mut self, name: &str, value: f64) -> Result<()> {
+                match name {
+                    $( $name => { self.$field = value; Ok(()) } )*
+                    _ => Err(Self::unknown(name)),
+                }
+            }
+
+            fn unknown(name: &str) -> CoreError {
+                let known: Vec<&str> = Self::FIELDS.iter().map(|f| f.name).collect();
+                CoreError::UnknownParameter { name: name.to_string(), known: known.join(", ") }
+            }
+
+            fn check_bounds(&self) -> Result<()> {
+                $( $bound.check($name, self.$field)?; )*
+                Ok(())
+            }
+        }
+    };
+}
+
+params! {
+    /// supply pressure P_s, Pa absolute
+    p_s: "p_supply", "P_s", "Pa", "supply pressure, absolute", 653.0e3, Bound::Positive;
+    /// ambient (exhaust) pressure P_atm, Pa absolute
+    p_atm: "p_atm", "P_atm", "Pa", "ambient (exhaust) pressure, absolute", 101_325.0, Bound::Positive;
+    /// cap-side piston area A_a, m^2
+    a_a: "area_a", "A_a", "m^2", "piston area, cap side (chamber a)", 572.0e-6, Bound::Positive;
+    /// rod-side piston area A_b, m^2
+    a_b: "area_b", "A_b", "m^2", "piston area, rod side (chamber b)", 540.0e-6, Bound::Positive;
+    /// rod cross-section A_r, m^2
+    a_r: "area_rod", "A_r", "m^2", "rod cross-section (= A_a - A_b)", 32.0e-6, Bound::Positive;
+    /// valve orifice area fully open A_v,max, m^2
+    a_v_max: "valve_area_max", "A_v,max", "m^2", "valve orifice area, fully open", 12.57e-6, Bound::Positive;
+    /// discharge coefficient C_f, 1
+    c_f: "discharge_coeff", "C_f", "1", "valve discharge coefficient", 0.8, Bound::UnitInterval;
+    /// moving mass M, kg
+    m: "mass", "M", "kg", "moving mass", 10.43, Bound::Positive;
+    /// viscous friction B, N s/m
+    b: "damping", "B", "N s/m", "viscous friction coefficient", 13.1, Bound::NonNegative;
+    /// stroke L, m (x in [-L/2, L/2])
+    l: "stroke", "L", "m", "stroke; x in [-L/2, L/2]", 0.10, Bound::Positive;
+    /// dead length of each chamber at its end of stroke l_dead, m
+    l_dead: "dead_length", "l_dead", "m", "dead length of each chamber at its end of stroke", 5.0e-3, Bound::Positive;
+    /// air temperature T (supply and chambers), K
+    t: "temperature", "T", "K", "air temperature, supply and chambers", 293.15, Bound::Positive;
+    /// gas constant of air R, J/(kg K)
+    r: "gas_constant", "R", "J/(kg K)", "specific gas constant of air", 287.0, Bound::Positive;
+    /// ratio of specific heats k, 1
+    k: "kappa", "k", "1", "ratio of specific heats", 1.4, Bound::Above(1.0);
+    /// polytropic exponent of chamber air n, 1 (1 isothermal ... k adiabatic)
+    n: "polytropic_n", "n", "1", "polytropic exponent of chamber air, in [1, kappa]", 1.0, Bound::Positive;
+    /// end-stop contact stiffness, N/m
+    k_stop: "stop_stiffness", "K_stop", "N/m", "end-stop contact stiffness at x = +-L/2", 1.0e7, Bound::Positive;
+    /// end-stop contact damping, N s/m (default: about critical for M on K_stop)
+    c_stop: "stop_damping", "B_stop", "N s/m", "end-stop contact damping", 2.0e4, Bound::NonNegative;
+    /// Coulomb friction level F_c, N (smoothed, F_c tanh(v / v_c); 0 = off)
+    f_coulomb: "coulomb_friction", "F_coul", "N", "Coulomb friction level, smoothed as F_coul tanh(v / v_coul)", 0.0, Bound::NonNegative;
+    /// velocity scale of the Coulomb smoothing v_c, m/s
+    v_coulomb: "coulomb_velocity", "v_coul", "m/s", "velocity scale of the Coulomb friction smoothing", 1.0e-3, Bound::Positive;
+}
+
+/// A validated, immutable parameter set with the constants of (4) folded.
+///
+/// Dereferences to [`ParamValues`], so `p.a_a` reads a field.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Params {
+    v: ParamValues,
+    /// chamber a length at x = 0, x_mid,a = L/2 + l_dead, m (Eq. (9))
+    pub x_mid_a: f64,
+    /// chamber b length at x = 0, x_mid,b = L/2 + l_dead, m (Eq. (14))
+    pub x_mid_b: f64,
+    /// critical pressure ratio C_r = (2/(k+1))^(k/(k-1)), 1
+    pub c_r: f64,
+    /// choked flow per unit area per Pa upstream, C_f sqrt(k/(RT) (2/(k+1))^((k+1)/(k-1))), kg/(s m^2 Pa)
+    pub choked_coef: f64,
+    /// unchoked flow prefactor C_f sqrt(2k/(RT(k-1))), kg/(s m^2 Pa)
+    pub unchoked_coef: f64,
+    /// 1/k
+    pub inv_k: f64,
+    /// R T, J/kg
+    pub rt: f64,
+}
+
+impl core::ops::Deref for Params {
+    type Target = ParamValues;
+    fn deref(&self) -> &ParamValues {
+        &self.v
+    }
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        // The defaults satisfy every bound (tested), so this cannot fail.
+        Self::fold(ParamValues::default())
+    }
+}
+
+impl Params {
+    /// Validate `v` (every field's bound, then p_supply > p_atm,
+    /// polytropic_n in [1, kappa], area_rod < area_a) and fold the constants.
+    pub fn new(v: ParamValues) -> Result<Self> {
+        v.check_bounds()?;
+        if v.p_s <= v.p_atm {
+            return Err(CoreError::InvalidParameter {
+                name: "p_supply",
+                value: v.p_s,
+                bound: format!("> p_atm = {} Pa", v.p_atm),
+            });
+        }
+        if v.n < 1.0 || v.n > v.k {
+            return Err(CoreError::InvalidParameter {
+                name: "polytropic_n",
+                value: v.n,
+                bound: format!("within [1, kappa = {}]", v.k),
+            });
+        }
+        if v.a_r >= v.a_a {
+            return Err(CoreError::InvalidParameter {
+                name: "area_rod",
+                value: v.a_r,
+                bound: format!("< area_a = {} m^2", v.a_a),
+            });
+        }
+        Ok(Self::fold(v))
+    }
+
+    /// The defaults of SPEC section 1 with the named overrides, validated.
+    pub fn with(overrides: &[(&str, f64)]) -> Result<Self> {
+        let mut v = ParamValues::default();
+        for &(name, value) in overrides {
+            v.set(name, value)?;
+        }
+        Self::new(v)
+    }
+
+    fn fold(v: ParamValues) -> Self {
+        let k = v.k;
+        let rt = v.r * v.t;
+        let c_r = (2.0 / (k + 1.0)).powf(k / (k - 1.0));
+        let choked_coef = v.c_f * (k / rt * (2.0 / (k + 1.0)).powf((k + 1.0) / (k - 1.0))).sqrt();
+        let unchoked_coef = v.c_f * (2.0 * k / (rt * (k - 1.0))).sqrt();
+        let x_mid = 0.5 * v.l + v.l_dead;
+        Self {
+            v,
+            x_mid_a: x_mid,
+            x_mid_b: x_mid,
+            c_r,
+            choked_coef,
+            unchoked_coef,
+            inv_k: 1.0 / k,
+            rt,
+        }
+    }
+
+    /// The raw values this set was built from.
+    pub fn values(&self) -> &ParamValues {
+        &self.v
+    }
+
+    /// Half stroke L/2, m.
+    pub fn half_stroke(&self) -> f64 {
+        0.5 * self.v.l
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_match_spec() {
+        let p = Params::new(ParamValues::default()).expect("defaults valid");
+        assert!((p.c_r - 0.528).abs() < 1e-3);
+        assert!((p.x_mid_a - 0.055).abs() < 1e-15);
+        assert_eq!(p.a_a, 572.0e-6);
+    }
+
+    #[test]
+    fn every_field_is_named_and_settable() {
+        let mut v = ParamValues::default();
+        for f in ParamValues::FIELDS {
+            assert_eq!(v.get(f.name).unwrap(), f.default);
+            v.set(f.name, f.default * 1.01 + 1e-9).unwrap();
+        }
+        assert!(v.get("nope").is_err());
+    }
+
+    #[test]
+    fn bounds_are_enforced() {
+        for (name, bad) in [
+            ("p_supply", 50_000.0),
+            ("mass", 0.0),
+            ("mass", f64::NAN),
+            ("discharge_coeff", 1.5),
+            ("kappa", 1.0),
+            ("polytropic_n", 1.5),
+            ("polytropic_n", 0.9),
+            ("damping", -1.0),
+            ("area_rod", 600e-6),
+        ] {
+            match Params::with(&[(name, bad)]) {
+                Err(CoreError::InvalidParameter { name: n, .. }) => assert_eq!(n, name),
+                other => panic!("{name}={bad}: {other:?}"),
+            }
+        }
+    }
+}

@@ -1,0 +1,347 @@
+//! The plant of SPEC 2: state derivative and fixed-step classical RK4 with
+//! inputs held (zero-order hold) over each step.
+
+use nalgebra::{Vector2, Vector4};
+
+use crate::error::{finite, positive, CoreError, Result};
+use crate::model::{chamber_lengths, check_initial_state, force, PortGains, State};
+use crate::params::Params;
+
+/// Inputs held over a plant step.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Input {
+    /// signed valve area of chamber a A_v,a, m^2 (> 0 supply, < 0 exhaust)
+    pub area_a: f64,
+    /// signed valve area of chamber b A_v,b, m^2
+    pub area_b: f64,
+    /// external load F_ext opposing +x (gravity, an environment), N
+    pub f_ext: f64,
+}
+
+impl Input {
+    /// Check the areas lie in [-A_v,max, A_v,max] and the load is finite.
+    pub fn check(&self, p: &Params) -> Result<()> {
+        for (name, a) in [("area_a", self.area_a), ("area_b", self.area_b)] {
+            if !(a.is_finite() && a.abs() <= p.a_v_max) {
+                return Err(CoreError::arg(
+                    name,
+                    a,
+                    format!(
+                        "finite and within [-valve_area_max, valve_area_max] = [-{0}, {0}] m^2",
+                        p.a_v_max
+                    ),
+                ));
+            }
+        }
+        finite("f_ext", self.f_ext)?;
+        Ok(())
+    }
+}
+
+/// A unilateral wall (environment) at `x_w`: pushes back on x > x_w.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Wall {
+    /// wall position x_w, m
+    pub x_w: f64,
+    /// wall stiffness K_env, N/m
+    pub k_env: f64,
+    /// wall damping B_env, N s/m
+    pub b_env: f64,
+}
+
+impl Wall {
+    /// Validated wall.
+    pub fn new(x_w: f64, k_env: f64, b_env: f64) -> Result<Self> {
+        Ok(Self {
+            x_w: finite("x_wall", x_w)?,
+            k_env: positive("k_env", k_env)?,
+            b_env: crate::error::non_negative("b_env", b_env)?,
+        })
+    }
+
+    /// Wall force on the piston opposing +x, N: `K_env (x - x_w) + B_env v`
+    /// for x > x_w, never pulling (a wall only pushes), zero out of contact.
+    #[inline]
+    pub fn force(&self, x: f64, v: f64) -> f64 {
+        let d = x - self.x_w;
+        if d > 0.0 {
+            (self.k_env * d + self.b_env * v).max(0.0)
+        } else {
+            0.0
+        }
+    }
+}
+
+/// End-stop force opposing +x, N: a stiff damped contact at x = +-L/2
+/// (SPEC 2, `F_stop`), one-sided (it never pulls).
+#[inline]
+fn stop_force(p: &Params, x: f64, v: f64) -> f64 {
+    let h = p.half_stroke();
+    if x > h {
+        (p.k_stop * (x - h) + p.c_stop * v).max(0.0)
+    } else if x < -h {
+        (p.k_stop * (x + h) + p.c_stop * v).min(0.0)
+    } else {
+        0.0
+    }
+}
+
+/// Everything but the valve areas that loads the piston, opposing +x, N:
+/// external load, wall, end stops, viscous and smoothed Coulomb friction.
+#[inline]
+fn resisting_force(p: &Params, s: &State, f_ext: f64, wall: Option<&Wall>) -> f64 {
+    let f_wall = wall.map_or(0.0, |w| w.force(s.x, s.v));
+    let f_coul = if p.f_coulomb > 0.0 {
+        p.f_coulomb * (s.v / p.v_coulomb).tanh()
+    } else {
+        0.0
+    };
+    p.b * s.v + f_coul + f_ext + f_wall + stop_force(p, s.x, s.v)
+}
+
+/// State derivative (SPEC 2) and the net inflows `[mdot_a, mdot_b]`, kg/s.
+///
+/// - ẋ = v
+/// - M v̇ = F - B v - F_coul - F_ext - F_wall - F_stop, F from (1)
+/// - Eq. (3), polytropic: Ṗ = n R T ṁ / V - n P V̇ / V, with
+///   V_a = A_a (x_mid,a + x), V̇_a = A_a v, V_b = A_b (x_mid,b - x), V̇_b = -A_b v
+#[inline]
+pub fn derivative(
+    p: &Params,
+    s: &State,
+    u: &Input,
+    wall: Option<&Wall>,
+) -> (Vector4<f64>, Vector2<f64>) {
+    let mdot_a = PortGains::at(p, s.p_a).flow(u.area_a);
+    let mdot_b = PortGains::at(p, s.p_b).flow(u.area_b);
+    let (l_a, l_b) = chamber_lengths(p, s.x);
+    let (v_a, v_b) = (p.a_a * l_a, p.a_b * l_b);
+    let n = p.n;
+    let dp_a = n * p.rt * mdot_a / v_a - n * s.p_a * s.v / l_a;
+    let dp_b = n * p.rt * mdot_b / v_b + n * s.p_b * s.v / l_b;
+    let dv = (force(p, s) - resisting_force(p, s, u.f_ext, wall)) / p.m;
+    (
+        Vector4::new(s.v, dv, dp_a, dp_b),
+        Vector2::new(mdot_a, mdot_b),
+    )
+}
+
+/// One classical RK4 step of length `dt` with `u` held. Returns the new
+/// state and the mass that entered each chamber over the step (kg),
+/// integrated with the same RK4 weights.
+#[inline]
+pub fn rk4_step(
+    p: &Params,
+    s: &State,
+    u: &Input,
+    wall: Option<&Wall>,
+    dt: f64,
+) -> (State, Vector2<f64>) {
+    let y = s.to_vector();
+    let (k1, m1) = derivative(p, s, u, wall);
+    let (k2, m2) = derivative(p, &State::from_vector(&(y + k1 * (0.5 * dt))), u, wall);
+    let (k3, m3) = derivative(p, &State::from_vector(&(y + k2 * (0.5 * dt))), u, wall);
+    let (k4, m4) = derivative(p, &State::from_vector(&(y + k3 * dt)), u, wall);
+    let w = dt / 6.0;
+    let y1 = y + (k1 + (k2 + k3) * 2.0 + k4) * w;
+    let dm = (m1 + (m2 + m3) * 2.0 + m4) * w;
+    (State::from_vector(&y1), dm)
+}
+
+/// A simulated actuator: parameters, a clock and the state it integrates.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    params: Params,
+    dt: f64,
+    state: State,
+    steps: u64,
+    mass_in: Vector2<f64>,
+    wall: Option<Wall>,
+}
+
+impl Plant {
+    /// A plant at `state` (default [`State::rest`]) integrating with step `dt` (s).
+    pub fn new(params: Params, dt: f64, state: Option<State>) -> Result<Self> {
+        positive("dt", dt)?;
+        let state = state.unwrap_or_else(|| State::rest(&params));
+        check_initial_state(&params, &state)?;
+        Ok(Self {
+            params,
+            dt,
+            state,
+            steps: 0,
+            mass_in: Vector2::zeros(),
+            wall: None,
+        })
+    }
+
+    /// Put a wall in the plant's way (or remove it with `None`).
+    pub fn set_wall(&mut self, wall: Option<Wall>) {
+        self.wall = wall;
+    }
+
+    /// The wall, if any.
+    pub fn wall(&self) -> Option<&Wall> {
+        self.wall.as_ref()
+    }
+
+    /// Parameters the plant integrates.
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// Step length, s.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// Present state.
+    pub fn state(&self) -> State {
+        self.state
+    }
+
+    /// Time since the last reset, s (steps x dt, no accumulated rounding).
+    pub fn t(&self) -> f64 {
+        self.steps as f64 * self.dt
+    }
+
+    /// Net air mass that entered chambers a and b through their valves since
+    /// the last reset, kg (RK4-integrated alongside the state).
+    pub fn mass_in(&self) -> Vector2<f64> {
+        self.mass_in
+    }
+
+    /// Back to time 0 at `state` (default [`State::rest`]).
+    pub fn reset(&mut self, state: Option<State>) -> Result<()> {
+        let state = state.unwrap_or_else(|| State::rest(&self.params));
+        check_initial_state(&self.params, &state)?;
+        self.state = state;
+        self.steps = 0;
+        self.mass_in = Vector2::zeros();
+        Ok(())
+    }
+
+    /// Advance `n >= 1` RK4 steps with `u` held. On divergence (a
+    /// non-finite or non-positive pressure: dt too long for the stiffest
+    /// dynamics) the plant is left at the last good state and an error names dt.
+    pub fn step(&mut self, u: &Input, n: usize) -> Result<State> {
+        u.check(&self.params)?;
+        if n == 0 {
+            return Err(CoreError::arg("n", 0.0, "an integer >= 1"));
+        }
+        self.step_unchecked(u, n)
+    }
+
+    /// [`Plant::step`] without checking `u` (the caller did).
+    pub fn step_unchecked(&mut self, u: &Input, n: usize) -> Result<State> {
+        for _ in 0..n {
+            let (s1, dm) = rk4_step(&self.params, &self.state, u, self.wall.as_ref(), self.dt);
+            if !(s1.is_finite() && s1.p_a > 0.0 && s1.p_b > 0.0) {
+                return Err(CoreError::arg(
+                    "dt",
+                    self.dt,
+                    format!("short enough for the plant's fastest dynamics: integration diverged at t = {} s", self.t()),
+                ));
+            }
+            self.state = s1;
+            self.mass_in += dm;
+            self.steps += 1;
+        }
+        Ok(self.state)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(dt: f64, t_end: f64) -> State {
+        let p = Params::default();
+        let s0 = State::new(0.0, 0.0, 3.0e5, 3.0e5);
+        let mut plant = Plant::new(p, dt, Some(s0)).unwrap();
+        let u = Input {
+            area_a: 5e-7,
+            area_b: -1.5e-6,
+            f_ext: 0.0,
+        };
+        plant.step(&u, (t_end / dt).round() as usize).unwrap()
+    }
+
+    #[test]
+    fn rk4_is_fourth_order() {
+        // Smooth stretch: both valves choked, piston far from the stops.
+        let t_end = 0.02;
+        let reference = run(1e-6, t_end);
+        let err = |dt: f64| {
+            let s = run(dt, t_end);
+            ((s.x - reference.x) / 1e-3).abs()
+                + ((s.p_a - reference.p_a) / 1e5).abs()
+                + ((s.p_b - reference.p_b) / 1e5).abs()
+                + ((s.v - reference.v) / 1e-2).abs()
+        };
+        let (e1, e2) = (err(2e-3), err(1e-3));
+        let ratio = e1 / e2;
+        assert!(
+            (13.0..19.0).contains(&ratio),
+            "error ratio {ratio} ({e1} / {e2})"
+        );
+    }
+
+    #[test]
+    fn closed_valves_conserve_air_mass_and_stop_at_stroke() {
+        let p = Params::default();
+        let mut plant = Plant::new(p, 1e-4, None).unwrap();
+        // Fill a, vent b: the piston runs to +L/2 and rests on the stop.
+        let u = Input {
+            area_a: p.a_v_max,
+            area_b: -p.a_v_max,
+            f_ext: 0.0,
+        };
+        let s = plant.step(&u, 20_000).unwrap();
+        assert!(
+            s.x > p.half_stroke() - 1e-4 && s.x < p.half_stroke() + 1e-3,
+            "{s:?}"
+        );
+        assert!(s.v.abs() < 1e-3);
+        assert!(
+            (s.p_a - p.p_s).abs() < 1.0e3 && (s.p_b - p.p_atm).abs() < 1.0e3,
+            "{s:?}"
+        );
+    }
+
+    #[test]
+    fn bad_inputs_are_errors() {
+        let p = Params::default();
+        assert!(Plant::new(p, 0.0, None).is_err());
+        assert!(Plant::new(p, 1e-4, Some(State::new(0.06, 0.0, 2e5, 2e5))).is_err());
+        let mut plant = Plant::new(p, 1e-4, None).unwrap();
+        assert!(plant
+            .step(
+                &Input {
+                    area_a: 1.0,
+                    ..Input::default()
+                },
+                1
+            )
+            .is_err());
+        assert!(plant
+            .step(
+                &Input {
+                    area_b: f64::NAN,
+                    ..Input::default()
+                },
+                1
+            )
+            .is_err());
+        assert!(plant.step(&Input::default(), 0).is_err());
+        // A step far too long diverges: an error, and the state stays good.
+        let mut coarse = Plant::new(p, 0.05, None).unwrap();
+        let u = Input {
+            area_a: -p.a_v_max,
+            area_b: p.a_v_max,
+            f_ext: 0.0,
+        };
+        assert!(coarse.step(&u, 50).is_err());
+        assert!(coarse.state().is_finite());
+    }
+}

@@ -1,0 +1,229 @@
+//! Closed-loop simulation, entirely in Rust: the controller samples at its
+//! own period `dt_control`, its valve command is held (zero-order hold) over
+//! `substeps` RK4 steps of the plant. Nothing allocates inside the loop: the
+//! trace is sized before it starts.
+
+use rayon::prelude::*;
+
+use crate::control::{PositionController, SlidingModeController};
+use crate::error::{positive, CoreError, Result};
+use crate::model::State;
+use crate::params::Params;
+use crate::plant::{Input, Plant, Wall};
+use crate::reference::Reference;
+
+/// Where the force demand F_d comes from.
+// One value per run, never moved in the loop: boxing the large variant buys nothing.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone)]
+pub enum ForceDemand {
+    /// The outer PD position loop of Sec. VII tracking `x_ref`.
+    Position {
+        /// the loop
+        outer: PositionController,
+        /// position reference, m
+        x_ref: Reference,
+    },
+    /// A force reference given directly (force control), N.
+    Direct {
+        /// force reference, N
+        f_ref: Reference,
+    },
+}
+
+/// Everything one closed-loop run needs.
+#[derive(Debug, Clone)]
+pub struct Setup {
+    /// the plant's parameters (may differ from the controller's model)
+    pub plant: Params,
+    /// initial plant state (default: `State::rest`)
+    pub initial: Option<State>,
+    /// the inner force/stiffness controller
+    pub ctrl: SlidingModeController,
+    /// the force demand
+    pub demand: ForceDemand,
+    /// stiffness reference K_d, N/m
+    pub k_ref: Reference,
+    /// external load on the plant F_ext(t), N (opposing +x)
+    pub f_ext: Option<Reference>,
+    /// an environment wall, if any
+    pub wall: Option<Wall>,
+    /// controller sample period, s
+    pub dt_control: f64,
+    /// RK4 steps per controller sample (plant step = dt_control / substeps)
+    pub substeps: usize,
+    /// simulated time, s (rounded to whole controller samples)
+    pub duration: f64,
+}
+
+/// The sampled trajectory, one entry per controller sample, taken at the
+/// sample instant (before the command it produced is applied).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Trace {
+    /// time, s
+    pub t: Vec<f64>,
+    /// position x, m
+    pub x: Vec<f64>,
+    /// velocity v, m/s
+    pub v: Vec<f64>,
+    /// chamber a pressure, Pa absolute
+    pub p_a: Vec<f64>,
+    /// chamber b pressure, Pa absolute
+    pub p_b: Vec<f64>,
+    /// position demand x_d, m (NaN in direct force control)
+    pub x_d: Vec<f64>,
+    /// force F (1), N
+    pub f: Vec<f64>,
+    /// force demand F_d, N
+    pub f_d: Vec<f64>,
+    /// stiffness K (18), N/m (from the plant's parameters)
+    pub k: Vec<f64>,
+    /// stiffness demand K_d, N/m
+    pub k_d: Vec<f64>,
+    /// feasible band lower edge K_min(x, F_d), N/m (controller's model)
+    pub k_min: Vec<f64>,
+    /// feasible band upper edge K_max(x, F_d), N/m
+    pub k_max: Vec<f64>,
+    /// commanded signed valve area of chamber a, m^2
+    pub area_a: Vec<f64>,
+    /// commanded signed valve area of chamber b, m^2
+    pub area_b: Vec<f64>,
+    /// allocated net inflow of chamber a, kg/s
+    pub mdot_a: Vec<f64>,
+    /// allocated net inflow of chamber b, kg/s
+    pub mdot_b: Vec<f64>,
+    /// environment (wall) force, N
+    pub f_env: Vec<f64>,
+    /// the valves saturated (exact solution outside the box)
+    pub saturated: Vec<bool>,
+    /// K_d (or F_d) was infeasible
+    pub infeasible: Vec<bool>,
+    /// state after the last sample's command was applied
+    pub final_state: State,
+}
+
+impl Trace {
+    fn with_capacity(n: usize) -> Self {
+        let v = || Vec::with_capacity(n);
+        Self {
+            t: v(),
+            x: v(),
+            v: v(),
+            p_a: v(),
+            p_b: v(),
+            x_d: v(),
+            f: v(),
+            f_d: v(),
+            k: v(),
+            k_d: v(),
+            k_min: v(),
+            k_max: v(),
+            area_a: v(),
+            area_b: v(),
+            mdot_a: v(),
+            mdot_b: v(),
+            f_env: v(),
+            saturated: Vec::with_capacity(n),
+            infeasible: Vec::with_capacity(n),
+            final_state: State::default(),
+        }
+    }
+
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+
+    /// No samples.
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+}
+
+impl Setup {
+    /// Check the run's own arguments (the parts were checked when built).
+    pub fn check(&self) -> Result<usize> {
+        positive("dt_control", self.dt_control)?;
+        positive("duration", self.duration)?;
+        if self.substeps == 0 {
+            return Err(CoreError::arg("substeps", 0.0, "an integer >= 1"));
+        }
+        let n = (self.duration / self.dt_control).round();
+        if !(1.0..=1e9).contains(&n) {
+            return Err(CoreError::arg(
+                "duration",
+                self.duration,
+                format!(
+                    "between 1 and 1e9 controller samples of {} s",
+                    self.dt_control
+                ),
+            ));
+        }
+        Ok(n as usize)
+    }
+}
+
+/// Run one closed loop. See the module doc for the sampling.
+pub fn simulate(setup: &Setup) -> Result<Trace> {
+    let n = setup.check()?;
+    let mut plant = Plant::new(
+        setup.plant,
+        setup.dt_control / setup.substeps as f64,
+        setup.initial,
+    )?;
+    plant.set_wall(setup.wall);
+    let mut ctrl = setup.ctrl.clone();
+    let mut tr = Trace::with_capacity(n);
+    for i in 0..n {
+        let t = i as f64 * setup.dt_control;
+        let s = plant.state();
+        let (x_d, f_d, df_d) = match &setup.demand {
+            ForceDemand::Position { outer, x_ref } => {
+                let r = x_ref.eval(t);
+                let (f_d, df_d) = outer.step(&s, &r);
+                (r[0], f_d, df_d)
+            }
+            ForceDemand::Direct { f_ref } => {
+                let r = f_ref.eval(t);
+                (f64::NAN, r[0], r[1])
+            }
+        };
+        let kr = setup.k_ref.eval(t);
+        let area = ctrl.step(&s, f_d, df_d, kr[0], kr[1])?;
+        let d = *ctrl.last();
+        let f_ext = setup.f_ext.as_ref().map_or(0.0, |r| r.eval(t)[0]);
+        tr.t.push(t);
+        tr.x.push(s.x);
+        tr.v.push(s.v);
+        tr.p_a.push(s.p_a);
+        tr.p_b.push(s.p_b);
+        tr.x_d.push(x_d);
+        tr.f.push(crate::model::force(&setup.plant, &s));
+        tr.f_d.push(f_d);
+        tr.k.push(crate::model::stiffness(&setup.plant, &s));
+        tr.k_d.push(kr[0]);
+        tr.k_min.push(d.band.0);
+        tr.k_max.push(d.band.1);
+        tr.area_a.push(area[0]);
+        tr.area_b.push(area[1]);
+        tr.mdot_a.push(d.mdot[0]);
+        tr.mdot_b.push(d.mdot[1]);
+        tr.f_env.push(setup.wall.map_or(0.0, |w| w.force(s.x, s.v)));
+        tr.saturated.push(d.saturated);
+        tr.infeasible.push(d.infeasible);
+        let u = Input {
+            area_a: area[0],
+            area_b: area[1],
+            f_ext,
+        };
+        plant.step_unchecked(&u, setup.substeps)?;
+    }
+    tr.final_state = plant.state();
+    Ok(tr)
+}
+
+/// Run independent closed loops in parallel (rayon), each exactly as
+/// [`simulate`] would run it alone.
+pub fn simulate_batch(setups: &[Setup]) -> Vec<Result<Trace>> {
+    setups.par_iter().map(simulate).collect()
+}

@@ -1,0 +1,121 @@
+//! The one conversion from `CoreError` to Python exceptions.
+//!
+//! The classes are made once, at import, with multiple inheritance so users
+//! can catch either the project's base or the builtin:
+//! `PneuctlError(Exception)`, `ParameterError(PneuctlError, ValueError)`,
+//! `InputError(PneuctlError, ValueError)`,
+//! `InfeasibleError(PneuctlError, ValueError)`,
+//! `PneuctlTypeError(PneuctlError, TypeError)`.
+
+use pneuctl_core::CoreError;
+use pyo3::exceptions::{PyException, PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::sync::PyOnceLock;
+use pyo3::types::{PyDict, PyTuple, PyType};
+
+static BASE: PyOnceLock<Py<PyType>> = PyOnceLock::new();
+static PARAMETER: PyOnceLock<Py<PyType>> = PyOnceLock::new();
+static INPUT: PyOnceLock<Py<PyType>> = PyOnceLock::new();
+static INFEASIBLE: PyOnceLock<Py<PyType>> = PyOnceLock::new();
+static TYPE: PyOnceLock<Py<PyType>> = PyOnceLock::new();
+
+fn make<'py>(
+    py: Python<'py>,
+    name: &str,
+    bases: &Bound<'py, PyTuple>,
+    doc: &str,
+) -> PyResult<Bound<'py, PyType>> {
+    let ns = PyDict::new(py);
+    ns.set_item("__doc__", doc)?;
+    ns.set_item("__module__", "pneuctl")?;
+    let ty = py.get_type::<PyType>().call1((name, bases, ns))?;
+    Ok(ty.cast_into::<PyType>()?)
+}
+
+/// Create the classes, remember them, and add them to the module.
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = m.py();
+    let base = make(
+        py,
+        "PneuctlError",
+        &PyTuple::new(py, [py.get_type::<PyException>()])?,
+        "Base class of every error pneuctl raises.",
+    )?;
+    let value = py.get_type::<PyValueError>();
+    let kinds = [
+        (
+            &PARAMETER,
+            "ParameterError",
+            value.clone(),
+            "A physical parameter broke its bound (the message names it and the bound).",
+        ),
+        (
+            &INPUT,
+            "InputError",
+            value.clone(),
+            "A call argument (state, valve area, time step, gain, reference, ...) broke its bound.",
+        ),
+        (
+            &INFEASIBLE,
+            "InfeasibleError",
+            value,
+            "A demand no pair of chamber pressures in [p_atm, p_supply] can meet.",
+        ),
+        (
+            &TYPE,
+            "PneuctlTypeError",
+            py.get_type::<PyTypeError>(),
+            "An argument of the wrong type or shape.",
+        ),
+    ];
+    for (cell, name, builtin, doc) in kinds {
+        let bases = PyTuple::new(py, [base.clone(), builtin])?;
+        let ty = make(py, name, &bases, doc)?;
+        m.add(name, &ty)?;
+        let _ = cell.set(py, ty.unbind());
+    }
+    m.add("PneuctlError", &base)?;
+    let _ = BASE.set(py, base.unbind());
+    Ok(())
+}
+
+fn raise(cell: &PyOnceLock<Py<PyType>>, msg: String) -> PyErr {
+    Python::attach(|py| match cell.get(py) {
+        Some(ty) => PyErr::from_type(ty.bind(py).clone(), msg),
+        None => PyValueError::new_err(msg),
+    })
+}
+
+/// A `TypeError` subclass of `PneuctlError`.
+pub fn type_error(msg: impl Into<String>) -> PyErr {
+    raise(&TYPE, msg.into())
+}
+
+/// An `InputError` (a `ValueError` subclass of `PneuctlError`).
+pub fn input_error(msg: impl Into<String>) -> PyErr {
+    raise(&INPUT, msg.into())
+}
+
+/// Convert a core error into the matching Python exception.
+pub fn to_py(e: CoreError) -> PyErr {
+    let msg = e.to_string();
+    match e {
+        CoreError::InvalidParameter { .. } | CoreError::UnknownParameter { .. } => {
+            raise(&PARAMETER, msg)
+        }
+        CoreError::InvalidArgument { .. } | CoreError::InvalidChoice { .. } => raise(&INPUT, msg),
+        CoreError::Infeasible(_) => raise(&INFEASIBLE, msg),
+    }
+}
+
+/// `.py()?` on a core result: the one place errors cross into Python.
+pub trait IntoPyResult<T> {
+    /// Convert the error, keep the value.
+    fn py(self) -> PyResult<T>;
+}
+
+impl<T> IntoPyResult<T> for Result<T, CoreError> {
+    fn py(self) -> PyResult<T> {
+        self.map_err(to_py)
+    }
+}

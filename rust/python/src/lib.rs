@@ -1,0 +1,47 @@
+//! Python bindings of `pneuctl-core`: the private module `pneuctl._core`.
+//! Only this crate touches Python; every error crosses over through
+//! `errors::to_py`.
+
+// pyo3 hands extracted arguments (arrays, errors) over by value.
+#![allow(clippy::needless_pass_by_value)]
+// pyo3 signatures spell out Bound<'py, ...> lifetimes and tuple returns.
+#![allow(clippy::elidable_lifetime_names, clippy::type_complexity)]
+
+use pyo3::prelude::*;
+
+mod control;
+mod convert;
+mod errors;
+mod functions;
+mod params;
+mod plant;
+mod sim;
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    errors::register(m)?;
+    m.add_class::<params::PyParams>()?;
+    m.add_class::<plant::PyPlant>()?;
+    m.add_class::<control::PySmc>()?;
+    m.add_class::<control::PyPosition>()?;
+    m.add_class::<control::PyReference>()?;
+    m.add_function(wrap_pyfunction!(params::_params_from_dict, m)?)?;
+    m.add_function(wrap_pyfunction!(functions::mass_flow, m)?)?;
+    m.add_function(wrap_pyfunction!(functions::mass_flow_array, m)?)?;
+    m.add_function(wrap_pyfunction!(functions::valve_flow, m)?)?;
+    m.add_function(wrap_pyfunction!(functions::force, m)?)?;
+    m.add_function(wrap_pyfunction!(functions::force_array, m)?)?;
+    m.add_function(wrap_pyfunction!(functions::stiffness, m)?)?;
+    m.add_function(wrap_pyfunction!(functions::stiffness_array, m)?)?;
+    m.add_function(wrap_pyfunction!(functions::control_matrices, m)?)?;
+    m.add_function(wrap_pyfunction!(functions::flow_bounds, m)?)?;
+    m.add_function(wrap_pyfunction!(functions::stiffness_band, m)?)?;
+    m.add_function(wrap_pyfunction!(functions::force_range, m)?)?;
+    m.add_function(wrap_pyfunction!(functions::valve_area_for, m)?)?;
+    m.add_function(wrap_pyfunction!(functions::derivative, m)?)?;
+    m.add_function(wrap_pyfunction!(sim::simulate, m)?)?;
+    m.add("DEFAULT_K", control::DEFAULT_K)?;
+    m.add("DEFAULT_PHI", control::DEFAULT_PHI)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

@@ -1,0 +1,221 @@
+//! `pneuctl.ActuatorParams`: the validated, immutable parameter set.
+
+use pneuctl_core::params::ParamValues;
+use pneuctl_core::Params;
+use pyo3::basic::CompareOp;
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyTuple};
+
+use crate::convert::real;
+use crate::errors::IntoPyResult;
+
+/// Parameters of the actuator (SPEC section 1, paper Table 1), validated and
+/// immutable. SI units, pressures absolute.
+///
+/// Every keyword is optional and overrides one default:
+///
+/// Args:
+///     p_supply: supply pressure P_s, Pa absolute (653e3)
+///     p_atm: ambient / exhaust pressure P_atm, Pa absolute (101325)
+///     area_a: cap-side piston area A_a, m^2 (572e-6)
+///     area_b: rod-side piston area A_b, m^2 (540e-6)
+///     area_rod: rod cross-section A_r, m^2 (32e-6)
+///     valve_area_max: valve orifice area fully open A_v,max, m^2 (12.57e-6)
+///     discharge_coeff: discharge coefficient C_f, in (0, 1] (0.8)
+///     mass: moving mass M, kg (10.43)
+///     damping: viscous friction B, N s/m (13.1)
+///     stroke: stroke L, m; x in [-L/2, L/2] (0.10)
+///     dead_length: dead length of each chamber l_dead, m (5e-3)
+///     temperature: air temperature T, K (293.15)
+///     gas_constant: gas constant of air R, J/(kg K) (287.0)
+///     kappa: ratio of specific heats k, > 1 (1.4)
+///     polytropic_n: polytropic exponent n, in [1, kappa] (1 = isothermal)
+///     stop_stiffness: end-stop contact stiffness, N/m (1e7)
+///     stop_damping: end-stop contact damping, N s/m (2e4)
+///     coulomb_friction: Coulomb friction level, N, smoothed by tanh (0 = off)
+///     coulomb_velocity: velocity scale of the Coulomb smoothing, m/s (1e-3)
+///
+/// Raises:
+///     ParameterError: a value is non-finite or breaks its bound (the
+///         message names the keyword and the bound), or p_supply <= p_atm.
+///     PneuctlTypeError: a value is not a real number.
+#[pyclass(frozen, name = "ActuatorParams", module = "pneuctl")]
+#[derive(Clone)]
+pub struct PyParams(pub Params);
+
+fn build(base: ParamValues, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Params> {
+    let mut v = base;
+    if let Some(kw) = kwargs {
+        for (key, value) in kw.iter() {
+            let name: String = key.extract()?;
+            let x = real(&value, &name)?;
+            v.set(&name, x).py()?;
+        }
+    }
+    Params::new(v).py()
+}
+
+macro_rules! getters {
+    ($( $(#[doc = $doc:literal])* $name:ident => $field:ident ),* $(,)?) => {
+        #[pymethods]
+        impl PyParams {
+            $(
+                $(#[doc = $doc])*
+                #[getter]
+                fn $name(&self) -> f64 {
+                    self.0.$field
+                }
+            )*
+        }
+    };
+}
+
+getters! {
+    /// Supply pressure P_s, Pa absolute.
+    p_supply => p_s,
+    /// Ambient (exhaust) pressure P_atm, Pa absolute.
+    p_atm => p_atm,
+    /// Cap-side piston area A_a, m^2.
+    area_a => a_a,
+    /// Rod-side piston area A_b, m^2.
+    area_b => a_b,
+    /// Rod cross-section A_r, m^2.
+    area_rod => a_r,
+    /// Valve orifice area fully open A_v,max, m^2.
+    valve_area_max => a_v_max,
+    /// Discharge coefficient C_f.
+    discharge_coeff => c_f,
+    /// Moving mass M, kg.
+    mass => m,
+    /// Viscous friction B, N s/m.
+    damping => b,
+    /// Stroke L, m.
+    stroke => l,
+    /// Dead length of each chamber, m.
+    dead_length => l_dead,
+    /// Air temperature T, K.
+    temperature => t,
+    /// Gas constant R, J/(kg K).
+    gas_constant => r,
+    /// Ratio of specific heats k.
+    kappa => k,
+    /// Polytropic exponent n.
+    polytropic_n => n,
+    /// End-stop stiffness, N/m.
+    stop_stiffness => k_stop,
+    /// End-stop damping, N s/m.
+    stop_damping => c_stop,
+    /// Coulomb friction level, N.
+    coulomb_friction => f_coulomb,
+    /// Coulomb smoothing velocity, m/s.
+    coulomb_velocity => v_coulomb,
+    /// Chamber a length at x = 0, x_mid,a = L/2 + l_dead, m (Eq. (9)).
+    x_mid_a => x_mid_a,
+    /// Chamber b length at x = 0, x_mid,b = L/2 + l_dead, m (Eq. (14)).
+    x_mid_b => x_mid_b,
+    /// Critical pressure ratio C_r = (2/(k+1))^(k/(k-1)).
+    critical_ratio => c_r,
+}
+
+#[pymethods]
+impl PyParams {
+    #[new]
+    #[pyo3(signature = (**overrides))]
+    fn new(overrides: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        Ok(Self(build(ParamValues::default(), overrides)?))
+    }
+
+    /// A new parameter set equal to this one but for the given keywords.
+    ///
+    /// Returns:
+    ///     ActuatorParams: validated, like the constructor.
+    #[pyo3(signature = (**changes))]
+    fn replace(&self, changes: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        Ok(Self(build(*self.0.values(), changes)?))
+    }
+
+    /// The parameters as a dict of keyword -> value (SI units).
+    fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        for f in ParamValues::FIELDS {
+            d.set_item(f.name, self.0.values().get(f.name).py()?)?;
+        }
+        Ok(d)
+    }
+
+    /// Declarations of every parameter: a list of dicts with keys
+    /// name, symbol, unit, doc, default.
+    #[staticmethod]
+    fn fields<'py>(py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+        ParamValues::FIELDS
+            .iter()
+            .map(|f| {
+                let d = PyDict::new(py);
+                d.set_item("name", f.name)?;
+                d.set_item("symbol", f.symbol)?;
+                d.set_item("unit", f.unit)?;
+                d.set_item("doc", f.doc)?;
+                d.set_item("default", f.default)?;
+                Ok(d)
+            })
+            .collect()
+    }
+
+    fn __repr__(&self) -> String {
+        let defaults = ParamValues::default();
+        let changed: Vec<String> = ParamValues::FIELDS
+            .iter()
+            .filter_map(|f| {
+                let v = self.0.values().get(f.name).ok()?;
+                (defaults.get(f.name).ok()? != v).then(|| format!("{}={v:?}", f.name))
+            })
+            .collect();
+        format!("ActuatorParams({})", changed.join(", "))
+    }
+
+    fn __richcmp__(&self, other: &Bound<'_, PyAny>, op: CompareOp, py: Python<'_>) -> Py<PyAny> {
+        let Ok(other) = other.cast::<PyParams>() else {
+            return py.NotImplemented();
+        };
+        let eq = self.0.values() == other.get().0.values();
+        match op {
+            CompareOp::Eq => eq.into_pyobject(py).map_or_else(
+                |_| py.NotImplemented(),
+                |b| b.to_owned().into_any().unbind(),
+            ),
+            CompareOp::Ne => (!eq).into_pyobject(py).map_or_else(
+                |_| py.NotImplemented(),
+                |b| b.to_owned().into_any().unbind(),
+            ),
+            _ => py.NotImplemented(),
+        }
+    }
+
+    fn __hash__(&self) -> u64 {
+        use std::hash::{Hash, Hasher};
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        for f in ParamValues::FIELDS {
+            self.0
+                .values()
+                .get(f.name)
+                .map_or(0, f64::to_bits)
+                .hash(&mut h);
+        }
+        h.finish()
+    }
+
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>)> {
+        let py = slf.py();
+        let factory = py.import("pneuctl._core")?.getattr("_params_from_dict")?;
+        let d = slf.get().to_dict(py)?;
+        Ok((factory, PyTuple::new(py, [d])?))
+    }
+}
+
+/// Rebuild from `to_dict()` output (pickling support).
+#[pyfunction]
+pub fn _params_from_dict(d: &Bound<'_, PyDict>) -> PyResult<PyParams> {
+    Ok(PyParams(build(ParamValues::default(), Some(d))?))
+}
