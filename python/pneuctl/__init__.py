@@ -28,10 +28,11 @@ from ._core import (
     valve_flow,
 )
 from .physics import force, mass_flow, stiffness
-from .sim import SimResult, simulate
+from .sim import BatchResult, SimResult, simulate, simulate_batch
 
 __all__ = [
     "ActuatorParams",
+    "BatchResult",
     "InfeasibleError",
     "InputError",
     "ParameterError",
@@ -50,6 +51,7 @@ __all__ = [
     "force_range",
     "mass_flow",
     "simulate",
+    "simulate_batch",
     "stiffness",
     "stiffness_band",
     "valve_area_for",

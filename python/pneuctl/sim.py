@@ -10,7 +10,7 @@ import numpy as np
 from . import _core
 from ._core import ActuatorParams, PositionController, Reference, SlidingModeController
 
-__all__ = ["SimResult", "simulate"]
+__all__ = ["BatchResult", "SimResult", "simulate", "simulate_batch"]
 
 _ARRAYS = (
     "t", "x", "v", "p_a", "p_b", "x_d", "f", "f_d", "k", "k_d", "k_min", "k_max",
@@ -146,3 +146,77 @@ def simulate(
                        position=position, dt_control=dt_control, substeps=substeps, state=state,
                        f_ext=f_ext, wall=wall)
     return SimResult._from_core(d, dt_control)
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """N closed-loop runs stacked: every trajectory attribute of
+    :class:`SimResult` as an (N, T) array (``t`` too), ``final_state`` as
+    (N, 4). ``batch[i]`` is run i as a :class:`SimResult`.
+    """
+
+    arrays: dict[str, np.ndarray]
+    final_state: np.ndarray
+    dt_control: float
+
+    def __len__(self) -> int:
+        return int(self.final_state.shape[0])
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        arrays = self.__dict__.get("arrays", {})
+        if name in arrays:
+            return arrays[name]
+        raise AttributeError(name)
+
+    def __getitem__(self, i: int) -> SimResult:
+        d = {k: v[i] for k, v in self.arrays.items()}
+        d["final_state"] = tuple(float(x) for x in self.final_state[i])
+        return SimResult._from_core(d, self.dt_control)
+
+
+def simulate_batch(
+    params: ActuatorParams,
+    controller: SlidingModeController,
+    *,
+    duration: float,
+    x_ref: Any = None,
+    f_ref: Any = None,
+    k_ref: Any = None,
+    position: PositionController | None = None,
+    dt_control: float = 1e-3,
+    substeps: int = 10,
+    states: np.ndarray | None = None,
+    plant: dict[str, np.ndarray] | None = None,
+    model: dict[str, np.ndarray] | None = None,
+    k: np.ndarray | None = None,
+    phi: np.ndarray | None = None,
+    f_ext: Reference | float | None = None,
+    wall: tuple[float, float, float] | None = None,
+    n: int | None = None,
+    threads: int | None = None,
+) -> BatchResult:
+    """Run N independent closed loops in parallel over cores (rayon, GIL
+    released); each run is bitwise what :func:`simulate` gives alone.
+
+    Shared arguments are as in :func:`simulate`. Per-run ones (all of the
+    same length N; ``n`` gives N when none is per-run):
+
+    Args:
+        states: (N, 4) initial states.
+        plant: {parameter keyword: (N,) array} overriding ``params`` per run.
+        model: {parameter keyword: (N,) array} overriding the controller's
+            model per run (the default position loop follows it).
+        k, phi: (N, 2) robustness gains / boundary layers per run.
+        x_ref, f_ref, k_ref: a Reference or number shared by all runs, or a
+            sequence of N of them.
+        threads: worker threads (default: one per core).
+
+    Returns:
+        BatchResult
+    """
+    d = _core.simulate_batch(params, controller, duration=duration, k_ref=k_ref, x_ref=x_ref, f_ref=f_ref,
+                             position=position, dt_control=dt_control, substeps=substeps, states=states,
+                             plant=plant, model=model, k=k, phi=phi, f_ext=f_ext, wall=wall, n=n,
+                             threads=threads)
+    fs = d.pop("final_state")
+    return BatchResult(arrays=d, final_state=fs, dt_control=dt_control)

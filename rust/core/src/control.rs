@@ -11,8 +11,7 @@ use nalgebra::Vector2;
 
 use crate::error::{finite, non_negative, positive, CoreError, Result};
 use crate::model::{
-    check_state, control_matrices, force, force_range, stiffness, stiffness_band_unchecked,
-    PortGains, State,
+    check_state, control_matrices, force, force_range, stiffness, stiffness_band_unchecked, PortGains, State,
 };
 use crate::params::Params;
 
@@ -149,14 +148,7 @@ impl SlidingModeController {
     /// its rate `df_d` (N/s), stiffness demand `k_d` (N/m) and its rate
     /// `dk_d` (N/(m s); both ignored in the min/max modes). Returns the
     /// signed valve areas `[A_v,a, A_v,b]`, m^2, within ±A_v,max.
-    pub fn step(
-        &mut self,
-        state: &State,
-        f_d: f64,
-        df_d: f64,
-        k_d: f64,
-        dk_d: f64,
-    ) -> Result<[f64; 2]> {
+    pub fn step(&mut self, state: &State, f_d: f64, df_d: f64, k_d: f64, dk_d: f64) -> Result<[f64; 2]> {
         check_state(&self.model, state)?;
         finite("f_d", f_d)?;
         finite("df_d", df_d)?;
@@ -166,14 +158,7 @@ impl SlidingModeController {
     }
 
     /// [`SlidingModeController::step`] for arguments already checked.
-    pub fn step_unchecked(
-        &mut self,
-        state: &State,
-        f_d: f64,
-        df_d: f64,
-        k_d: f64,
-        dk_d: f64,
-    ) -> [f64; 2] {
+    pub fn step_unchecked(&mut self, state: &State, f_d: f64, df_d: f64, k_d: f64, dk_d: f64) -> [f64; 2] {
         let p = &self.model;
         let f = force(p, state);
         let k = stiffness(p, state);
@@ -216,16 +201,12 @@ impl SlidingModeController {
             let mb = ((c1 - b11 * ma) / b12).clamp(mb_lo, mb_hi);
             (ma, mb, clamped, false)
         };
-        let area = [
-            g_a.area_for(mdot_a, p.a_v_max),
-            g_b.area_for(mdot_b, p.a_v_max),
-        ];
+        let area = [g_a.area_for(mdot_a, p.a_v_max), g_b.area_for(mdot_b, p.a_v_max)];
 
         let (f_lo, f_hi) = force_range(p);
         let f_reach = f_d.clamp(f_lo, f_hi);
         let band = stiffness_band_unchecked(p, state.x, f_reach);
-        let infeasible =
-            f_reach != f_d || (self.mode == Mode::Track && !(k_d >= band.0 && k_d <= band.1));
+        let infeasible = f_reach != f_d || (self.mode == Mode::Track && !(k_d >= band.0 && k_d <= band.1));
         self.last = Diagnostics {
             f,
             k,
@@ -309,10 +290,7 @@ mod tests {
         assert!(!d.saturated);
         let (t, b) = control_matrices(&p, &s);
         let xdot = t + b * d.mdot;
-        assert!(
-            (xdot[0] - 50.0).abs() < 1e-8 && (xdot[1] - 100.0).abs() < 1e-6,
-            "{xdot}"
-        );
+        assert!((xdot[0] - 50.0).abs() < 1e-8 && (xdot[1] - 100.0).abs() < 1e-6, "{xdot}");
     }
 
     #[test]
@@ -322,10 +300,7 @@ mod tests {
         let (t, b) = control_matrices(&p, &s);
         let (lo, hi) = flow_bounds(&p, &s);
         let mut g = [0.0; 3];
-        for (i, mode) in [Mode::MinStiffness, Mode::Track, Mode::MaxStiffness]
-            .into_iter()
-            .enumerate()
-        {
+        for (i, mode) in [Mode::MinStiffness, Mode::Track, Mode::MaxStiffness].into_iter().enumerate() {
             let mut c = SlidingModeController::new(p, [100.0, 100.0], [1.0, 10.0], mode).unwrap();
             c.step(&s, force(&p, &s) + 3.0, 10.0, 6e3, 0.0).unwrap();
             let d = *c.last();
@@ -333,10 +308,7 @@ mod tests {
             let row = b * d.mdot + t;
             // Force row holds in every mode.
             let want = 10.0 - 100.0 * (-3.0_f64 / 1.0).clamp(-1.0, 1.0);
-            assert!(
-                (row[0] - want).abs() < 1e-6 * want.abs().max(1.0),
-                "{row} vs {want}"
-            );
+            assert!((row[0] - want).abs() < 1e-6 * want.abs().max(1.0), "{row} vs {want}");
             for j in 0..2 {
                 assert!(d.mdot[j] >= lo[j] - 1e-15 && d.mdot[j] <= hi[j] + 1e-15);
             }
@@ -353,10 +325,7 @@ mod tests {
         // Huge force demand above: fill a, vent b, fully open.
         let a = c.step(&s, 1e3, 0.0, 5e3, 0.0).unwrap();
         assert!(c.last().force_saturated);
-        assert!(
-            (a[0] - p.a_v_max).abs() < 1e-15 && (a[1] + p.a_v_max).abs() < 1e-15,
-            "{a:?}"
-        );
+        assert!((a[0] - p.a_v_max).abs() < 1e-15 && (a[1] + p.a_v_max).abs() < 1e-15, "{a:?}");
         assert!(c.last().infeasible, "1 kN is out of reach");
     }
 }

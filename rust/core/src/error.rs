@@ -53,11 +53,7 @@ pub enum CoreError {
 impl CoreError {
     /// Shorthand for [`CoreError::InvalidArgument`].
     pub fn arg(name: impl Into<String>, value: f64, bound: impl Into<String>) -> Self {
-        Self::InvalidArgument {
-            name: name.into(),
-            value,
-            bound: bound.into(),
-        }
+        Self::InvalidArgument { name: name.into(), value, bound: bound.into() }
     }
 }
 
@@ -96,10 +92,6 @@ pub fn within(name: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<f64> {
     if v.is_finite() && v >= lo && v <= hi {
         Ok(v)
     } else {
-        Err(CoreError::arg(
-            name,
-            v,
-            format!("finite and within [{lo}, {hi}] {unit}"),
-        ))
+        Err(CoreError::arg(name, v, format!("finite and within [{lo}, {hi}] {unit}")))
     }
 }

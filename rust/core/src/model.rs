@@ -67,12 +67,7 @@ pub fn chamber_lengths(p: &Params, x: f64) -> (f64, f64) {
 /// chamber lengths positive (|x| < L/2 + l_dead). States a little past the
 /// stroke, as the end stops compress, are accepted here.
 pub fn check_state(p: &Params, s: &State) -> Result<()> {
-    for (name, v) in [
-        ("state.x", s.x),
-        ("state.v", s.v),
-        ("state.p_a", s.p_a),
-        ("state.p_b", s.p_b),
-    ] {
+    for (name, v) in [("state.x", s.x), ("state.v", s.v), ("state.p_a", s.p_a), ("state.p_b", s.p_b)] {
         if !v.is_finite() {
             return Err(CoreError::arg(name, v, "finite"));
         }
@@ -85,11 +80,7 @@ pub fn check_state(p: &Params, s: &State) -> Result<()> {
     }
     let lim = p.x_mid_a.min(p.x_mid_b);
     if s.x <= -p.x_mid_a || s.x >= p.x_mid_b {
-        return Err(CoreError::arg(
-            "state.x",
-            s.x,
-            format!("inside the cylinder, |x| < L/2 + dead_length = {lim} m"),
-        ));
+        return Err(CoreError::arg("state.x", s.x, format!("inside the cylinder, |x| < L/2 + dead_length = {lim} m")));
     }
     Ok(())
 }
@@ -99,11 +90,7 @@ pub fn check_initial_state(p: &Params, s: &State) -> Result<()> {
     check_state(p, s)?;
     let h = p.half_stroke();
     if s.x.abs() > h {
-        return Err(CoreError::arg(
-            "state.x",
-            s.x,
-            format!("within the stroke [-{h}, {h}] m"),
-        ));
+        return Err(CoreError::arg("state.x", s.x, format!("within the stroke [-{h}, {h}] m")));
     }
     Ok(())
 }
@@ -155,10 +142,7 @@ impl PortGains {
     /// Gains at chamber pressure `p_c` (Pa absolute), Eq. (4) twice.
     #[inline]
     pub fn at(p: &Params, p_c: f64) -> Self {
-        Self {
-            g_s: mass_flow(p, p.p_s, p_c, 1.0),
-            g_e: mass_flow(p, p.p_atm, p_c, 1.0),
-        }
+        Self { g_s: mass_flow(p, p.p_s, p_c, 1.0), g_e: mass_flow(p, p.p_atm, p_c, 1.0) }
     }
 
     /// Net flow into the chamber for signed valve area `a_v` (m^2): > 0
@@ -176,10 +160,7 @@ impl PortGains {
     /// [-A_v,max, A_v,max], kg/s, as `(mdot_min, mdot_max)`.
     #[inline]
     pub fn bounds(self, a_v_max: f64) -> (f64, f64) {
-        (
-            a_v_max * self.g_s.min(self.g_e).min(0.0),
-            a_v_max * self.g_s.max(self.g_e).max(0.0),
-        )
+        (a_v_max * self.g_s.min(self.g_e).min(0.0), a_v_max * self.g_s.max(self.g_e).max(0.0))
     }
 
     /// Valve inversion: the signed area (m^2) that gives net inflow `mdot`
@@ -266,10 +247,7 @@ pub fn flow_bounds(p: &Params, s: &State) -> (Vector2<f64>, Vector2<f64>) {
 #[inline]
 pub fn force_range(p: &Params) -> (f64, f64) {
     let off = p.p_atm * p.a_r;
-    (
-        p.p_atm * p.a_a - p.p_s * p.a_b - off,
-        p.p_s * p.a_a - p.p_atm * p.a_b - off,
-    )
+    (p.p_atm * p.a_a - p.p_s * p.a_b - off, p.p_s * p.a_a - p.p_atm * p.a_b - off)
 }
 
 /// Feasible stiffness band `[K_min, K_max](x, F)`, N/m (SPEC 3): with F held
@@ -332,10 +310,7 @@ mod tests {
     fn choked_flow_matches_formula() {
         let p = Params::default();
         let (k, rt) = (1.4_f64, 287.0 * 293.15);
-        let expect = 0.8
-            * 12.57e-6
-            * 653e3
-            * (k / rt * (2.0 / (k + 1.0)).powf((k + 1.0) / (k - 1.0))).sqrt();
+        let expect = 0.8 * 12.57e-6 * 653e3 * (k / rt * (2.0 / (k + 1.0)).powf((k + 1.0) / (k - 1.0))).sqrt();
         let got = mass_flow(&p, 653e3, 101_325.0, 12.57e-6);
         assert!(rel(got, expect) < 1e-14);
         // About 15.4 g/s for the default valve.

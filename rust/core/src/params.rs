@@ -26,19 +26,12 @@ impl Bound {
             Bound::Positive => (value > 0.0, "finite and > 0".to_string()),
             Bound::NonNegative => (value >= 0.0, "finite and >= 0".to_string()),
             Bound::Above(lo) => (value > lo, format!("finite and > {lo}")),
-            Bound::UnitInterval => (
-                value > 0.0 && value <= 1.0,
-                "finite and in (0, 1]".to_string(),
-            ),
+            Bound::UnitInterval => (value > 0.0 && value <= 1.0, "finite and in (0, 1]".to_string()),
         };
         if ok && value.is_finite() {
             Ok(())
         } else {
-            Err(CoreError::InvalidParameter {
-                name,
-                value,
-                bound: words,
-            })
+            Err(CoreError::InvalidParameter { name, value, bound: words })
         }
     }
 }
@@ -232,16 +225,7 @@ impl Params {
         let choked_coef = v.c_f * (k / rt * (2.0 / (k + 1.0)).powf((k + 1.0) / (k - 1.0))).sqrt();
         let unchoked_coef = v.c_f * (2.0 * k / (rt * (k - 1.0))).sqrt();
         let x_mid = 0.5 * v.l + v.l_dead;
-        Self {
-            v,
-            x_mid_a: x_mid,
-            x_mid_b: x_mid,
-            c_r,
-            choked_coef,
-            unchoked_coef,
-            inv_k: 1.0 / k,
-            rt,
-        }
+        Self { v, x_mid_a: x_mid, x_mid_b: x_mid, c_r, choked_coef, unchoked_coef, inv_k: 1.0 / k, rt }
     }
 
     /// The raw values this set was built from.

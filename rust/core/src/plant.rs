@@ -26,10 +26,7 @@ impl Input {
                 return Err(CoreError::arg(
                     name,
                     a,
-                    format!(
-                        "finite and within [-valve_area_max, valve_area_max] = [-{0}, {0}] m^2",
-                        p.a_v_max
-                    ),
+                    format!("finite and within [-valve_area_max, valve_area_max] = [-{0}, {0}] m^2", p.a_v_max),
                 ));
             }
         }
@@ -91,11 +88,7 @@ fn stop_force(p: &Params, x: f64, v: f64) -> f64 {
 #[inline]
 fn resisting_force(p: &Params, s: &State, f_ext: f64, wall: Option<&Wall>) -> f64 {
     let f_wall = wall.map_or(0.0, |w| w.force(s.x, s.v));
-    let f_coul = if p.f_coulomb > 0.0 {
-        p.f_coulomb * (s.v / p.v_coulomb).tanh()
-    } else {
-        0.0
-    };
+    let f_coul = if p.f_coulomb > 0.0 { p.f_coulomb * (s.v / p.v_coulomb).tanh() } else { 0.0 };
     p.b * s.v + f_coul + f_ext + f_wall + stop_force(p, s.x, s.v)
 }
 
@@ -106,12 +99,7 @@ fn resisting_force(p: &Params, s: &State, f_ext: f64, wall: Option<&Wall>) -> f6
 /// - Eq. (3), polytropic: Ṗ = n R T ṁ / V - n P V̇ / V, with
 ///   V_a = A_a (x_mid,a + x), V̇_a = A_a v, V_b = A_b (x_mid,b - x), V̇_b = -A_b v
 #[inline]
-pub fn derivative(
-    p: &Params,
-    s: &State,
-    u: &Input,
-    wall: Option<&Wall>,
-) -> (Vector4<f64>, Vector2<f64>) {
+pub fn derivative(p: &Params, s: &State, u: &Input, wall: Option<&Wall>) -> (Vector4<f64>, Vector2<f64>) {
     let mdot_a = PortGains::at(p, s.p_a).flow(u.area_a);
     let mdot_b = PortGains::at(p, s.p_b).flow(u.area_b);
     let (l_a, l_b) = chamber_lengths(p, s.x);
@@ -120,23 +108,14 @@ pub fn derivative(
     let dp_a = n * p.rt * mdot_a / v_a - n * s.p_a * s.v / l_a;
     let dp_b = n * p.rt * mdot_b / v_b + n * s.p_b * s.v / l_b;
     let dv = (force(p, s) - resisting_force(p, s, u.f_ext, wall)) / p.m;
-    (
-        Vector4::new(s.v, dv, dp_a, dp_b),
-        Vector2::new(mdot_a, mdot_b),
-    )
+    (Vector4::new(s.v, dv, dp_a, dp_b), Vector2::new(mdot_a, mdot_b))
 }
 
 /// One classical RK4 step of length `dt` with `u` held. Returns the new
 /// state and the mass that entered each chamber over the step (kg),
 /// integrated with the same RK4 weights.
 #[inline]
-pub fn rk4_step(
-    p: &Params,
-    s: &State,
-    u: &Input,
-    wall: Option<&Wall>,
-    dt: f64,
-) -> (State, Vector2<f64>) {
+pub fn rk4_step(p: &Params, s: &State, u: &Input, wall: Option<&Wall>, dt: f64) -> (State, Vector2<f64>) {
     let y = s.to_vector();
     let (k1, m1) = derivative(p, s, u, wall);
     let (k2, m2) = derivative(p, &State::from_vector(&(y + k1 * (0.5 * dt))), u, wall);
@@ -165,14 +144,7 @@ impl Plant {
         positive("dt", dt)?;
         let state = state.unwrap_or_else(|| State::rest(&params));
         check_initial_state(&params, &state)?;
-        Ok(Self {
-            params,
-            dt,
-            state,
-            steps: 0,
-            mass_in: Vector2::zeros(),
-            wall: None,
-        })
+        Ok(Self { params, dt, state, steps: 0, mass_in: Vector2::zeros(), wall: None })
     }
 
     /// Put a wall in the plant's way (or remove it with `None`).
@@ -240,7 +212,10 @@ impl Plant {
                 return Err(CoreError::arg(
                     "dt",
                     self.dt,
-                    format!("short enough for the plant's fastest dynamics: integration diverged at t = {} s", self.t()),
+                    format!(
+                        "short enough for the plant's fastest dynamics: integration diverged at t = {} s",
+                        self.t()
+                    ),
                 ));
             }
             self.state = s1;
@@ -259,11 +234,7 @@ mod tests {
         let p = Params::default();
         let s0 = State::new(0.0, 0.0, 3.0e5, 3.0e5);
         let mut plant = Plant::new(p, dt, Some(s0)).unwrap();
-        let u = Input {
-            area_a: 5e-7,
-            area_b: -1.5e-6,
-            f_ext: 0.0,
-        };
+        let u = Input { area_a: 5e-7, area_b: -1.5e-6, f_ext: 0.0 };
         plant.step(&u, (t_end / dt).round() as usize).unwrap()
     }
 
@@ -281,10 +252,7 @@ mod tests {
         };
         let (e1, e2) = (err(2e-3), err(1e-3));
         let ratio = e1 / e2;
-        assert!(
-            (13.0..19.0).contains(&ratio),
-            "error ratio {ratio} ({e1} / {e2})"
-        );
+        assert!((13.0..19.0).contains(&ratio), "error ratio {ratio} ({e1} / {e2})");
     }
 
     #[test]
@@ -292,21 +260,11 @@ mod tests {
         let p = Params::default();
         let mut plant = Plant::new(p, 1e-4, None).unwrap();
         // Fill a, vent b: the piston runs to +L/2 and rests on the stop.
-        let u = Input {
-            area_a: p.a_v_max,
-            area_b: -p.a_v_max,
-            f_ext: 0.0,
-        };
+        let u = Input { area_a: p.a_v_max, area_b: -p.a_v_max, f_ext: 0.0 };
         let s = plant.step(&u, 20_000).unwrap();
-        assert!(
-            s.x > p.half_stroke() - 1e-4 && s.x < p.half_stroke() + 1e-3,
-            "{s:?}"
-        );
+        assert!(s.x > p.half_stroke() - 1e-4 && s.x < p.half_stroke() + 1e-3, "{s:?}");
         assert!(s.v.abs() < 1e-3);
-        assert!(
-            (s.p_a - p.p_s).abs() < 1.0e3 && (s.p_b - p.p_atm).abs() < 1.0e3,
-            "{s:?}"
-        );
+        assert!((s.p_a - p.p_s).abs() < 1.0e3 && (s.p_b - p.p_atm).abs() < 1.0e3, "{s:?}");
     }
 
     #[test]
@@ -315,32 +273,12 @@ mod tests {
         assert!(Plant::new(p, 0.0, None).is_err());
         assert!(Plant::new(p, 1e-4, Some(State::new(0.06, 0.0, 2e5, 2e5))).is_err());
         let mut plant = Plant::new(p, 1e-4, None).unwrap();
-        assert!(plant
-            .step(
-                &Input {
-                    area_a: 1.0,
-                    ..Input::default()
-                },
-                1
-            )
-            .is_err());
-        assert!(plant
-            .step(
-                &Input {
-                    area_b: f64::NAN,
-                    ..Input::default()
-                },
-                1
-            )
-            .is_err());
+        assert!(plant.step(&Input { area_a: 1.0, ..Input::default() }, 1).is_err());
+        assert!(plant.step(&Input { area_b: f64::NAN, ..Input::default() }, 1).is_err());
         assert!(plant.step(&Input::default(), 0).is_err());
         // A step far too long diverges: an error, and the state stays good.
         let mut coarse = Plant::new(p, 0.05, None).unwrap();
-        let u = Input {
-            area_a: -p.a_v_max,
-            area_b: p.a_v_max,
-            f_ext: 0.0,
-        };
+        let u = Input { area_a: -p.a_v_max, area_b: p.a_v_max, f_ext: 0.0 };
         assert!(coarse.step(&u, 50).is_err());
         assert!(coarse.state().is_finite());
     }

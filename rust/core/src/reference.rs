@@ -51,18 +51,10 @@ impl Spline {
     /// Spline through `(t[i], y[i])`: at least 2 points, t strictly increasing, all finite.
     pub fn new(t: Vec<f64>, y: Vec<f64>) -> Result<Self> {
         if t.len() != y.len() {
-            return Err(CoreError::arg(
-                "y",
-                y.len() as f64,
-                format!("the same length as t ({})", t.len()),
-            ));
+            return Err(CoreError::arg("y", y.len() as f64, format!("the same length as t ({})", t.len())));
         }
         if t.len() < 2 {
-            return Err(CoreError::arg(
-                "t",
-                t.len() as f64,
-                "at least 2 samples long",
-            ));
+            return Err(CoreError::arg("t", t.len() as f64, "at least 2 samples long"));
         }
         for (i, (&ti, &yi)) in t.iter().zip(&y).enumerate() {
             finite(&format!("t[{i}]"), ti)?;
@@ -107,11 +99,7 @@ impl Spline {
         if t >= self.t[n - 1] {
             return [self.y[n - 1], 0.0, 0.0, 0.0];
         }
-        let i = self
-            .t
-            .partition_point(|&ti| ti <= t)
-            .saturating_sub(1)
-            .min(n - 2);
+        let i = self.t.partition_point(|&ti| ti <= t).saturating_sub(1).min(n - 2);
         let h = self.t[i + 1] - self.t[i];
         let (m0, m1) = (self.m[i], self.m[i + 1]);
         let (y0, y1) = (self.y[i], self.y[i + 1]);
@@ -121,8 +109,7 @@ impl Spline {
             + m1 * b * b * b / (6.0 * h)
             + (y0 / h - m0 * h / 6.0) * a
             + (y1 / h - m1 * h / 6.0) * b;
-        let d1 = -m0 * a * a / (2.0 * h) + m1 * b * b / (2.0 * h) - (y0 / h - m0 * h / 6.0)
-            + (y1 / h - m1 * h / 6.0);
+        let d1 = -m0 * a * a / (2.0 * h) + m1 * b * b / (2.0 * h) - (y0 / h - m0 * h / 6.0) + (y1 / h - m1 * h / 6.0);
         let d2 = m0 * a / h + m1 * b / h;
         let d3 = (m1 - m0) / h;
         [val, d1, d2, d3]
@@ -188,40 +175,20 @@ impl Reference {
                 ));
             }
         }
-        Ok(Self::Steps {
-            initial,
-            times,
-            values,
-            rise,
-        })
+        Ok(Self::Steps { initial, times, values, rise })
     }
 
     /// `[r, ṙ, r̈, r⃛](t)`.
     pub fn eval(&self, t: f64) -> RefSample {
         match self {
             Self::Constant(c) => [*c, 0.0, 0.0, 0.0],
-            Self::Sine {
-                amplitude,
-                freq,
-                offset,
-                phase,
-            } => {
+            Self::Sine { amplitude, freq, offset, phase } => {
                 let w = 2.0 * core::f64::consts::PI * freq;
                 let (s, c) = (w * t + phase).sin_cos();
                 let a = *amplitude;
-                [
-                    offset + a * s,
-                    a * w * c,
-                    -a * w * w * s,
-                    -a * w * w * w * c,
-                ]
+                [offset + a * s, a * w * c, -a * w * w * s, -a * w * w * w * c]
             }
-            Self::Steps {
-                initial,
-                times,
-                values,
-                rise,
-            } => {
+            Self::Steps { initial, times, values, rise } => {
                 let mut out = [*initial, 0.0, 0.0, 0.0];
                 let mut prev = *initial;
                 let inv = 1.0 / rise;
@@ -258,21 +225,14 @@ mod tests {
             for j in 0..3 {
                 let fd = (b[j] - a[j]) / (2.0 * h);
                 let scale = c[j + 1].abs().max(1.0);
-                assert!(
-                    (fd - c[j + 1]).abs() < 1e-4 * scale,
-                    "t={t} order {j}: fd {fd} vs {}",
-                    c[j + 1]
-                );
+                assert!((fd - c[j + 1]).abs() < 1e-4 * scale, "t={t} order {j}: fd {fd} vs {}", c[j + 1]);
             }
         }
     }
 
     #[test]
     fn sine_and_steps_derivatives_are_consistent() {
-        check_derivatives(
-            &Reference::sine(0.04, 0.5, 0.01, 0.3).unwrap(),
-            &[0.0, 0.3, 1.7],
-        );
+        check_derivatives(&Reference::sine(0.04, 0.5, 0.01, 0.3).unwrap(), &[0.0, 0.3, 1.7]);
         let st = Reference::steps(0.0, vec![1.0, 2.0], vec![0.03, -0.02], 0.2).unwrap();
         check_derivatives(&st, &[1.05, 1.1, 1.19, 2.07, 2.15]);
         assert_eq!(st.eval(0.5)[0], 0.0);

@@ -153,10 +153,7 @@ impl Setup {
             return Err(CoreError::arg(
                 "duration",
                 self.duration,
-                format!(
-                    "between 1 and 1e9 controller samples of {} s",
-                    self.dt_control
-                ),
+                format!("between 1 and 1e9 controller samples of {} s", self.dt_control),
             ));
         }
         Ok(n as usize)
@@ -166,11 +163,7 @@ impl Setup {
 /// Run one closed loop. See the module doc for the sampling.
 pub fn simulate(setup: &Setup) -> Result<Trace> {
     let n = setup.check()?;
-    let mut plant = Plant::new(
-        setup.plant,
-        setup.dt_control / setup.substeps as f64,
-        setup.initial,
-    )?;
+    let mut plant = Plant::new(setup.plant, setup.dt_control / setup.substeps as f64, setup.initial)?;
     plant.set_wall(setup.wall);
     let mut ctrl = setup.ctrl.clone();
     let mut tr = Trace::with_capacity(n);
@@ -211,11 +204,7 @@ pub fn simulate(setup: &Setup) -> Result<Trace> {
         tr.f_env.push(setup.wall.map_or(0.0, |w| w.force(s.x, s.v)));
         tr.saturated.push(d.saturated);
         tr.infeasible.push(d.infeasible);
-        let u = Input {
-            area_a: area[0],
-            area_b: area[1],
-            f_ext,
-        };
+        let u = Input { area_a: area[0], area_b: area[1], f_ext };
         plant.step_unchecked(&u, setup.substeps)?;
     }
     tr.final_state = plant.state();
@@ -223,7 +212,71 @@ pub fn simulate(setup: &Setup) -> Result<Trace> {
 }
 
 /// Run independent closed loops in parallel (rayon), each exactly as
-/// [`simulate`] would run it alone.
-pub fn simulate_batch(setups: &[Setup]) -> Vec<Result<Trace>> {
-    setups.par_iter().map(simulate).collect()
+/// [`simulate`] would run it alone (bitwise: the runs share nothing).
+///
+/// `threads`: `None` uses rayon's global pool (one thread per core);
+/// `Some(n)` runs on a pool of `n >= 1` threads made for this call.
+pub fn simulate_batch(setups: &[Setup], threads: Option<usize>) -> Result<Vec<Result<Trace>>> {
+    let run = || setups.par_iter().map(simulate).collect();
+    match threads {
+        None => Ok(run()),
+        Some(0) => Err(CoreError::arg("threads", 0.0, "an integer >= 1")),
+        Some(n) => {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(n).build().map_err(|e| {
+                CoreError::arg("threads", n as f64, format!("a thread count the system can start ({e})"))
+            })?;
+            Ok(pool.install(run))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::Mode;
+
+    fn fig4(initial_x: f64) -> Setup {
+        let p = Params::default();
+        let mut s0 = State::rest(&p);
+        s0.x = initial_x;
+        Setup {
+            plant: p,
+            initial: Some(s0),
+            ctrl: SlidingModeController::new(p, [5e3, 5e5], [10.0, 1e3], Mode::Track).unwrap(),
+            demand: ForceDemand::Position {
+                outer: PositionController::new(p, 20.0).unwrap(),
+                x_ref: Reference::sine(0.04, 0.5, 0.0, 0.0).unwrap(),
+            },
+            k_ref: Reference::sine(3000.0, 0.5, 8000.0, 0.0).unwrap(),
+            f_ext: None,
+            wall: None,
+            dt_control: 1e-3,
+            substeps: 10,
+            duration: 0.5,
+        }
+    }
+
+    #[test]
+    fn batch_is_bitwise_the_single_runs() {
+        let setups: Vec<Setup> = (0..5).map(|i| fig4(-0.02 + 0.01 * f64::from(i))).collect();
+        for threads in [None, Some(1), Some(2)] {
+            let batch = simulate_batch(&setups, threads).unwrap();
+            for (s, b) in setups.iter().zip(batch) {
+                assert_eq!(simulate(s).unwrap(), b.unwrap());
+            }
+        }
+        assert!(simulate_batch(&setups, Some(0)).is_err());
+    }
+
+    #[test]
+    fn fig4_tracks_with_matched_model() {
+        let mut s = fig4(0.0);
+        s.duration = 3.0;
+        let tr = simulate(&s).unwrap();
+        let sel: Vec<usize> = (0..tr.len()).filter(|&i| tr.t[i] >= 1.0).collect();
+        let rms = |f: &dyn Fn(usize) -> f64| (sel.iter().map(|&i| f(i).powi(2)).sum::<f64>() / sel.len() as f64).sqrt();
+        assert!(rms(&|i| tr.x[i] - tr.x_d[i]) < 0.5e-3);
+        assert!(rms(&|i| tr.f[i] - tr.f_d[i]) < 2.0);
+        assert!(rms(&|i| tr.k[i] - tr.k_d[i]) < 0.03 * 8000.0);
+    }
 }

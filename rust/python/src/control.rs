@@ -50,16 +50,10 @@ impl PySmc {
         mode: &str,
     ) -> PyResult<Self> {
         let k = k.map(|o| pair(o, "k")).transpose()?.unwrap_or(DEFAULT_K);
-        let phi = phi
-            .map(|o| pair(o, "phi"))
-            .transpose()?
-            .unwrap_or(DEFAULT_PHI);
+        let phi = phi.map(|o| pair(o, "phi")).transpose()?.unwrap_or(DEFAULT_PHI);
         let mode = Mode::parse(mode).py()?;
         let inner = SlidingModeController::new(params.get().0, k, phi, mode).py()?;
-        Ok(Self {
-            inner,
-            params: params.unbind(),
-        })
+        Ok(Self { inner, params: params.unbind() })
     }
 
     /// One controller sample.
@@ -74,14 +68,7 @@ impl PySmc {
     /// Returns:
     ///     tuple[float, float]: signed valve areas (area_a, area_b), m^2.
     #[pyo3(signature = (state, f_d, df_d = 0.0, k_d = 0.0, dk_d = 0.0))]
-    fn step(
-        &mut self,
-        state: &Bound<'_, PyAny>,
-        f_d: f64,
-        df_d: f64,
-        k_d: f64,
-        dk_d: f64,
-    ) -> PyResult<(f64, f64)> {
+    fn step(&mut self, state: &Bound<'_, PyAny>, f_d: f64, df_d: f64, k_d: f64, dk_d: f64) -> PyResult<(f64, f64)> {
         let s = crate::convert::state(state)?;
         let a = self.inner.step(&s, f_d, df_d, k_d, dk_d).py()?;
         Ok((a[0], a[1]))
@@ -183,9 +170,7 @@ impl PyPosition {
     #[new]
     #[pyo3(signature = (params, lam = 20.0))]
     fn new(params: &PyParams, lam: f64) -> PyResult<Self> {
-        Ok(Self {
-            inner: PositionController::new(params.0, lam).py()?,
-        })
+        Ok(Self { inner: PositionController::new(params.0, lam).py()? })
     }
 
     /// Force demand and its rate.
@@ -198,22 +183,10 @@ impl PyPosition {
     /// Returns:
     ///     tuple[float, float]: (F_d N, dF_d N/s).
     #[pyo3(signature = (state, x_d, dx_d = 0.0, ddx_d = 0.0, dddx_d = 0.0))]
-    fn step(
-        &self,
-        state: &Bound<'_, PyAny>,
-        x_d: f64,
-        dx_d: f64,
-        ddx_d: f64,
-        dddx_d: f64,
-    ) -> PyResult<(f64, f64)> {
+    fn step(&self, state: &Bound<'_, PyAny>, x_d: f64, dx_d: f64, ddx_d: f64, dddx_d: f64) -> PyResult<(f64, f64)> {
         let s = crate::convert::state(state)?;
         pneuctl_core::model::check_state(self.inner.model(), &s).py()?;
-        for (n, v) in [
-            ("x_d", x_d),
-            ("dx_d", dx_d),
-            ("ddx_d", ddx_d),
-            ("dddx_d", dddx_d),
-        ] {
+        for (n, v) in [("x_d", x_d), ("dx_d", dx_d), ("ddx_d", ddx_d), ("dddx_d", dddx_d)] {
             pneuctl_core::error::finite(n, v).py()?;
         }
         Ok(self.inner.step(&s, &[x_d, dx_d, ddx_d, dddx_d]))
@@ -244,10 +217,7 @@ impl PyReference {
     /// r(t) = value.
     #[staticmethod]
     fn constant(value: f64) -> PyResult<Self> {
-        Ok(Self {
-            inner: Reference::constant(value).py()?,
-            desc: format!("Reference.constant({value})"),
-        })
+        Ok(Self { inner: Reference::constant(value).py()?, desc: format!("Reference.constant({value})") })
     }
 
     /// r(t) = offset + amplitude sin(2π freq t + phase); freq in Hz, phase in rad.
@@ -265,13 +235,8 @@ impl PyReference {
     #[staticmethod]
     #[pyo3(signature = (times, values, initial = 0.0, rise = 0.05))]
     fn steps(times: Vec<f64>, values: Vec<f64>, initial: f64, rise: f64) -> PyResult<Self> {
-        let desc = format!(
-            "Reference.steps(times={times:?}, values={values:?}, initial={initial}, rise={rise})"
-        );
-        Ok(Self {
-            inner: Reference::steps(initial, times, values, rise).py()?,
-            desc,
-        })
+        let desc = format!("Reference.steps(times={times:?}, values={values:?}, initial={initial}, rise={rise})");
+        Ok(Self { inner: Reference::steps(initial, times, values, rise).py()?, desc })
     }
 
     /// Natural cubic spline through sampled (t, y), held outside the samples.
@@ -279,10 +244,7 @@ impl PyReference {
     fn samples(t: PyReadonlyArray1<'_, f64>, y: PyReadonlyArray1<'_, f64>) -> PyResult<Self> {
         let (t, y) = (t.as_slice()?.to_vec(), y.as_slice()?.to_vec());
         let desc = format!("Reference.samples(<{} samples>)", t.len());
-        Ok(Self {
-            inner: Reference::Samples(Spline::new(t, y).py()?),
-            desc,
-        })
+        Ok(Self { inner: Reference::Samples(Spline::new(t, y).py()?), desc })
     }
 
     /// (r, dr/dt, d²r/dt², d³r/dt³) at time t (s).
@@ -292,16 +254,8 @@ impl PyReference {
     }
 
     /// The reference and its derivatives at many times: an (N, 4) array.
-    fn sample<'py>(
-        &self,
-        py: Python<'py>,
-        t: PyReadonlyArray1<'py, f64>,
-    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let rows: Vec<Vec<f64>> = t
-            .as_slice()?
-            .iter()
-            .map(|&ti| self.inner.eval(ti).to_vec())
-            .collect();
+    fn sample<'py>(&self, py: Python<'py>, t: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let rows: Vec<Vec<f64>> = t.as_slice()?.iter().map(|&ti| self.inner.eval(ti).to_vec()).collect();
         if rows.is_empty() {
             return Ok(PyArray2::zeros(py, [0, 4], false));
         }
@@ -318,10 +272,6 @@ pub fn reference(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Reference> {
     if let Ok(r) = obj.cast::<PyReference>() {
         return Ok(r.get().inner.clone());
     }
-    let v = real(obj, name).map_err(|_| {
-        type_error(format!(
-            "{name} must be a pneuctl.Reference or a real number"
-        ))
-    })?;
+    let v = real(obj, name).map_err(|_| type_error(format!("{name} must be a pneuctl.Reference or a real number")))?;
     Reference::constant(v).py()
 }

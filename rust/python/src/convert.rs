@@ -12,10 +12,7 @@ pub fn real(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<f64> {
         return Ok(f.value());
     }
     obj.extract::<f64>().map_err(|_| {
-        let ty = obj
-            .get_type()
-            .name()
-            .map_or_else(|_| "?".to_string(), |n| n.to_string());
+        let ty = obj.get_type().name().map_or_else(|_| "?".to_string(), |n| n.to_string());
         type_error(format!("{name} must be a real number, got {ty}"))
     })
 }
@@ -32,29 +29,21 @@ pub fn state(obj: &Bound<'_, PyAny>) -> PyResult<State> {
             ));
         }
     }
-    let v: Vec<f64> = obj.extract().map_err(|_| {
-        type_error("state must be a sequence of 4 real numbers (x m, v m/s, p_a Pa, p_b Pa)")
-    })?;
+    let v: Vec<f64> = obj
+        .extract()
+        .map_err(|_| type_error("state must be a sequence of 4 real numbers (x m, v m/s, p_a Pa, p_b Pa)"))?;
     match v.as_slice() {
         [x, vel, p_a, p_b] => Ok(State::new(*x, *vel, *p_a, *p_b)),
-        _ => Err(type_error(format!(
-            "state must have 4 entries (x, v, p_a, p_b), got {}",
-            v.len()
-        ))),
+        _ => Err(type_error(format!("state must have 4 entries (x, v, p_a, p_b), got {}", v.len()))),
     }
 }
 
 /// A pair of real numbers named `name`.
 pub fn pair(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<[f64; 2]> {
-    let v: Vec<f64> = obj
-        .extract()
-        .map_err(|_| type_error(format!("{name} must be a pair of real numbers")))?;
+    let v: Vec<f64> = obj.extract().map_err(|_| type_error(format!("{name} must be a pair of real numbers")))?;
     match v.as_slice() {
         [a, b] => Ok([*a, *b]),
-        _ => Err(type_error(format!(
-            "{name} must have 2 entries, got {}",
-            v.len()
-        ))),
+        _ => Err(type_error(format!("{name} must have 2 entries, got {}", v.len()))),
     }
 }
 

@@ -19,12 +19,7 @@ static INPUT: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 static INFEASIBLE: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 static TYPE: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 
-fn make<'py>(
-    py: Python<'py>,
-    name: &str,
-    bases: &Bound<'py, PyTuple>,
-    doc: &str,
-) -> PyResult<Bound<'py, PyType>> {
+fn make<'py>(py: Python<'py>, name: &str, bases: &Bound<'py, PyTuple>, doc: &str) -> PyResult<Bound<'py, PyType>> {
     let ns = PyDict::new(py);
     ns.set_item("__doc__", doc)?;
     ns.set_item("__module__", "pneuctl")?;
@@ -55,18 +50,8 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
             value.clone(),
             "A call argument (state, valve area, time step, gain, reference, ...) broke its bound.",
         ),
-        (
-            &INFEASIBLE,
-            "InfeasibleError",
-            value,
-            "A demand no pair of chamber pressures in [p_atm, p_supply] can meet.",
-        ),
-        (
-            &TYPE,
-            "PneuctlTypeError",
-            py.get_type::<PyTypeError>(),
-            "An argument of the wrong type or shape.",
-        ),
+        (&INFEASIBLE, "InfeasibleError", value, "A demand no pair of chamber pressures in [p_atm, p_supply] can meet."),
+        (&TYPE, "PneuctlTypeError", py.get_type::<PyTypeError>(), "An argument of the wrong type or shape."),
     ];
     for (cell, name, builtin, doc) in kinds {
         let bases = PyTuple::new(py, [base.clone(), builtin])?;
@@ -100,9 +85,7 @@ pub fn input_error(msg: impl Into<String>) -> PyErr {
 pub fn to_py(e: CoreError) -> PyErr {
     let msg = e.to_string();
     match e {
-        CoreError::InvalidParameter { .. } | CoreError::UnknownParameter { .. } => {
-            raise(&PARAMETER, msg)
-        }
+        CoreError::InvalidParameter { .. } | CoreError::UnknownParameter { .. } => raise(&PARAMETER, msg),
         CoreError::InvalidArgument { .. } | CoreError::InvalidChoice { .. } => raise(&INPUT, msg),
         CoreError::Infeasible(_) => raise(&INFEASIBLE, msg),
     }

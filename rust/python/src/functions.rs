@@ -21,9 +21,7 @@ fn check_pressure(name: &str, v: f64) -> PyResult<f64> {
     if v.is_finite() && v > 0.0 {
         Ok(v)
     } else {
-        Err(input_error(format!(
-            "argument {name} = {v} is invalid: must be finite and > 0 Pa (absolute)"
-        )))
+        Err(input_error(format!("argument {name} = {v} is invalid: must be finite and > 0 Pa (absolute)")))
     }
 }
 
@@ -31,9 +29,7 @@ fn check_area(name: &str, v: f64) -> PyResult<f64> {
     if v.is_finite() && v >= 0.0 {
         Ok(v)
     } else {
-        Err(input_error(format!(
-            "argument {name} = {v} is invalid: must be finite and >= 0 m^2"
-        )))
+        Err(input_error(format!("argument {name} = {v} is invalid: must be finite and >= 0 m^2")))
     }
 }
 
@@ -48,12 +44,7 @@ fn check_area(name: &str, v: f64) -> PyResult<f64> {
 #[pyfunction]
 pub fn mass_flow(p_up: f64, p_down: f64, area: f64, params: &PyParams) -> PyResult<f64> {
     let p = &params.0;
-    Ok(model::mass_flow(
-        p,
-        check_pressure("p_up", p_up)?,
-        check_pressure("p_down", p_down)?,
-        check_area("area", area)?,
-    ))
+    Ok(model::mass_flow(p, check_pressure("p_up", p_up)?, check_pressure("p_down", p_down)?, check_area("area", area)?))
 }
 
 /// Vectorised Eq. (4) over equal-length 1-D float64 arrays.
@@ -67,9 +58,7 @@ pub fn mass_flow_array<'py>(
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let (u, d, a) = (p_up.as_slice()?, p_down.as_slice()?, area.as_slice()?);
     if u.len() != d.len() || u.len() != a.len() {
-        return Err(type_error(
-            "p_up, p_down and area must have the same length",
-        ));
+        return Err(type_error("p_up, p_down and area must have the same length"));
     }
     let mut out = Vec::with_capacity(u.len());
     for i in 0..u.len() {
@@ -123,10 +112,7 @@ fn map_states<'py>(
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let a = states.as_array();
     if a.ncols() != 4 {
-        return Err(type_error(format!(
-            "states must have shape (N, 4), got (N, {})",
-            a.ncols()
-        )));
+        return Err(type_error(format!("states must have shape (N, 4), got (N, {})", a.ncols())));
     }
     let mut out = Vec::with_capacity(a.nrows());
     for row in a.rows() {
@@ -171,11 +157,8 @@ pub fn control_matrices<'py>(
     let s = checked_state(state, params)?;
     let (t, b) = model::control_matrices(&params.0, &s);
     let t = PyArray1::from_slice(py, &[t[0], t[1]]);
-    let b = PyArray2::from_vec2(
-        py,
-        &[vec![b[(0, 0)], b[(0, 1)]], vec![b[(1, 0)], b[(1, 1)]]],
-    )
-    .map_err(|e| type_error(e.to_string()))?;
+    let b = PyArray2::from_vec2(py, &[vec![b[(0, 0)], b[(0, 1)]], vec![b[(1, 0)], b[(1, 1)]]])
+        .map_err(|e| type_error(e.to_string()))?;
     Ok((t, b))
 }
 
@@ -186,10 +169,7 @@ pub fn control_matrices<'py>(
 ///     tuple[tuple[float, float], tuple[float, float]]:
 ///     ((mdot_a_min, mdot_a_max), (mdot_b_min, mdot_b_max)), kg/s.
 #[pyfunction]
-pub fn flow_bounds(
-    state: &Bound<'_, PyAny>,
-    params: &PyParams,
-) -> PyResult<((f64, f64), (f64, f64))> {
+pub fn flow_bounds(state: &Bound<'_, PyAny>, params: &PyParams) -> PyResult<((f64, f64), (f64, f64))> {
     let s = checked_state(state, params)?;
     let (lo, hi) = model::flow_bounds(&params.0, &s);
     Ok(((lo[0], hi[0]), (lo[1], hi[1])))
@@ -209,9 +189,7 @@ pub fn stiffness_band(x: f64, f: f64, params: &PyParams) -> PyResult<(f64, f64)>
     let p = &params.0;
     model::check_state(p, &pneuctl_core::State::new(x, 0.0, p.p_atm, p.p_atm)).py()?;
     if !f.is_finite() {
-        return Err(input_error(format!(
-            "argument f = {f} is invalid: must be finite"
-        )));
+        return Err(input_error(format!("argument f = {f} is invalid: must be finite")));
     }
     model::stiffness_band(p, x, f).py()
 }
@@ -229,9 +207,7 @@ pub fn valve_area_for(p_chamber: f64, mdot: f64, params: &PyParams) -> PyResult<
     let p = &params.0;
     check_pressure("p_chamber", p_chamber)?;
     if !mdot.is_finite() {
-        return Err(input_error(format!(
-            "argument mdot = {mdot} is invalid: must be finite"
-        )));
+        return Err(input_error(format!("argument mdot = {mdot} is invalid: must be finite")));
     }
     Ok(PortGains::at(p, p_chamber).area_for(mdot, p.a_v_max))
 }
@@ -248,11 +224,7 @@ pub fn derivative(
     f_ext: f64,
 ) -> PyResult<(f64, f64, f64, f64)> {
     let s = checked_state(state, params)?;
-    let u = Input {
-        area_a,
-        area_b,
-        f_ext,
-    };
+    let u = Input { area_a, area_b, f_ext };
     u.check(&params.0).py()?;
     let (d, _) = core_derivative(&params.0, &s, &u, None);
     Ok((d[0], d[1], d[2], d[3]))

@@ -40,6 +40,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(functions::valve_area_for, m)?)?;
     m.add_function(wrap_pyfunction!(functions::derivative, m)?)?;
     m.add_function(wrap_pyfunction!(sim::simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(sim::simulate_batch, m)?)?;
     m.add("DEFAULT_K", control::DEFAULT_K)?;
     m.add("DEFAULT_PHI", control::DEFAULT_PHI)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

@@ -179,14 +179,12 @@ impl PyParams {
         };
         let eq = self.0.values() == other.get().0.values();
         match op {
-            CompareOp::Eq => eq.into_pyobject(py).map_or_else(
-                |_| py.NotImplemented(),
-                |b| b.to_owned().into_any().unbind(),
-            ),
-            CompareOp::Ne => (!eq).into_pyobject(py).map_or_else(
-                |_| py.NotImplemented(),
-                |b| b.to_owned().into_any().unbind(),
-            ),
+            CompareOp::Eq => {
+                eq.into_pyobject(py).map_or_else(|_| py.NotImplemented(), |b| b.to_owned().into_any().unbind())
+            }
+            CompareOp::Ne => {
+                (!eq).into_pyobject(py).map_or_else(|_| py.NotImplemented(), |b| b.to_owned().into_any().unbind())
+            }
             _ => py.NotImplemented(),
         }
     }
@@ -195,18 +193,12 @@ impl PyParams {
         use std::hash::{Hash, Hasher};
         let mut h = std::collections::hash_map::DefaultHasher::new();
         for f in ParamValues::FIELDS {
-            self.0
-                .values()
-                .get(f.name)
-                .map_or(0, f64::to_bits)
-                .hash(&mut h);
+            self.0.values().get(f.name).map_or(0, f64::to_bits).hash(&mut h);
         }
         h.finish()
     }
 
-    fn __reduce__<'py>(
-        slf: &Bound<'py, Self>,
-    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>)> {
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>)> {
         let py = slf.py();
         let factory = py.import("pneuctl._core")?.getattr("_params_from_dict")?;
         let d = slf.get().to_dict(py)?;

@@ -29,17 +29,10 @@ pub struct PyPlant {
 impl PyPlant {
     #[new]
     #[pyo3(signature = (params, dt = 1e-4, state = None))]
-    fn new(
-        params: Bound<'_, PyParams>,
-        dt: f64,
-        state: Option<&Bound<'_, PyAny>>,
-    ) -> PyResult<Self> {
+    fn new(params: Bound<'_, PyParams>, dt: f64, state: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
         let s0 = state.map(crate::convert::state).transpose()?;
         let inner = Plant::new(params.get().0, dt, s0).py()?;
-        Ok(Self {
-            inner,
-            params: params.unbind(),
-        })
+        Ok(Self { inner, params: params.unbind() })
     }
 
     /// Advance ``n`` RK4 steps with the valve areas and load held.
@@ -58,24 +51,8 @@ impl PyPlant {
     ///     InputError: an area out of range or non-finite, n < 1, or the
     ///         integration diverged (dt too long); the plant keeps its last good state.
     #[pyo3(signature = (area_a, area_b, f_ext = 0.0, n = 1))]
-    fn step(
-        &mut self,
-        area_a: f64,
-        area_b: f64,
-        f_ext: f64,
-        n: usize,
-    ) -> PyResult<(f64, f64, f64, f64)> {
-        let s = self
-            .inner
-            .step(
-                &Input {
-                    area_a,
-                    area_b,
-                    f_ext,
-                },
-                n,
-            )
-            .py()?;
+    fn step(&mut self, area_a: f64, area_b: f64, f_ext: f64, n: usize) -> PyResult<(f64, f64, f64, f64)> {
+        let s = self.inner.step(&Input { area_a, area_b, f_ext }, n).py()?;
         Ok(state_tuple(&s))
     }
 
@@ -128,10 +105,7 @@ impl PyPlant {
     /// k_env (x - x_wall) + b_env v for x > x_wall (never pulling); None removes it.
     #[setter(wall)]
     fn set_wall(&mut self, wall: Option<(f64, f64, f64)>) -> PyResult<()> {
-        let w = wall
-            .map(|(x_w, k, b)| Wall::new(x_w, k, b))
-            .transpose()
-            .py()?;
+        let w = wall.map(|(x_w, k, b)| Wall::new(x_w, k, b)).transpose().py()?;
         self.inner.set_wall(w);
         Ok(())
     }
