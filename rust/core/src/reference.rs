@@ -93,10 +93,10 @@ impl Spline {
 
     fn eval(&self, t: f64) -> RefSample {
         let n = self.t.len();
-        if t <= self.t[0] {
+        if t < self.t[0] {
             return [self.y[0], 0.0, 0.0, 0.0];
         }
-        if t >= self.t[n - 1] {
+        if t > self.t[n - 1] {
             return [self.y[n - 1], 0.0, 0.0, 0.0];
         }
         let i = self.t.partition_point(|&ti| ti <= t).saturating_sub(1).min(n - 2);

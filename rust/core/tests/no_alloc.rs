@@ -1,0 +1,247 @@
+//! No heap allocation in the hot paths: plant steps, RK4, the derivative,
+//! both controllers, every reference, and the loop of `sim::simulate`.
+//!
+//! A counting global allocator wraps `System`. Counting is per thread and
+//! only while that thread has armed it, so the test harness (or any other
+//! test running in parallel on another thread) allocating meanwhile cannot
+//! disturb a measurement.
+
+// A `GlobalAlloc` impl is necessarily `unsafe impl` (the trait is unsafe:
+// the implementor promises to return valid memory). Ours only forwards to
+// `System` and bumps a thread-local counter, so the workspace-wide
+// `unsafe_code = "deny"` is lifted for this test file alone.
+#![allow(unsafe_code)]
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::hint::black_box;
+
+use pneuctl_core::control::RefSample;
+use pneuctl_core::model::State;
+use pneuctl_core::plant::{derivative, rk4_step, Input, Plant, Wall};
+use pneuctl_core::reference::{Reference, Spline};
+use pneuctl_core::sim::{simulate, ForceDemand, Setup};
+use pneuctl_core::{Mode, Params, PositionController, SlidingModeController};
+
+struct Counting;
+
+thread_local! {
+    // `const` initialisers: no lazy initialisation, no destructor, so
+    // touching these from inside the allocator can neither allocate nor
+    // recurse.
+    static ARMED: Cell<bool> = const { Cell::new(false) };
+    static COUNT: Cell<usize> = const { Cell::new(0) };
+}
+
+fn note_allocation() {
+    // `try_with`: during thread teardown the slots may be gone; then we
+    // are not measuring anyway.
+    let _ = ARMED.try_with(|armed| {
+        if armed.get() {
+            let _ = COUNT.try_with(|c| c.set(c.get() + 1));
+        }
+    });
+}
+
+// SAFETY: every call is forwarded unchanged to `System`, which upholds the
+// `GlobalAlloc` contract; the bookkeeping touches only `Cell`s.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        note_allocation();
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        note_allocation();
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc_zeroed(layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        note_allocation();
+        // SAFETY: same contract as the caller's.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: same contract as the caller's.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Run `f` with counting armed on this thread; its result and the number of
+/// allocations (alloc, alloc_zeroed, realloc) it made on this thread.
+fn count<R>(f: impl FnOnce() -> R) -> (R, usize) {
+    COUNT.with(|c| c.set(0));
+    ARMED.with(|a| a.set(true));
+    let r = black_box(f());
+    ARMED.with(|a| a.set(false));
+    (r, COUNT.with(Cell::get))
+}
+
+/// Assert `f` does not allocate, on several calls (the first included).
+fn assert_no_alloc<R>(what: &str, mut f: impl FnMut() -> R) {
+    for call in 0..3 {
+        let (_, n) = count(&mut f);
+        assert_eq!(n, 0, "{what}: {n} heap allocation(s) on call {call}");
+    }
+}
+
+#[test]
+fn the_counter_sees_allocations() {
+    // The instrument works: a Vec allocates, a reallocation counts, and
+    // nothing is counted unarmed.
+    let (v, n) = count(|| {
+        let mut v: Vec<u64> = Vec::with_capacity(1);
+        v.extend([1, 2, 3]);
+        v
+    });
+    assert_eq!(n, 2, "one alloc and one realloc");
+    drop(v);
+    let _unarmed = Box::new(1u8);
+    assert_eq!(COUNT.with(Cell::get), 2);
+}
+
+fn states(p: &Params) -> [State; 5] {
+    [
+        State::rest(p),
+        State::new(0.012, 0.08, 3.6e5, 2.7e5),
+        State::new(-0.03, -0.2, 1.5e5, 6.0e5),
+        // slightly past the stroke: end stop engaged
+        State::new(0.0502, 0.1, 6.0e5, 1.1e5),
+        // chamber a above supply: reverse flow through the supply port
+        State::new(0.0, 0.0, 7.0e5, 1.2e5),
+    ]
+}
+
+#[test]
+fn plant_derivative_rk4_and_step_do_not_allocate() {
+    let p = Params::with(&[("coulomb_friction", 5.0)]).expect("valid");
+    let wall = Wall::new(0.02, 1e5, 100.0).expect("valid wall");
+    let inputs = [
+        Input::default(),
+        Input { area_a: 0.4 * p.a_v_max, area_b: -0.3 * p.a_v_max, f_ext: 5.0 },
+        Input { area_a: -p.a_v_max, area_b: p.a_v_max, f_ext: -20.0 },
+    ];
+    for s in states(&p) {
+        for u in &inputs {
+            for w in [None, Some(&wall)] {
+                assert_no_alloc("derivative", || derivative(&p, &s, u, w));
+                assert_no_alloc("rk4_step", || rk4_step(&p, &s, u, w, 1e-4));
+            }
+        }
+    }
+
+    for (n, with_wall) in [(1, false), (100, false), (1, true), (100, true)] {
+        let mut plant = Plant::new(p, 1e-4, None).expect("valid");
+        if with_wall {
+            plant.set_wall(Some(wall));
+        }
+        for u in &inputs {
+            assert_no_alloc(&format!("Plant::step n={n} wall={with_wall}"), || plant.step(u, n).expect("stable"));
+            assert_no_alloc(&format!("Plant::step_unchecked n={n} wall={with_wall}"), || {
+                plant.step_unchecked(u, n).expect("stable")
+            });
+        }
+    }
+}
+
+#[test]
+fn controllers_do_not_allocate() {
+    let p = Params::default();
+    for mode in [Mode::Track, Mode::MaxStiffness, Mode::MinStiffness] {
+        // Moderate gains (exact / clamped solutions) and huge gains (the
+        // force line misses the box: corner), with and without boundary layer.
+        for (kappa, phi) in [([5e3, 5e5], [10.0, 1000.0]), ([1e9, 1e9], [0.0, 0.0]), ([0.0, 0.0], [1.0, 1.0])] {
+            let mut c = SlidingModeController::new(p, kappa, phi, mode).expect("valid");
+            for s in states(&p) {
+                for (f_d, df_d, k_d, dk_d) in [
+                    (0.0, 0.0, 8000.0, 0.0),
+                    (40.0, 300.0, 5000.0, -2000.0),
+                    // infeasible force and stiffness
+                    (1e4, 0.0, 1e6, 0.0),
+                    (-1e4, 0.0, 1.0, 0.0),
+                ] {
+                    assert_no_alloc(&format!("SlidingModeController::step {mode:?}"), || {
+                        c.step(&s, f_d, df_d, k_d, dk_d).expect("valid args")
+                    });
+                }
+            }
+        }
+    }
+
+    let outer = PositionController::new(p, 20.0).expect("valid");
+    let x_ref = Reference::sine(0.04, 0.5, 0.0, 0.0).expect("valid");
+    for s in states(&p) {
+        for t in [0.0, 0.37, 1.9] {
+            let r = x_ref.eval(t);
+            assert_no_alloc("PositionController::step", || outer.step(&s, &r));
+        }
+    }
+}
+
+#[test]
+fn references_do_not_allocate() {
+    let t: Vec<f64> = (0..50).map(|i| f64::from(i) * 0.05).collect();
+    let y: Vec<f64> = t.iter().map(|t| (3.0 * t).sin()).collect();
+    let refs = [
+        Reference::constant(0.02).expect("valid"),
+        Reference::sine(0.04, 0.5, 0.01, 0.3).expect("valid"),
+        Reference::steps(0.0, vec![0.5, 1.0, 1.5], vec![0.03, -0.02, 0.0], 0.1).expect("valid"),
+        Reference::Samples(Spline::new(t, y).expect("valid")),
+    ];
+    for r in &refs {
+        for i in 0..=60 {
+            let t = -0.1 + 0.05 * f64::from(i);
+            assert_no_alloc("Reference::eval", || -> RefSample { r.eval(t) });
+        }
+    }
+}
+
+fn setup(duration: f64, demand: ForceDemand, wall: Option<Wall>) -> Setup {
+    let p = Params::default();
+    Setup {
+        plant: p,
+        initial: None,
+        ctrl: SlidingModeController::new(p, [5e3, 5e5], [10.0, 1000.0], Mode::Track).expect("valid"),
+        demand,
+        k_ref: Reference::sine(3000.0, 0.5, 8000.0, 0.0).expect("valid"),
+        f_ext: Some(Reference::steps(0.0, vec![0.05], vec![3.0], 0.01).expect("valid")),
+        wall,
+        dt_control: 1e-3,
+        substeps: 10,
+        duration,
+    }
+}
+
+#[test]
+fn simulate_allocates_independently_of_run_length() {
+    let p = Params::default();
+    let position = ForceDemand::Position {
+        outer: PositionController::new(p, 20.0).expect("valid"),
+        x_ref: Reference::sine(0.04, 0.5, 0.0, 0.0).expect("valid"),
+    };
+    let direct = ForceDemand::Direct { f_ref: Reference::sine(20.0, 1.0, 10.0, 0.0).expect("valid") };
+    let wall = Wall::new(0.03, 1e5, 2.0 * 0.1 * (1e5_f64 * p.m).sqrt()).expect("valid");
+    for (name, demand, wall) in
+        [("position", position.clone(), None), ("direct", direct, None), ("position + wall", position, Some(wall))]
+    {
+        let short = setup(0.1, demand.clone(), wall);
+        let long = setup(2.0, demand, wall);
+        let (tr_short, n_short) = count(|| simulate(&short).expect("runs"));
+        let (tr_long, n_long) = count(|| simulate(&long).expect("runs"));
+        assert_eq!(tr_short.len(), 100);
+        assert_eq!(tr_long.len(), 2000);
+        assert!(n_short > 0, "{name}: the trace itself must be counted");
+        assert_eq!(
+            n_short, n_long,
+            "{name}: simulate() allocations depend on run length \
+             ({n_short} for 100 samples, {n_long} for 2000): the loop allocates"
+        );
+        println!("{name}: simulate() made {n_long} allocations (trace buffers)");
+    }
+}
