@@ -1,0 +1,207 @@
+"""The paper's experiments (Sec. VII, Figs. 4-8), reproduced in simulation,
+plus a robustness variant; ``reproduce`` runs them and writes plots and a
+summary. SPEC section 5 fixes the scenarios; stiffness demands are chosen
+inside the feasible band (SPEC 3) along the reference trajectory.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import _core
+from ._core import ActuatorParams, Reference, SlidingModeController
+from .physics import stiffness
+from .sim import SimResult, simulate
+
+__all__ = ["SCENARIOS", "Scenario", "reproduce", "run_scenario"]
+
+#: Metrics are taken after this settling time, s.
+SKIP = 1.0
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One experiment: references, mode and plant/model parameters."""
+
+    name: str
+    title: str
+    x_ref: Reference
+    k_ref: Reference | None
+    mode: str = "track"
+    duration: float = 6.0
+    plant: dict[str, float] = field(default_factory=dict)
+    model: dict[str, float] = field(default_factory=dict)
+    dt_control: float = 1e-3
+    substeps: int = 10
+
+    def params(self) -> tuple[ActuatorParams, ActuatorParams]:
+        """(plant parameters, controller model parameters)."""
+        return ActuatorParams(**self.plant), ActuatorParams(**self.model)
+
+
+_SINE_X = Reference.sine(0.04, 0.5)
+# Fig. 5: the band's floor peaks at the stroke ends (twice per motion period,
+# i.e. at 4 Hz), so the 4 Hz stiffness sine is phased to peak there too.
+_FIG5_K = Reference.sine(3000.0, 4.0, offset=9000.0, phase=-math.pi / 2)
+
+SCENARIOS: dict[str, Scenario] = {
+    s.name: s
+    for s in [
+        Scenario("fig4", "Fig. 4: x_d sine 0.5 Hz, K_d sine 0.5 Hz", _SINE_X,
+                 Reference.sine(3000.0, 0.5, offset=8000.0)),
+        Scenario("fig5", "Fig. 5: x_d sine 2 Hz, K_d sine 4 Hz", Reference.sine(0.04, 2.0), _FIG5_K),
+        Scenario("fig6", "Fig. 6: steps in x_d and K_d",
+                 Reference.steps([1.0, 3.0, 5.0], [0.02, -0.02, 0.0], rise=0.2),
+                 Reference.steps([2.0, 4.0], [10000.0, 5000.0], initial=6000.0, rise=0.05)),
+        Scenario("fig7", "Fig. 7: x_d sine 0.5 Hz, force control with minimum stiffness", _SINE_X, None,
+                 mode="min_stiffness"),
+        Scenario("fig8", "Fig. 8: x_d sine 0.5 Hz, force control with maximum stiffness", _SINE_X, None,
+                 mode="max_stiffness"),
+        Scenario("robust", "Robustness: Fig. 4 on an adiabatic plant (n = 1.4), C_f -20 %, M +10 %",
+                 _SINE_X, Reference.sine(3000.0, 0.5, offset=8000.0),
+                 plant={"polytropic_n": 1.4, "discharge_coeff": 0.64, "mass": 10.43 * 1.1}),
+        Scenario("robust_fig5", "Robustness: Fig. 5 on the same mismatched plant", Reference.sine(0.04, 2.0),
+                 _FIG5_K, plant={"polytropic_n": 1.4, "discharge_coeff": 0.64, "mass": 10.43 * 1.1}),
+    ]
+}
+
+
+def run_scenario(sc: Scenario, controller: SlidingModeController | None = None) -> SimResult:
+    """Simulate one scenario (default controller gains on its model)."""
+    plant, model = sc.params()
+    ctrl = controller or SlidingModeController(model, mode=sc.mode)
+    return simulate(plant, ctrl, duration=sc.duration, x_ref=sc.x_ref, k_ref=sc.k_ref,
+                    dt_control=sc.dt_control, substeps=sc.substeps)
+
+
+def scenario_metrics(sc: Scenario, r: SimResult) -> dict[str, Any]:
+    """Metrics of a run (after SKIP s), with the stiffness the controller's
+    model sees beside the plant's true one (they differ when n differs)."""
+    m = r.metrics(SKIP)
+    _, model = sc.params()
+    states = np.column_stack([r.x, r.v, r.p_a, r.p_b])
+    sel = r.t >= SKIP
+    k_model = stiffness(states, model)
+    if sc.k_ref is not None:
+        ek = (k_model - r.k_d)[sel]
+        m["rms_k_model_rel"] = float(np.sqrt(np.mean(ek * ek)) / np.mean(np.abs(r.k_d[sel])))
+    if sc.mode != "track":
+        edge = r.k_min if sc.mode == "min_stiffness" else r.k_max
+        dev = (r.k / edge - 1.0)[sel]
+        m["k_vs_band_edge_median"] = float(np.median(dev))
+        m["k_vs_band_edge_max_abs"] = float(np.max(np.abs(dev)))
+        for key in ("rms_k", "max_k", "rms_k_rel"):
+            m[key] = float("nan")
+    m["duration"] = sc.duration
+    return m
+
+
+def plot_scenario(sc: Scenario, r: SimResult, path: Path) -> None:
+    """Three panels laid out like the paper's figures: position, force,
+    stiffness; desired dashed, actual solid; the feasible band shaded."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(3, 1, figsize=(8, 8.5), sharex=True, constrained_layout=True)
+    ax[0].plot(r.t, r.x_d * 1e3, "k--", lw=1.2, label="desired")
+    ax[0].plot(r.t, r.x * 1e3, "C0", lw=1.2, label="actual")
+    ax[0].set_ylabel("position [mm]")
+    ax[1].plot(r.t, r.f_d, "k--", lw=1.2, label="desired")
+    ax[1].plot(r.t, r.f, "C1", lw=1.2, label="actual")
+    ax[1].set_ylabel("force [N]")
+    ax[2].fill_between(r.t, r.k_min / 1e3, r.k_max / 1e3, color="0.85", label="feasible band")
+    if sc.k_ref is not None and sc.mode == "track":
+        ax[2].plot(r.t, r.k_d / 1e3, "k--", lw=1.2, label="desired")
+    ax[2].plot(r.t, r.k / 1e3, "C2", lw=1.2, label="actual")
+    ax[2].set_ylabel("stiffness [kN/m]")
+    ax[2].set_xlabel("time [s]")
+    for a in ax:
+        a.grid(alpha=0.3)
+        a.legend(loc="upper right", fontsize=8, ncols=3)
+    fig.suptitle(sc.title, fontsize=11)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _fmt(v: float, scale: float = 1.0, digits: int = 3) -> str:
+    return "-" if not np.isfinite(v) else f"{v * scale:.{digits}f}"
+
+
+def write_summary(rows: list[tuple[Scenario, dict[str, Any]]], out: Path, extra_md: str = "") -> None:
+    """summary.json (every metric, SI units) and summary.md (a table)."""
+    data = {sc.name: {"title": sc.title, "mode": sc.mode, "plant": sc.plant, "model": sc.model, "metrics": m}
+            for sc, m in rows}
+    (out / "summary.json").write_text(json.dumps(data, indent=2, allow_nan=True) + "\n")
+    lines = [
+        "# pneuctl: the paper's experiments in simulation",
+        "",
+        f"Table 1 actuator, controller at 1 kHz with 10 RK4 substeps, metrics after the first {SKIP:g} s.",
+        "Stiffness errors are of the plant's true stiffness (18) against the demand; `K model` is the",
+        "stiffness the controller's own model sees (they differ when the plant's polytropic n does).",
+        "",
+        "| scenario | RMS x [mm] | max x [mm] | RMS F [N] | max F [N] | RMS K [N/m] | RMS K [%] "
+        "| RMS K model [%] | saturated [s] | infeasible [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for sc, m in rows:
+        lines.append(
+            f"| {sc.name} | {_fmt(m['rms_x'], 1e3)} | {_fmt(m['max_x'], 1e3)} | {_fmt(m['rms_f'])} | "
+            f"{_fmt(m['max_f'])} | {_fmt(m['rms_k'], 1, 1)} | {_fmt(m['rms_k_rel'], 100, 2)} | "
+            f"{_fmt(m.get('rms_k_model_rel', float('nan')), 100, 2)} | {m['time_saturated']:.3f} | "
+            f"{m['time_infeasible']:.3f} |")
+    lines += ["", "Scenarios:", ""] + [f"- **{sc.name}**: {sc.title}" for sc, _ in rows]
+    edge_rows = [(sc, m) for sc, m in rows if "k_vs_band_edge_median" in m]
+    if edge_rows:
+        lines += ["", "Min / max stiffness modes, K against the band edge it aims at (K/K_edge - 1):", ""]
+        lines += [f"- {sc.name}: median {m['k_vs_band_edge_median'] * 100:+.2f} %, "
+                  f"max |.| {m['k_vs_band_edge_max_abs'] * 100:.2f} %" for sc, m in edge_rows]
+    (out / "summary.md").write_text("\n".join(lines) + "\n" + extra_md)
+
+
+def _progress(quiet: bool) -> Callable[[str], None]:
+    def say(msg: str) -> None:
+        if not quiet:
+            print(msg, file=sys.stderr, flush=True)
+    return say
+
+
+def reproduce(out: str | Path = "pneuctl-results", only: Sequence[str] | None = None, quiet: bool = False,
+              plots: bool = True) -> int:
+    """Run the scenarios (all, or ``only``), write ``<name>.png``,
+    ``summary.md`` and ``summary.json`` into ``out``. Returns 0."""
+    names = list(only) if only else list(SCENARIOS)
+    unknown = [n for n in names if n not in SCENARIOS]
+    if unknown:
+        raise _core.InputError(f"unknown scenario(s) {unknown}; known: {', '.join(SCENARIOS)}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    say = _progress(quiet)
+    rows = []
+    for i, name in enumerate(names, 1):
+        sc = SCENARIOS[name]
+        t0 = time.perf_counter()
+        r = run_scenario(sc)
+        t_sim = time.perf_counter() - t0
+        m = scenario_metrics(sc, r)
+        if plots:
+            plot_scenario(sc, r, out / f"{name}.png")
+        rows.append((sc, m))
+        say(f"[{i}/{len(names)}] {name:<12} {sc.duration:g} s simulated in {t_sim * 1e3:.0f} ms; "
+            f"RMS x {_fmt(m['rms_x'], 1e3)} mm, RMS F {_fmt(m['rms_f'])} N, "
+            f"RMS K {_fmt(m['rms_k_rel'], 100, 2)} %")
+    write_summary(rows, out)
+    say(f"wrote {out / 'summary.md'}, {out / 'summary.json'}" + (" and one PNG per scenario" if plots else ""))
+    if not quiet:
+        print((out / "summary.md").read_text())
+    return 0

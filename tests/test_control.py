@@ -1,0 +1,254 @@
+"""Issue 3: the sliding-mode controller, the PD loop, references, the
+closed loop in Rust against the same loop in Python, and the paper's
+scenarios with their tracking bounds."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import pneuctl as pc
+from pneuctl.scenarios import SCENARIOS, run_scenario
+
+P = pc.ActuatorParams()
+X_SINE = pc.Reference.sine(0.04, 0.5)
+K_SINE = pc.Reference.sine(3000.0, 0.5, offset=8000.0)
+
+
+def _after(r: pc.SimResult, skip: float = 1.0) -> np.ndarray:
+    return r.t >= skip
+
+
+# ---------------------------------------------------------------- scenarios
+
+
+def test_fig4_matched_model_tracks_position_force_and_stiffness() -> None:
+    r = run_scenario(SCENARIOS["fig4"])
+    m = r.metrics(1.0)
+    assert m["rms_x"] < 0.5e-3
+    assert m["rms_f"] < 2.0
+    assert m["rms_k"] < 0.03 * np.mean(r.k_d[_after(r)])
+    assert m["time_infeasible"] == 0.0
+
+
+def test_fig5_fast_motion_still_tracks() -> None:
+    r = run_scenario(SCENARIOS["fig5"])
+    m = r.metrics(1.0)
+    assert m["rms_x"] < 2e-3
+    assert m["rms_k"] < 0.10 * np.mean(r.k_d[_after(r)])
+
+
+def test_all_scenarios_keep_stiffness_demand_feasible() -> None:
+    for name in ("fig4", "fig5", "fig6"):
+        r = run_scenario(SCENARIOS[name])
+        sel = _after(r, 0.1)
+        assert np.all(r.k_d[sel] >= r.k_min[sel]) and np.all(r.k_d[sel] <= r.k_max[sel]), name
+
+
+def test_stiffness_demand_does_not_disturb_position() -> None:
+    ctrl = pc.SlidingModeController(P)
+    const = pc.simulate(P, ctrl, duration=5.0, x_ref=X_SINE, k_ref=8000.0).metrics(1.0)["rms_x"]
+    sine = pc.simulate(P, ctrl, duration=5.0, x_ref=X_SINE, k_ref=K_SINE).metrics(1.0)["rms_x"]
+    assert abs(const - sine) < 0.1e-3
+
+
+def test_modes_order_stiffness_at_every_sample() -> None:
+    k = {}
+    for mode in ("min_stiffness", "track", "max_stiffness"):
+        r = pc.simulate(P, pc.SlidingModeController(P, mode=mode), duration=4.0, x_ref=X_SINE, k_ref=K_SINE)
+        assert r.metrics(1.0)["rms_x"] < 0.5e-3, mode
+        k[mode] = r.k
+    assert np.all(k["max_stiffness"] >= k["track"])
+    assert np.all(k["track"] >= k["min_stiffness"])
+    assert np.mean(k["max_stiffness"] - k["min_stiffness"]) > 5e3
+
+
+def test_min_mode_stays_at_the_band_floor() -> None:
+    r = run_scenario(SCENARIOS["fig7"])
+    sel = _after(r)
+    dev = r.k[sel] / r.k_min[sel] - 1.0
+    # Never more than 5 % above the floor of the band.
+    assert np.max(dev) < 0.05
+    # The band assumes both pressures >= p_atm; where they are, K is within 5 % of K_min.
+    at_or_above_atm = (r.p_a[sel] >= P.p_atm) & (r.p_b[sel] >= P.p_atm)
+    assert np.count_nonzero(at_or_above_atm) > 100
+    assert np.max(np.abs(dev[at_or_above_atm])) < 0.05
+    # Below it (a vented chamber expanding), K may only fall under the floor, never rise.
+    assert np.all(dev[~at_or_above_atm] <= 0.05)
+
+
+def test_max_mode_stays_near_the_band_ceiling() -> None:
+    r = run_scenario(SCENARIOS["fig8"])
+    sel = _after(r)
+    assert np.median(np.abs(r.k[sel] / r.k_max[sel] - 1.0)) < 0.05
+
+
+@pytest.mark.parametrize("k_d", [20000.0, 1000.0])
+def test_infeasible_stiffness_is_flagged_and_force_still_tracks(k_d: float) -> None:
+    r = pc.simulate(P, pc.SlidingModeController(P), duration=4.0, x_ref=X_SINE, k_ref=k_d)
+    sel = _after(r)
+    outside = (k_d < r.k_min) | (k_d > r.k_max)
+    assert np.count_nonzero(outside[sel]) > 100
+    # Flagged exactly where the demand leaves the band.
+    assert np.array_equal(r.infeasible[sel], outside[sel])
+    m = r.metrics(1.0)
+    assert m["rms_f"] < 2.0
+    assert m["rms_x"] < 0.5e-3
+
+
+def test_robust_variant_mismatched_plant_still_tracks_position() -> None:
+    r = run_scenario(SCENARIOS["robust"])
+    m = r.metrics(1.0)
+    assert m["rms_x"] < 1e-3
+    assert m["rms_f"] < 5.0
+
+
+# ---------------------------------------------------- the loop in Python
+
+
+def test_python_loop_equals_simulate() -> None:
+    dt_c, sub, dur = 1e-3, 10, 0.6
+    ctrl = pc.SlidingModeController(P)
+    outer = pc.PositionController(P, lam=20.0)
+    r = pc.simulate(P, ctrl, duration=dur, x_ref=X_SINE, k_ref=K_SINE, position=outer, dt_control=dt_c,
+                    substeps=sub)
+    plant = pc.Plant(P, dt=dt_c / sub)
+    ctrl2 = pc.SlidingModeController(P)
+    xs, areas = [], []
+    for i in range(len(r)):
+        t = i * dt_c
+        s = plant.state
+        f_d, df_d = outer.step(s, *X_SINE(t))
+        k_d, dk_d, _, _ = K_SINE(t)
+        a = ctrl2.step(s, f_d, df_d, k_d, dk_d)
+        xs.append(s)
+        areas.append(a)
+        plant.step(*a, n=sub)
+    xs_arr = np.array(xs)
+    np.testing.assert_allclose(xs_arr, np.column_stack([r.x, r.v, r.p_a, r.p_b]), rtol=1e-12, atol=0)
+    np.testing.assert_allclose(np.array(areas), np.column_stack([r.area_a, r.area_b]), rtol=1e-12, atol=1e-22)
+    np.testing.assert_allclose(plant.state, r.final_state, rtol=1e-12, atol=0)
+
+
+def test_force_control_mode_tracks_force_reference() -> None:
+    f_ref = pc.Reference.sine(30.0, 1.0)
+    r = pc.simulate(P, pc.SlidingModeController(P), duration=1.0, f_ref=f_ref, k_ref=8000.0,
+                    f_ext=pc.Reference.constant(0.0), state=(0.0, 0.0, 3.0e5, 3.1e5))
+    assert np.all(np.isnan(r.x_d))
+    # The piston moves freely under the force; the force tracks until it hits a stop.
+    sel = (r.t > 0.1) & (np.abs(r.x) < 0.045)
+    assert np.count_nonzero(sel) > 100
+    assert np.sqrt(np.mean((r.f - r.f_d)[sel] ** 2)) < 2.0
+
+
+# ------------------------------------------------ the controller's contract
+
+states = st.tuples(
+    st.floats(-0.05, 0.05), st.floats(-2.0, 2.0), st.floats(P.p_atm * 0.5, P.p_supply * 1.2),
+    st.floats(P.p_atm * 0.5, P.p_supply * 1.2),
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    s=states,
+    f_d=st.floats(-500, 500), df_d=st.floats(-1e5, 1e5), k_d=st.floats(0, 5e4), dk_d=st.floats(-1e6, 1e6),
+    k=st.tuples(st.floats(0, 1e7), st.floats(0, 1e9)), phi=st.tuples(st.floats(0, 1e3), st.floats(0, 1e5)),
+    mode=st.sampled_from(["track", "max_stiffness", "min_stiffness"]),
+)
+def test_controller_returns_finite_bounded_areas(s, f_d, df_d, k_d, dk_d, k, phi, mode) -> None:
+    c = pc.SlidingModeController(P, k=k, phi=phi, mode=mode)
+    a = c.step(s, f_d, df_d, k_d, dk_d)
+    assert all(math.isfinite(v) and abs(v) <= P.valve_area_max for v in a)
+    (lo_a, hi_a), (lo_b, hi_b) = pc.flow_bounds(s, P)
+    md = c.mdot
+    assert lo_a - 1e-15 <= md[0] <= hi_a + 1e-15 and lo_b - 1e-15 <= md[1] <= hi_b + 1e-15
+    assert c.band[0] <= c.band[1]
+
+
+@settings(max_examples=100, deadline=None)
+@given(s=states, f_d=st.floats(-200, 200), df_d=st.floats(-1e3, 1e3))
+def test_track_mode_meets_the_force_row_unless_saturated(s, f_d, df_d) -> None:
+    c = pc.SlidingModeController(P, k=(100.0, 0.0), phi=(10.0, 1.0))
+    c.step(s, f_d, df_d, 8000.0, 0.0)
+    if not c.force_saturated:
+        t, b = pc.control_matrices(s, P)
+        f = pc.force(s, P)
+        want = df_d - 100.0 * max(-1.0, min(1.0, (f - f_d) / 10.0))
+        got = t[0] + b[0] @ np.array(c.mdot)
+        assert got == pytest.approx(want, rel=1e-9, abs=1e-6 * (abs(t[0]) + 1.0))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "word"),
+    [
+        ({"k": (-1.0, 1.0)}, "k[0]"),
+        ({"k": (1.0, float("nan"))}, "k[1]"),
+        ({"phi": (-1.0, 1.0)}, "phi[0]"),
+        ({"phi": (1.0, float("inf"))}, "phi[1]"),
+        ({"mode": "fastest"}, "mode"),
+    ],
+)
+def test_bad_controller_arguments_raise(kwargs, word) -> None:
+    with pytest.raises(pc.InputError, match=word.replace("[", r"\[")):
+        pc.SlidingModeController(P, **kwargs)
+
+
+def test_bad_step_arguments_raise() -> None:
+    c = pc.SlidingModeController(P)
+    s = pc.Plant(P).state
+    for bad in [dict(f_d=float("nan")), dict(df_d=float("inf")), dict(k_d=float("nan")), dict(dk_d=float("-inf"))]:
+        kw = {"f_d": 0.0, "df_d": 0.0, "k_d": 8000.0, "dk_d": 0.0} | bad
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            c.step(s, **kw)
+    with pytest.raises(pc.InputError, match="state.p_a"):
+        c.step((0.0, 0.0, -1.0, 2e5), 0.0)
+    with pytest.raises(pc.PneuctlTypeError):
+        c.step((0.0, 0.0, 2e5), 0.0)
+    with pytest.raises(pc.PneuctlTypeError, match="k"):
+        pc.SlidingModeController(P, k="fast")
+    with pytest.raises(pc.InputError, match="lam"):
+        pc.PositionController(P, lam=0.0)
+
+
+def test_simulate_bad_arguments_raise() -> None:
+    c = pc.SlidingModeController(P)
+    with pytest.raises(pc.InputError, match="exactly one"):
+        pc.simulate(P, c, duration=1.0, k_ref=8000.0)
+    with pytest.raises(pc.InputError, match="k_ref"):
+        pc.simulate(P, c, duration=1.0, x_ref=0.0)
+    with pytest.raises(pc.InputError, match="duration"):
+        pc.simulate(P, c, duration=-1.0, x_ref=0.0, k_ref=8000.0)
+    with pytest.raises(pc.InputError, match="substeps"):
+        pc.simulate(P, c, duration=1.0, x_ref=0.0, k_ref=8000.0, substeps=0)
+    with pytest.raises(pc.InputError, match="state.x"):
+        pc.simulate(P, c, duration=1.0, x_ref=0.0, k_ref=8000.0, state=(0.07, 0.0, 2e5, 2e5))
+    with pytest.raises(pc.PneuctlTypeError, match="x_ref"):
+        pc.simulate(P, c, duration=1.0, x_ref="sine", k_ref=8000.0)
+
+
+# --------------------------------------------------------------- references
+
+
+def test_references_and_their_derivatives() -> None:
+    t = np.linspace(0.0, 3.0, 30001)
+    for ref in [X_SINE, pc.Reference.steps([0.5, 1.5], [0.02, -0.01], rise=0.3),
+                pc.Reference.samples(np.linspace(0, 3, 31), np.sin(np.linspace(0, 3, 31)))]:
+        r = ref.sample(t)
+        assert r.shape == (30001, 4)
+        for j in range(3):
+            # Each column integrates (trapezoid) to the one before it.
+            integ = np.concatenate([[0.0], np.cumsum(0.5 * (r[1:, j + 1] + r[:-1, j + 1]) * np.diff(t))])
+            # Trapezoid error: O(dt^2) where smooth, O(dt) at the spline knots (d3 jumps there).
+            np.testing.assert_allclose(r[:, j] - r[0, j], integ, rtol=0, atol=5e-4 * (np.ptp(r[:, j]) + 1e-3))
+        assert ref(1.0) == tuple(ref.sample(np.array([1.0]))[0])
+    with pytest.raises(pc.InputError, match="rise"):
+        pc.Reference.steps([1.0], [1.0], rise=0.0)
+    with pytest.raises(pc.InputError, match="times"):
+        pc.Reference.steps([1.0, 0.5], [1.0, 2.0])
+    with pytest.raises(pc.InputError, match="t"):
+        pc.Reference.samples(np.array([0.0, 0.0]), np.array([1.0, 2.0]))
