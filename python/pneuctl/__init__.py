@@ -9,6 +9,9 @@ MIMO sliding-mode law. SI units everywhere, pressures absolute.
 
 from ._core import (
     ActuatorParams,
+    ContactForceLaw,
+    FourWayForceController,
+    ImpedanceLaw,
     InfeasibleError,
     InputError,
     ParameterError,
@@ -17,6 +20,7 @@ from ._core import (
     PneuctlTypeError,
     PositionController,
     Reference,
+    Sensors,
     SlidingModeController,
     __version__,
     control_matrices,
@@ -26,6 +30,7 @@ from ._core import (
     stiffness_band,
     valve_area_for,
     valve_flow,
+    wall_force,
 )
 from .physics import force, mass_flow, stiffness
 from .sim import BatchResult, SimResult, simulate, simulate_batch
@@ -33,6 +38,9 @@ from .sim import BatchResult, SimResult, simulate, simulate_batch
 __all__ = [
     "ActuatorParams",
     "BatchResult",
+    "ContactForceLaw",
+    "FourWayForceController",
+    "ImpedanceLaw",
     "InfeasibleError",
     "InputError",
     "ParameterError",
@@ -41,6 +49,7 @@ __all__ = [
     "PneuctlTypeError",
     "PositionController",
     "Reference",
+    "Sensors",
     "SimResult",
     "SlidingModeController",
     "__version__",
@@ -56,4 +65,5 @@ __all__ = [
     "stiffness_band",
     "valve_area_for",
     "valve_flow",
+    "wall_force",
 ]

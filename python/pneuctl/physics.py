@@ -43,10 +43,15 @@ def mass_flow(p_up: Any, p_down: Any, area: Any, params: ActuatorParams) -> Any:
 
 
 def _states(state: Any) -> np.ndarray | None:
-    arr = np.asarray(state, dtype=np.float64) if not isinstance(state, tuple) else None
-    if arr is None or arr.ndim == 1:
+    """An (N, 4) float64 array when ``state`` is a 2-D batch of states, else
+    None (one state: the core checks it and raises the project's errors)."""
+    if isinstance(state, (tuple, str, bytes, dict)) or np.ndim(state) != 2:
         return None
-    if arr.ndim != 2 or arr.shape[1] != 4:
+    try:
+        arr = np.asarray(state, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise PneuctlTypeError("states must be an (N, 4) array of real numbers (x, v, p_a, p_b)") from None
+    if arr.shape[1] != 4:
         raise PneuctlTypeError(f"states must have shape (N, 4) (x, v, p_a, p_b), got {arr.shape}")
     return np.ascontiguousarray(arr)
 

@@ -8,13 +8,22 @@ from typing import Any
 import numpy as np
 
 from . import _core
-from ._core import ActuatorParams, PositionController, Reference, SlidingModeController
+from ._core import (
+    ActuatorParams,
+    ContactForceLaw,
+    FourWayForceController,
+    ImpedanceLaw,
+    PositionController,
+    Reference,
+    Sensors,
+    SlidingModeController,
+)
 
 __all__ = ["BatchResult", "SimResult", "simulate", "simulate_batch"]
 
 _ARRAYS = (
     "t", "x", "v", "p_a", "p_b", "x_d", "f", "f_d", "k", "k_d", "k_min", "k_max",
-    "area_a", "area_b", "mdot_a", "mdot_b", "f_env", "saturated", "infeasible",
+    "area_a", "area_b", "mdot_a", "mdot_b", "f_env", "x_meas", "v_meas", "f_meas", "saturated", "infeasible",
 )
 
 
@@ -27,8 +36,10 @@ class SimResult:
         t (s), x (m), v (m/s), p_a and p_b (Pa absolute), x_d (m; NaN in
         force control), f and f_d (N), k and k_d (N/m), k_min and k_max (the
         feasible band at (x, F_d), N/m), area_a and area_b (commanded signed
-        valve areas, m^2), mdot_a and mdot_b (allocated inflows, kg/s),
-        f_env (wall force, N), saturated and infeasible (bool flags).
+        valve areas, m^2, as applied), mdot_a and mdot_b (allocated inflows,
+        kg/s), f_env (true wall force, N), x_meas, v_meas, f_meas (what the
+        controller measured: encoder, velocity estimate, load cell),
+        saturated and infeasible (bool flags).
         final_state: plant state after the last command.
         dt_control: the controller period, s.
     """
@@ -50,6 +61,9 @@ class SimResult:
     mdot_a: np.ndarray
     mdot_b: np.ndarray
     f_env: np.ndarray
+    x_meas: np.ndarray
+    v_meas: np.ndarray
+    f_meas: np.ndarray
     saturated: np.ndarray
     infeasible: np.ndarray
     final_state: tuple[float, float, float, float]
@@ -104,11 +118,12 @@ class SimResult:
 
 def simulate(
     params: ActuatorParams,
-    controller: SlidingModeController,
+    controller: SlidingModeController | FourWayForceController,
     *,
     duration: float,
     x_ref: Reference | float | None = None,
     f_ref: Reference | float | None = None,
+    force_law: ContactForceLaw | ImpedanceLaw | None = None,
     k_ref: Reference | float | None = None,
     position: PositionController | None = None,
     dt_control: float = 1e-3,
@@ -116,6 +131,8 @@ def simulate(
     state: Any = None,
     f_ext: Reference | float | None = None,
     wall: tuple[float, float, float] | None = None,
+    sensors: Sensors | None = None,
+    valve_time_constant: float | None = None,
 ) -> SimResult:
     """Run plant and controllers in Rust (GIL released) and sample the loop.
 
@@ -127,10 +144,12 @@ def simulate(
 
     Args:
         params: the plant's parameters (the controller carries its own model).
-        controller: the inner force/stiffness controller.
+        controller: the inner controller: the proposed force/stiffness
+            SlidingModeController, or the baseline's FourWayForceController.
         duration: simulated time, s (whole controller samples).
         x_ref: position reference, m (position control), or
-        f_ref: force reference, N (force control); exactly one of the two.
+        f_ref: force reference, N (force control), or
+        force_law: a contact law (ContactForceLaw, ImpedanceLaw); exactly one of the three.
         k_ref: stiffness reference, N/m (required in mode "track").
         position: the outer loop (default: PositionController(controller.params, lam=20)).
         dt_control: controller period, s (default 1e-3, 1 kHz).
@@ -138,13 +157,16 @@ def simulate(
         state: initial plant state (default: at rest at x = 0, F = 0).
         f_ext: external load on the plant, N (opposing +x).
         wall: (x_wall m, k_env N/m, b_env N s/m): a unilateral wall.
+        sensors: sampled, noisy sensors (default: the controller sees the true state).
+        valve_time_constant: valve spool lag τ, s (default: ideal valves).
 
     Returns:
         SimResult
     """
     d = _core.simulate(params, controller, duration=duration, k_ref=k_ref, x_ref=x_ref, f_ref=f_ref,
-                       position=position, dt_control=dt_control, substeps=substeps, state=state,
-                       f_ext=f_ext, wall=wall)
+                       force_law=force_law, position=position, dt_control=dt_control, substeps=substeps,
+                       state=state, f_ext=f_ext, wall=wall, sensors=sensors,
+                       valve_time_constant=valve_time_constant)
     return SimResult._from_core(d, dt_control)
 
 
@@ -176,11 +198,12 @@ class BatchResult:
 
 def simulate_batch(
     params: ActuatorParams,
-    controller: SlidingModeController,
+    controller: SlidingModeController | FourWayForceController,
     *,
     duration: float,
     x_ref: Any = None,
     f_ref: Any = None,
+    force_law: ContactForceLaw | ImpedanceLaw | None = None,
     k_ref: Any = None,
     position: PositionController | None = None,
     dt_control: float = 1e-3,
@@ -192,6 +215,9 @@ def simulate_batch(
     phi: np.ndarray | None = None,
     f_ext: Reference | float | None = None,
     wall: tuple[float, float, float] | None = None,
+    walls: np.ndarray | None = None,
+    sensors: Sensors | None = None,
+    valve_time_constant: float | None = None,
     n: int | None = None,
     threads: int | None = None,
 ) -> BatchResult:
@@ -207,6 +233,7 @@ def simulate_batch(
         model: {parameter keyword: (N,) array} overriding the controller's
             model per run (the default position loop follows it).
         k, phi: (N, 2) robustness gains / boundary layers per run.
+        walls: (N, 3) walls (x_wall, k_env, b_env) per run.
         x_ref, f_ref, k_ref: a Reference or number shared by all runs, or a
             sequence of N of them.
         threads: worker threads (default: one per core).
@@ -215,8 +242,9 @@ def simulate_batch(
         BatchResult
     """
     d = _core.simulate_batch(params, controller, duration=duration, k_ref=k_ref, x_ref=x_ref, f_ref=f_ref,
-                             position=position, dt_control=dt_control, substeps=substeps, states=states,
-                             plant=plant, model=model, k=k, phi=phi, f_ext=f_ext, wall=wall, n=n,
+                             force_law=force_law, position=position, dt_control=dt_control, substeps=substeps,
+                             states=states, plant=plant, model=model, k=k, phi=phi, f_ext=f_ext, wall=wall,
+                             walls=walls, sensors=sensors, valve_time_constant=valve_time_constant, n=n,
                              threads=threads)
     fs = d.pop("final_state")
     return BatchResult(arrays=d, final_state=fs, dt_control=dt_control)

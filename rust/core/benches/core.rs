@@ -11,7 +11,7 @@ use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use pneuctl_core::model::{mass_flow, State};
 use pneuctl_core::plant::{derivative, rk4_step, Input, Plant};
 use pneuctl_core::reference::Reference;
-use pneuctl_core::sim::{simulate, ForceDemand, Setup};
+use pneuctl_core::sim::{simulate, ForceDemand, Inner, Setup};
 use pneuctl_core::{Mode, Params, PositionController, SlidingModeController};
 
 /// A state inside the stroke, moving, with both chambers between exhaust and supply.
@@ -30,7 +30,7 @@ fn fig4_setup(p: Params) -> Setup {
     Setup {
         plant: p,
         initial: None,
-        ctrl,
+        ctrl: Inner::Independent(ctrl),
         demand: ForceDemand::Position {
             outer: PositionController::new(p, 20.0).expect("valid lambda"),
             x_ref: Reference::sine(0.04, 0.5, 0.0, 0.0).expect("valid sine"),
@@ -38,6 +38,8 @@ fn fig4_setup(p: Params) -> Setup {
         k_ref: Reference::sine(3000.0, 0.5, 8000.0, 0.0).expect("valid sine"),
         f_ext: None,
         wall: None,
+        sensors: None,
+        valve_tau: None,
         dt_control: 1e-3,
         substeps: 10,
         duration: 1.0,

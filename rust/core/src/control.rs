@@ -14,6 +14,7 @@ use crate::model::{
     check_state, control_matrices, force, force_range, stiffness, stiffness_band_unchecked, PortGains, State,
 };
 use crate::params::Params;
+use crate::reference::Reference;
 
 /// How the stiffness degree of freedom is used.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -327,5 +328,194 @@ mod tests {
         assert!(c.last().force_saturated);
         assert!((a[0] - p.a_v_max).abs() < 1e-15 && (a[1] + p.a_v_max).abs() < 1e-15, "{a:?}");
         assert!(c.last().infeasible, "1 kN is out of reach");
+    }
+}
+
+/// The baseline's inner loop: sliding-mode force control with ONE control
+/// degree of freedom, a 4-way valve (the two chambers driven in
+/// opposition: `A_v,a = u`, `A_v,b = -u`), as in a typical pneumatic
+/// servo. With the 3-way flow gains g_s, g_e (SPEC 2) and (21),
+///
+/// `Ḟ = t1 + u β₊` for u >= 0, `β₊ = b11 g_s(P_a) + b12 g_e(P_b)` (> 0),
+/// `Ḟ = t1 + u β₋` for u < 0,  `β₋ = -(b11 g_e(P_a) + b12 g_s(P_b))` (> 0),
+///
+/// and the law makes `Ḟ = Ḟ_d - k1 sat(s1/φ1)` (s1 = F - F_d), clipped to
+/// ±A_v,max. The stiffness is whatever the pressures settle to.
+#[derive(Debug, Clone, Copy)]
+pub struct FourWayController {
+    model: Params,
+    k1: f64,
+    phi1: f64,
+}
+
+impl FourWayController {
+    /// Gain k1 (N/s) >= 0, boundary layer φ1 (N) >= 0.
+    pub fn new(model: Params, k1: f64, phi1: f64) -> Result<Self> {
+        Ok(Self { model, k1: non_negative("k", k1)?, phi1: non_negative("phi", phi1)? })
+    }
+
+    /// The controller's model.
+    pub fn model(&self) -> &Params {
+        &self.model
+    }
+
+    /// Gain k1 (N/s) and boundary layer φ1 (N).
+    pub fn gains(&self) -> (f64, f64) {
+        (self.k1, self.phi1)
+    }
+
+    /// Valve areas `[u, -u]` (m^2) for force demand `f_d` (N) and its rate `df_d` (N/s).
+    #[inline]
+    pub fn step(&self, state: &State, f_d: f64, df_d: f64) -> [f64; 2] {
+        let p = &self.model;
+        let s1 = force(p, state) - f_d;
+        let (t, b) = control_matrices(p, state);
+        let want = df_d - self.k1 * sat(s1, self.phi1) - t[0];
+        let g_a = PortGains::at(p, state.p_a);
+        let g_b = PortGains::at(p, state.p_b);
+        let u = if want >= 0.0 {
+            let beta = b[(0, 0)] * g_a.g_s + b[(0, 1)] * g_b.g_e;
+            if beta > 0.0 {
+                want / beta
+            } else {
+                p.a_v_max
+            }
+        } else {
+            let beta = -(b[(0, 0)] * g_a.g_e + b[(0, 1)] * g_b.g_s);
+            if beta > 0.0 {
+                want / beta
+            } else {
+                -p.a_v_max
+            }
+        };
+        let u = u.clamp(-p.a_v_max, p.a_v_max);
+        [u, -u]
+    }
+}
+
+/// The proposed controller's force demand in contact (SPEC 6): the contact
+/// force F_c is an exogenous input, plus a passive damping term on the
+/// measured velocity,
+///
+/// `F_d = F_c(t) - w B_d v̂`,  `Ḟ_d = Ḟ_c(t)`,
+///
+/// with `w = 1` (damping always on: `release = 0`) or, with `release > 0`,
+/// `w = 0` once the load cell has read contact (`F_meas >= release F_c`)
+/// and back to 1 only after it has read less than that for `hold` seconds
+/// on end (contact lost). In contact the law is then a pure force source:
+/// the sampled, lagged damping term, which near the wall's frequency would
+/// feed the ringing instead of damping it, is out of the loop, and a
+/// ringing contact's brief zero-force half-cycles do not switch it back on.
+///
+/// In free space this is a velocity loop: the piston approaches at
+/// `v_a = F_c / (B_d + B)`; at rest on the wall F_d = F_c exactly. Nothing
+/// depends on position, so the wall's stiffness never enters a loop gain.
+/// Ḟ_d leaves out the damping term's rate -B_d a (it would need the
+/// acceleration, i.e. differentiating a measured signal); the sliding
+/// term absorbs it.
+#[derive(Debug, Clone)]
+pub struct ContactLaw {
+    /// contact force reference F_c, N
+    pub f_c: Reference,
+    /// damping on measured velocity B_d, N s/m
+    pub b_d: f64,
+    /// fraction of F_c the load cell must read to count as contact (0: damping always on)
+    pub release: f64,
+    /// time below that threshold that counts as contact lost, s
+    pub hold: f64,
+    /// in contact (damping released)
+    contact: bool,
+    /// time spent below the threshold while in contact, s
+    below: f64,
+}
+
+impl ContactLaw {
+    /// Validated law.
+    pub fn new(f_c: Reference, b_d: f64, release: f64, hold: f64) -> Result<Self> {
+        Ok(Self {
+            f_c,
+            b_d: non_negative("damping", b_d)?,
+            release: non_negative("release", release)?,
+            hold: non_negative("hold", hold)?,
+            contact: false,
+            below: 0.0,
+        })
+    }
+
+    /// Whether the law has released its damping (contact detected).
+    pub fn in_contact(&self) -> bool {
+        self.contact
+    }
+
+    /// `(F_d, Ḟ_d)` at time `t` for measured state `s` and load cell
+    /// `f_meas` (N), `dt` (s) after the previous call.
+    #[inline]
+    pub fn demand(&mut self, t: f64, s: &State, f_meas: f64, dt: f64) -> (f64, f64) {
+        let r = self.f_c.eval(t);
+        if self.release > 0.0 {
+            if f_meas >= self.release * r[0] {
+                self.contact = true;
+                self.below = 0.0;
+            } else if self.contact {
+                self.below += dt;
+                if self.below >= self.hold {
+                    self.contact = false;
+                }
+            }
+        }
+        let w = if self.contact { 0.0 } else { 1.0 };
+        (r[0] - w * self.b_d * s.v, r[1])
+    }
+}
+
+/// The baseline's outer law, a classic stiffness/impedance controller with
+/// explicit force feedback, in An and Hollerbach's setting:
+///
+/// `F_d = K_d (x_0(t) - x) + B_d (ẋ_0(t) - v̂) + k_f (F_c - F_meas)`
+///
+/// with F_meas the load cell. The virtual point x_0 moves toward the wall
+/// at the approach speed and stops at `x_w + F_c/K_env + F_c/K_d`, where the
+/// impedance alone makes F_c; on a wall of stiffness K_env the force term is
+/// a position feedback of gain k_f K_env, the instability mechanism the
+/// paper removes. Rate (no differentiation of the load cell):
+/// `Ḟ_d = K_d (ẋ_0 - v̂) + B_d (ẍ_0 - â)`, `â = (F - B v̂ - F_meas)/M`.
+#[derive(Debug, Clone)]
+pub struct ImpedanceLaw {
+    /// virtual equilibrium x_0(t), m
+    pub x0: Reference,
+    /// impedance stiffness K_d, N/m
+    pub k_d: f64,
+    /// impedance damping B_d, N s/m
+    pub b_d: f64,
+    /// explicit force-feedback gain k_f, 1
+    pub k_f: f64,
+    /// desired contact force F_c, N
+    pub f_c: f64,
+    /// model for the acceleration estimate
+    model: Params,
+}
+
+impl ImpedanceLaw {
+    /// Validated law on the controller's model `model`.
+    pub fn new(model: Params, x0: Reference, k_d: f64, b_d: f64, k_f: f64, f_c: f64) -> Result<Self> {
+        Ok(Self {
+            x0,
+            k_d: non_negative("stiffness", k_d)?,
+            b_d: non_negative("damping", b_d)?,
+            k_f: non_negative("force_gain", k_f)?,
+            f_c: finite("f_c", f_c)?,
+            model,
+        })
+    }
+
+    /// `(F_d, Ḟ_d)` at time `t` for measured state `s` and load cell `f_meas`.
+    #[inline]
+    pub fn demand(&self, t: f64, s: &State, f_meas: f64) -> (f64, f64) {
+        let r = self.x0.eval(t);
+        let p = &self.model;
+        let f_d = self.k_d * (r[0] - s.x) + self.b_d * (r[1] - s.v) + self.k_f * (self.f_c - f_meas);
+        let a = (force(p, s) - p.b * s.v - f_meas) / p.m;
+        let df_d = self.k_d * (r[1] - s.v) + self.b_d * (r[2] - a);
+        (f_d, df_d)
     }
 }

@@ -17,12 +17,16 @@ pub mod model;
 pub mod params;
 pub mod plant;
 pub mod reference;
+pub mod sensors;
 pub mod sim;
 
-pub use control::{Diagnostics, Mode, PositionController, SlidingModeController};
+pub use control::{
+    ContactLaw, Diagnostics, FourWayController, ImpedanceLaw, Mode, PositionController, SlidingModeController,
+};
 pub use error::{CoreError, Result};
 pub use model::State;
 pub use params::{ParamValues, Params};
 pub use plant::{Input, Plant, Wall};
 pub use reference::Reference;
-pub use sim::{simulate, simulate_batch, ForceDemand, Setup, Trace};
+pub use sensors::{SensorSpec, Sensors};
+pub use sim::{simulate, simulate_batch, ForceDemand, Inner, Setup, Trace};

@@ -44,25 +44,36 @@ pub struct Wall {
     pub k_env: f64,
     /// wall damping B_env, N s/m
     pub b_env: f64,
+    /// penetration over which the damping ramps in, m
+    pub ramp: f64,
 }
 
 impl Wall {
-    /// Validated wall.
+    /// Default damping ramp depth: 10 nm, far below the 5 µm a 50 N contact
+    /// presses into a 10^7 N/m wall, so the damping is fully on at any
+    /// contact worth the name, yet the force is continuous at x_w.
+    pub const RAMP: f64 = 1e-8;
+
+    /// Validated wall with the default damping ramp.
     pub fn new(x_w: f64, k_env: f64, b_env: f64) -> Result<Self> {
         Ok(Self {
             x_w: finite("x_wall", x_w)?,
             k_env: positive("k_env", k_env)?,
             b_env: crate::error::non_negative("b_env", b_env)?,
+            ramp: Self::RAMP,
         })
     }
 
-    /// Wall force on the piston opposing +x, N: `K_env (x - x_w) + B_env v`
-    /// for x > x_w, never pulling (a wall only pushes), zero out of contact.
+    /// Wall force on the piston opposing +x, N (SPEC 5):
+    /// `F_env = K_env δ + B_env v min(1, δ/ramp)` for δ = x - x_w > 0,
+    /// never pulling (a wall only pushes: clipped at 0), zero out of contact.
+    /// The damping ramps in over the first `ramp` of penetration so that
+    /// F_env is continuous at x_w even when the piston arrives with speed.
     #[inline]
     pub fn force(&self, x: f64, v: f64) -> f64 {
         let d = x - self.x_w;
         if d > 0.0 {
-            (self.k_env * d + self.b_env * v).max(0.0)
+            (self.k_env * d + self.b_env * v * (d / self.ramp).min(1.0)).max(0.0)
         } else {
             0.0
         }
@@ -136,6 +147,39 @@ pub struct Plant {
     steps: u64,
     mass_in: Vector2<f64>,
     wall: Option<Wall>,
+    /// valve spool lag, if any
+    lag: Option<ValveLag>,
+    /// actual (lagged) signed valve areas, m^2
+    area: [f64; 2],
+}
+
+/// First-order lag between commanded and actual valve area,
+/// `τ dA/dt = A_cmd - A`, solved exactly over each plant step: the step
+/// integrates with the mean area over the step,
+/// `Ā = A_cmd + (A_0 - A_cmd) (τ/dt)(1 - e^(-dt/τ))`, and ends at
+/// `A_1 = A_cmd + (A_0 - A_cmd) e^(-dt/τ)`.
+///
+/// FESTO MPYE-class proportional valves (the paper's MPYE-5-M5) are quoted
+/// by the maker with a critical (-3 dB) frequency on the order of 100 Hz
+/// (the series spans roughly 65-125 Hz, the M5 size being among the
+/// fastest; figures recalled from FESTO's MPYE datasheet, not re-checked
+/// here). 100 Hz is τ = 1/(2π·100 Hz) ≈ 1.6 ms, the study's default.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ValveLag {
+    /// time constant τ, s
+    pub tau: f64,
+    /// e^(-dt/τ)
+    decay: f64,
+    /// (τ/dt)(1 - e^(-dt/τ))
+    mean: f64,
+}
+
+impl ValveLag {
+    fn new(tau: f64, dt: f64) -> Result<Self> {
+        positive("valve_time_constant", tau)?;
+        let decay = (-dt / tau).exp();
+        Ok(Self { tau, decay, mean: tau / dt * (1.0 - decay) })
+    }
 }
 
 impl Plant {
@@ -144,12 +188,30 @@ impl Plant {
         positive("dt", dt)?;
         let state = state.unwrap_or_else(|| State::rest(&params));
         check_initial_state(&params, &state)?;
-        Ok(Self { params, dt, state, steps: 0, mass_in: Vector2::zeros(), wall: None })
+        Ok(Self { params, dt, state, steps: 0, mass_in: Vector2::zeros(), wall: None, lag: None, area: [0.0; 2] })
     }
 
     /// Put a wall in the plant's way (or remove it with `None`).
     pub fn set_wall(&mut self, wall: Option<Wall>) {
         self.wall = wall;
+    }
+
+    /// Give the valves a first-order spool lag of time constant `tau` (s),
+    /// or make them ideal again with `None`.
+    pub fn set_valve_lag(&mut self, tau: Option<f64>) -> Result<()> {
+        self.lag = tau.map(|t| ValveLag::new(t, self.dt)).transpose()?;
+        Ok(())
+    }
+
+    /// Valve time constant τ, s (`None`: ideal valves).
+    pub fn valve_lag(&self) -> Option<f64> {
+        self.lag.map(|l| l.tau)
+    }
+
+    /// The actual signed valve areas `[A_v,a, A_v,b]` after the last step, m^2
+    /// (equal to the last command with ideal valves).
+    pub fn valve_area(&self) -> [f64; 2] {
+        self.area
     }
 
     /// The wall, if any.
@@ -190,6 +252,7 @@ impl Plant {
         self.state = state;
         self.steps = 0;
         self.mass_in = Vector2::zeros();
+        self.area = [0.0; 2];
         Ok(())
     }
 
@@ -206,9 +269,26 @@ impl Plant {
 
     /// [`Plant::step`] without checking `u` (the caller did).
     pub fn step_unchecked(&mut self, u: &Input, n: usize) -> Result<State> {
+        let p = &self.params;
         for _ in 0..n {
-            let (s1, dm) = rk4_step(&self.params, &self.state, u, self.wall.as_ref(), self.dt);
-            if !(s1.is_finite() && s1.p_a > 0.0 && s1.p_b > 0.0) {
+            let held = match self.lag {
+                None => {
+                    self.area = [u.area_a, u.area_b];
+                    *u
+                }
+                Some(lag) => {
+                    let cmd = [u.area_a, u.area_b];
+                    let mean = |j: usize| cmd[j] + (self.area[j] - cmd[j]) * lag.mean;
+                    let held = Input { area_a: mean(0), area_b: mean(1), f_ext: u.f_ext };
+                    for (a, c) in self.area.iter_mut().zip(cmd) {
+                        *a = c + (*a - c) * lag.decay;
+                    }
+                    held
+                }
+            };
+            let (s1, dm) = rk4_step(p, &self.state, &held, self.wall.as_ref(), self.dt);
+            let inside = s1.x > -p.x_mid_a && s1.x < p.x_mid_b;
+            if !(s1.is_finite() && s1.p_a > 0.0 && s1.p_b > 0.0 && inside) {
                 return Err(CoreError::arg(
                     "dt",
                     self.dt,

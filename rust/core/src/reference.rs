@@ -36,6 +36,15 @@ pub enum Reference {
     /// Natural cubic spline through samples (t_i, y_i); held at the end
     /// values (zero derivatives) outside [t_0, t_last].
     Samples(Spline),
+    /// Piecewise-linear interpolation of samples (t_i, y_i), held outside;
+    /// the first derivative is piecewise constant, the higher ones zero
+    /// (a ramp: e.g. a virtual point approaching a wall at a set speed).
+    Linear {
+        /// sample times, s, strictly increasing
+        t: Vec<f64>,
+        /// sample values
+        y: Vec<f64>,
+    },
 }
 
 /// Natural cubic spline: C² with a piecewise-constant third derivative.
@@ -208,7 +217,26 @@ impl Reference {
                 out
             }
             Self::Samples(sp) => sp.eval(t),
+            Self::Linear { t: ts, y } => {
+                let n = ts.len();
+                if t < ts[0] {
+                    return [y[0], 0.0, 0.0, 0.0];
+                }
+                if t > ts[n - 1] {
+                    return [y[n - 1], 0.0, 0.0, 0.0];
+                }
+                let i = ts.partition_point(|&ti| ti <= t).saturating_sub(1).min(n - 2);
+                let slope = (y[i + 1] - y[i]) / (ts[i + 1] - ts[i]);
+                [y[i] + slope * (t - ts[i]), slope, 0.0, 0.0]
+            }
         }
+    }
+
+    /// Validated piecewise-linear reference through (t, y).
+    pub fn linear(t: Vec<f64>, y: Vec<f64>) -> Result<Self> {
+        // Same sample rules as the spline.
+        Spline::new(t.clone(), y.clone())?;
+        Ok(Self::Linear { t, y })
     }
 }
 
@@ -250,5 +278,9 @@ mod tests {
         }
         check_derivatives(&r, &[0.33, 0.77, 1.41]);
         assert!(Spline::new(vec![0.0, 0.0], vec![1.0, 2.0]).is_err());
+        let lin = Reference::linear(vec![0.0, 1.0, 2.0], vec![0.0, 2.0, 2.0]).unwrap();
+        assert_eq!(lin.eval(0.5), [1.0, 2.0, 0.0, 0.0]);
+        assert_eq!(lin.eval(1.5), [2.0, 0.0, 0.0, 0.0]);
+        assert_eq!(lin.eval(-1.0)[0], 0.0);
     }
 }

@@ -5,12 +5,24 @@
 
 use rayon::prelude::*;
 
-use crate::control::{PositionController, SlidingModeController};
+use crate::control::{ContactLaw, FourWayController, ImpedanceLaw, PositionController, SlidingModeController};
 use crate::error::{positive, CoreError, Result};
-use crate::model::State;
+use crate::model::{valve_flow, State};
 use crate::params::Params;
 use crate::plant::{Input, Plant, Wall};
 use crate::reference::Reference;
+use crate::sensors::{SensorSpec, Sensors};
+
+/// The inner (valve-level) controller.
+// One value per run, never moved in the loop: boxing the large variant buys nothing.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone)]
+pub enum Inner {
+    /// The proposed MIMO force/stiffness controller, two 3-way valves.
+    Independent(SlidingModeController),
+    /// The baseline's single-DOF force loop on a 4-way valve.
+    FourWay(FourWayController),
+}
 
 /// Where the force demand F_d comes from.
 // One value per run, never moved in the loop: boxing the large variant buys nothing.
@@ -29,6 +41,10 @@ pub enum ForceDemand {
         /// force reference, N
         f_ref: Reference,
     },
+    /// The proposed controller's contact law: exogenous F_c plus passive damping.
+    Contact(ContactLaw),
+    /// The baseline's impedance law with explicit force feedback.
+    Impedance(ImpedanceLaw),
 }
 
 /// Everything one closed-loop run needs.
@@ -38,8 +54,8 @@ pub struct Setup {
     pub plant: Params,
     /// initial plant state (default: `State::rest`)
     pub initial: Option<State>,
-    /// the inner force/stiffness controller
-    pub ctrl: SlidingModeController,
+    /// the inner controller
+    pub ctrl: Inner,
     /// the force demand
     pub demand: ForceDemand,
     /// stiffness reference K_d, N/m
@@ -48,6 +64,10 @@ pub struct Setup {
     pub f_ext: Option<Reference>,
     /// an environment wall, if any
     pub wall: Option<Wall>,
+    /// sampled, imperfect sensors (`None`: the controller sees the true state)
+    pub sensors: Option<SensorSpec>,
+    /// valve spool time constant, s (`None`: ideal valves)
+    pub valve_tau: Option<f64>,
     /// controller sample period, s
     pub dt_control: f64,
     /// RK4 steps per controller sample (plant step = dt_control / substeps)
@@ -94,6 +114,12 @@ pub struct Trace {
     pub mdot_b: Vec<f64>,
     /// environment (wall) force, N
     pub f_env: Vec<f64>,
+    /// measured position (encoder), m
+    pub x_meas: Vec<f64>,
+    /// estimated velocity the controller used, m/s
+    pub v_meas: Vec<f64>,
+    /// load-cell reading of F_env, N
+    pub f_meas: Vec<f64>,
     /// the valves saturated (exact solution outside the box)
     pub saturated: Vec<bool>,
     /// K_d (or F_d) was infeasible
@@ -123,6 +149,9 @@ impl Trace {
             mdot_a: v(),
             mdot_b: v(),
             f_env: v(),
+            x_meas: v(),
+            v_meas: v(),
+            f_meas: v(),
             saturated: Vec::with_capacity(n),
             infeasible: Vec::with_capacity(n),
             final_state: State::default(),
@@ -165,25 +194,59 @@ pub fn simulate(setup: &Setup) -> Result<Trace> {
     let n = setup.check()?;
     let mut plant = Plant::new(setup.plant, setup.dt_control / setup.substeps as f64, setup.initial)?;
     plant.set_wall(setup.wall);
+    plant.set_valve_lag(setup.valve_tau)?;
+    let mut sensors = setup.sensors.map(|sp| Sensors::new(sp, setup.dt_control)).transpose()?;
+    let delay = setup.sensors.is_some_and(|sp| sp.delay);
     let mut ctrl = setup.ctrl.clone();
+    // The outer laws may keep memory (the contact law's fade): a run owns its copy.
+    let mut demand = setup.demand.clone();
+    let mut pending = [0.0; 2];
     let mut tr = Trace::with_capacity(n);
     for i in 0..n {
         let t = i as f64 * setup.dt_control;
         let s = plant.state();
-        let (x_d, f_d, df_d) = match &setup.demand {
+        let f_env = setup.wall.map_or(0.0, |w| w.force(s.x, s.v));
+        let (m, f_meas) = match sensors.as_mut() {
+            Some(sn) => {
+                let r = sn.measure(&s, f_env);
+                (r.state, r.f_env)
+            }
+            None => (s, f_env),
+        };
+        let (x_d, f_d, df_d) = match &mut demand {
             ForceDemand::Position { outer, x_ref } => {
                 let r = x_ref.eval(t);
-                let (f_d, df_d) = outer.step(&s, &r);
+                let (f_d, df_d) = outer.step(&m, &r);
                 (r[0], f_d, df_d)
             }
             ForceDemand::Direct { f_ref } => {
                 let r = f_ref.eval(t);
                 (f64::NAN, r[0], r[1])
             }
+            ForceDemand::Contact(law) => {
+                let (f_d, df_d) = law.demand(t, &m, f_meas, setup.dt_control);
+                (f64::NAN, f_d, df_d)
+            }
+            ForceDemand::Impedance(law) => {
+                let (f_d, df_d) = law.demand(t, &m, f_meas);
+                (law.x0.eval(t)[0], f_d, df_d)
+            }
         };
         let kr = setup.k_ref.eval(t);
-        let area = ctrl.step(&s, f_d, df_d, kr[0], kr[1])?;
-        let d = *ctrl.last();
+        let (area, mdot, band, saturated, infeasible) = match &mut ctrl {
+            Inner::Independent(c) => {
+                let area = c.step(&m, f_d, df_d, kr[0], kr[1])?;
+                let d = c.last();
+                (area, [d.mdot[0], d.mdot[1]], d.band, d.saturated, d.infeasible)
+            }
+            Inner::FourWay(c) => {
+                let area = c.step(&m, f_d, df_d);
+                let p = c.model();
+                let mdot = [valve_flow(p, m.p_a, area[0]), valve_flow(p, m.p_b, area[1])];
+                (area, mdot, (f64::NAN, f64::NAN), area[0].abs() >= p.a_v_max, false)
+            }
+        };
+        let applied = if delay { core::mem::replace(&mut pending, area) } else { area };
         let f_ext = setup.f_ext.as_ref().map_or(0.0, |r| r.eval(t)[0]);
         tr.t.push(t);
         tr.x.push(s.x);
@@ -195,16 +258,19 @@ pub fn simulate(setup: &Setup) -> Result<Trace> {
         tr.f_d.push(f_d);
         tr.k.push(crate::model::stiffness(&setup.plant, &s));
         tr.k_d.push(kr[0]);
-        tr.k_min.push(d.band.0);
-        tr.k_max.push(d.band.1);
-        tr.area_a.push(area[0]);
-        tr.area_b.push(area[1]);
-        tr.mdot_a.push(d.mdot[0]);
-        tr.mdot_b.push(d.mdot[1]);
-        tr.f_env.push(setup.wall.map_or(0.0, |w| w.force(s.x, s.v)));
-        tr.saturated.push(d.saturated);
-        tr.infeasible.push(d.infeasible);
-        let u = Input { area_a: area[0], area_b: area[1], f_ext };
+        tr.k_min.push(band.0);
+        tr.k_max.push(band.1);
+        tr.area_a.push(applied[0]);
+        tr.area_b.push(applied[1]);
+        tr.mdot_a.push(mdot[0]);
+        tr.mdot_b.push(mdot[1]);
+        tr.f_env.push(f_env);
+        tr.x_meas.push(m.x);
+        tr.v_meas.push(m.v);
+        tr.f_meas.push(f_meas);
+        tr.saturated.push(saturated);
+        tr.infeasible.push(infeasible);
+        let u = Input { area_a: applied[0], area_b: applied[1], f_ext };
         plant.step_unchecked(&u, setup.substeps)?;
     }
     tr.final_state = plant.state();
@@ -242,7 +308,7 @@ mod tests {
         Setup {
             plant: p,
             initial: Some(s0),
-            ctrl: SlidingModeController::new(p, [5e3, 5e5], [10.0, 1e3], Mode::Track).unwrap(),
+            ctrl: Inner::Independent(SlidingModeController::new(p, [5e3, 5e5], [10.0, 1e3], Mode::Track).unwrap()),
             demand: ForceDemand::Position {
                 outer: PositionController::new(p, 20.0).unwrap(),
                 x_ref: Reference::sine(0.04, 0.5, 0.0, 0.0).unwrap(),
@@ -250,6 +316,8 @@ mod tests {
             k_ref: Reference::sine(3000.0, 0.5, 8000.0, 0.0).unwrap(),
             f_ext: None,
             wall: None,
+            sensors: None,
+            valve_tau: None,
             dt_control: 1e-3,
             substeps: 10,
             duration: 0.5,

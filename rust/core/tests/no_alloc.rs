@@ -20,7 +20,8 @@ use pneuctl_core::control::RefSample;
 use pneuctl_core::model::State;
 use pneuctl_core::plant::{derivative, rk4_step, Input, Plant, Wall};
 use pneuctl_core::reference::{Reference, Spline};
-use pneuctl_core::sim::{simulate, ForceDemand, Setup};
+use pneuctl_core::sim::{simulate, ForceDemand, Inner, Setup};
+use pneuctl_core::{ContactLaw, FourWayController, ImpedanceLaw, SensorSpec};
 use pneuctl_core::{Mode, Params, PositionController, SlidingModeController};
 
 struct Counting;
@@ -207,11 +208,15 @@ fn setup(duration: f64, demand: ForceDemand, wall: Option<Wall>) -> Setup {
     Setup {
         plant: p,
         initial: None,
-        ctrl: SlidingModeController::new(p, [5e3, 5e5], [10.0, 1000.0], Mode::Track).expect("valid"),
+        ctrl: Inner::Independent(
+            SlidingModeController::new(p, [5e3, 5e5], [10.0, 1000.0], Mode::Track).expect("valid"),
+        ),
         demand,
         k_ref: Reference::sine(3000.0, 0.5, 8000.0, 0.0).expect("valid"),
         f_ext: Some(Reference::steps(0.0, vec![0.05], vec![3.0], 0.01).expect("valid")),
         wall,
+        sensors: None,
+        valve_tau: None,
         dt_control: 1e-3,
         substeps: 10,
         duration,
@@ -243,5 +248,34 @@ fn simulate_allocates_independently_of_run_length() {
              ({n_short} for 100 samples, {n_long} for 2000): the loop allocates"
         );
         println!("{name}: simulate() made {n_long} allocations (trace buffers)");
+    }
+}
+
+#[test]
+fn simulate_with_sensors_lag_and_contact_laws_allocates_independently_of_run_length() {
+    let p = Params::default();
+    let wall = Wall::new(0.0, 1e6, 2.0 * 0.1 * (1e6_f64 * p.m).sqrt()).expect("valid");
+    let sensors = SensorSpec { pressure_noise: 300.0, force_noise: 0.2, delay: true, seed: 3, ..SensorSpec::default() };
+    let contact =
+        ForceDemand::Contact(ContactLaw::new(Reference::constant(50.0).expect("valid"), 1000.0, 0.5, 0.05).expect("valid"));
+    let x0 = Reference::Samples(Spline::new(vec![0.0, 1.0], vec![-0.04, 0.01]).expect("valid"));
+    let impedance = ForceDemand::Impedance(ImpedanceLaw::new(p, x0, 5e3, 300.0, 1.0, 50.0).expect("valid"));
+    let four_way = Inner::FourWay(FourWayController::new(p, 5e3, 10.0).expect("valid"));
+    for (name, demand, inner) in [("proposed", contact, None), ("baseline", impedance, Some(four_way))] {
+        let make = |duration| {
+            let mut s = setup(duration, demand.clone(), Some(wall));
+            s.sensors = Some(sensors);
+            s.valve_tau = Some(1.6e-3);
+            s.f_ext = None;
+            s.initial = Some(State::new(-0.04, 0.0, 3e5, 3e5));
+            if let Some(i) = &inner {
+                s.ctrl = i.clone();
+            }
+            s
+        };
+        let (short, long) = (make(0.1), make(2.0));
+        let (_, n_short) = count(|| simulate(&short).expect("runs"));
+        let (_, n_long) = count(|| simulate(&long).expect("runs"));
+        assert_eq!(n_short, n_long, "{name}: {n_short} vs {n_long}: the loop allocates");
     }
 }

@@ -247,6 +247,15 @@ impl PyReference {
         Ok(Self { inner: Reference::Samples(Spline::new(t, y).py()?), desc })
     }
 
+    /// Piecewise-linear interpolation of sampled (t, y), held outside the
+    /// samples: a ramp, e.g. a virtual point moving at a set speed.
+    #[staticmethod]
+    fn linear(t: PyReadonlyArray1<'_, f64>, y: PyReadonlyArray1<'_, f64>) -> PyResult<Self> {
+        let (t, y) = (t.as_slice()?.to_vec(), y.as_slice()?.to_vec());
+        let desc = format!("Reference.linear(<{} samples>)", t.len());
+        Ok(Self { inner: Reference::linear(t, y).py()?, desc })
+    }
+
     /// (r, dr/dt, d²r/dt², d³r/dt³) at time t (s).
     fn __call__(&self, t: f64) -> (f64, f64, f64, f64) {
         let r = self.inner.eval(t);

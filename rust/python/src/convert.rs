@@ -51,3 +51,11 @@ pub fn pair(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<[f64; 2]> {
 pub fn state_tuple(s: &State) -> (f64, f64, f64, f64) {
     (s.x, s.v, s.p_a, s.p_b)
 }
+
+/// A count >= 1 named `name` (Python ints may be negative; the core's are not).
+pub fn count(n: i64, name: &str) -> PyResult<usize> {
+    usize::try_from(n)
+        .ok()
+        .filter(|&k| k >= 1)
+        .ok_or_else(|| crate::errors::input_error(format!("argument {name} = {n} is invalid: must be an integer >= 1")))
+}

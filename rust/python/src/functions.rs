@@ -229,3 +229,15 @@ pub fn derivative(
     let (d, _) = core_derivative(&params.0, &s, &u, None);
     Ok((d[0], d[1], d[2], d[3]))
 }
+
+/// Force of a unilateral wall on the piston (opposing +x), N:
+/// k_env (x - x_wall) + b_env v min(1, (x - x_wall)/ramp) for x > x_wall, never
+/// negative, zero out of contact; the damping ramps in over the first 10 nm
+/// of penetration so the force is continuous at x_wall.
+#[pyfunction]
+pub fn wall_force(x: f64, v: f64, x_wall: f64, k_env: f64, b_env: f64) -> PyResult<f64> {
+    let w = pneuctl_core::Wall::new(x_wall, k_env, b_env).py()?;
+    pneuctl_core::error::finite("x", x).py()?;
+    pneuctl_core::error::finite("v", v).py()?;
+    Ok(w.force(x, v))
+}

@@ -9,6 +9,7 @@
 
 use pyo3::prelude::*;
 
+mod contact;
 mod control;
 mod convert;
 mod errors;
@@ -25,6 +26,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<control::PySmc>()?;
     m.add_class::<control::PyPosition>()?;
     m.add_class::<control::PyReference>()?;
+    m.add_class::<contact::PyFourWay>()?;
+    m.add_class::<contact::PyContactLaw>()?;
+    m.add_class::<contact::PyImpedanceLaw>()?;
+    m.add_class::<contact::PySensors>()?;
     m.add_function(wrap_pyfunction!(params::_params_from_dict, m)?)?;
     m.add_function(wrap_pyfunction!(functions::mass_flow, m)?)?;
     m.add_function(wrap_pyfunction!(functions::mass_flow_array, m)?)?;
@@ -39,6 +44,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(functions::force_range, m)?)?;
     m.add_function(wrap_pyfunction!(functions::valve_area_for, m)?)?;
     m.add_function(wrap_pyfunction!(functions::derivative, m)?)?;
+    m.add_function(wrap_pyfunction!(functions::wall_force, m)?)?;
     m.add_function(wrap_pyfunction!(sim::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(sim::simulate_batch, m)?)?;
     m.add("DEFAULT_K", control::DEFAULT_K)?;

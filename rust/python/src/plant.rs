@@ -51,7 +51,8 @@ impl PyPlant {
     ///     InputError: an area out of range or non-finite, n < 1, or the
     ///         integration diverged (dt too long); the plant keeps its last good state.
     #[pyo3(signature = (area_a, area_b, f_ext = 0.0, n = 1))]
-    fn step(&mut self, area_a: f64, area_b: f64, f_ext: f64, n: usize) -> PyResult<(f64, f64, f64, f64)> {
+    fn step(&mut self, area_a: f64, area_b: f64, f_ext: f64, n: i64) -> PyResult<(f64, f64, f64, f64)> {
+        let n = crate::convert::count(n, "n")?;
         let s = self.inner.step(&Input { area_a, area_b, f_ext }, n).py()?;
         Ok(state_tuple(&s))
     }
@@ -108,6 +109,25 @@ impl PyPlant {
         let w = wall.map(|(x_w, k, b)| Wall::new(x_w, k, b)).transpose().py()?;
         self.inner.set_wall(w);
         Ok(())
+    }
+
+    /// Valve spool time constant τ, s (None: ideal valves). The actual area
+    /// then follows the command through τ dA/dt = A_cmd - A, solved exactly per step.
+    #[getter(valve_time_constant)]
+    fn get_valve_tau(&self) -> Option<f64> {
+        self.inner.valve_lag()
+    }
+
+    #[setter(valve_time_constant)]
+    fn set_valve_tau(&mut self, tau: Option<f64>) -> PyResult<()> {
+        self.inner.set_valve_lag(tau).py()
+    }
+
+    /// Actual signed valve areas (a, b) after the last step, m^2.
+    #[getter]
+    fn valve_area(&self) -> (f64, f64) {
+        let a = self.inner.valve_area();
+        (a[0], a[1])
     }
 
     fn __repr__(&self) -> String {

@@ -1,117 +1,218 @@
-//! `pneuctl._core.simulate`: the closed loop run in Rust with the GIL released.
+//! `pneuctl._core.simulate` and `simulate_batch`: closed loops run in Rust
+//! with the GIL released.
 
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pneuctl_core::control::PositionController;
 use pneuctl_core::plant::Wall;
-use pneuctl_core::sim::{simulate as core_simulate, simulate_batch as simulate_batch_core, ForceDemand, Setup, Trace};
-use pneuctl_core::Reference;
+use pneuctl_core::sensors::SensorSpec;
+use pneuctl_core::sim::{
+    simulate as core_simulate, simulate_batch as simulate_batch_core, ForceDemand, Inner, Setup, Trace,
+};
+use pneuctl_core::{Mode, Params, Reference};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
+use crate::contact::{PyContactLaw, PyFourWay, PyImpedanceLaw, PySensors};
 use crate::control::{reference, PyPosition, PySmc};
 use crate::errors::{input_error, type_error, IntoPyResult};
 use crate::params::PyParams;
 
-/// Build a [`Setup`] from the Python arguments (shared with the batch runner).
+/// The inner controller given from Python.
+fn inner(controller: &Bound<'_, PyAny>) -> PyResult<Inner> {
+    if let Ok(c) = controller.cast::<PySmc>() {
+        return Ok(Inner::Independent(c.borrow().inner.clone()));
+    }
+    if let Ok(c) = controller.cast::<PyFourWay>() {
+        return Ok(Inner::FourWay(c.get().inner));
+    }
+    Err(type_error("controller must be a SlidingModeController or a FourWayForceController"))
+}
+
+fn inner_model(i: &Inner) -> &Params {
+    match i {
+        Inner::Independent(c) => c.model(),
+        Inner::FourWay(c) => c.model(),
+    }
+}
+
+/// Arguments every run of a call shares, parsed once.
+struct Shared {
+    ctrl: Inner,
+    demand: ForceDemand,
+    k_ref: Reference,
+    f_ext: Option<Reference>,
+    wall: Option<Wall>,
+    sensors: Option<SensorSpec>,
+    valve_tau: Option<f64>,
+    dt_control: f64,
+    substeps: usize,
+    duration: f64,
+    /// the position loop was left to default (it then follows the controller's model)
+    default_outer: bool,
+}
+
 #[allow(clippy::too_many_arguments)]
-pub fn setup(
-    params: &PyParams,
-    controller: &PySmc,
+fn shared(
+    controller: &Bound<'_, PyAny>,
     duration: f64,
     k_ref: Option<Reference>,
     x_ref: Option<Reference>,
     f_ref: Option<Reference>,
+    force_law: Option<&Bound<'_, PyAny>>,
     position: Option<&PyPosition>,
     dt_control: f64,
-    substeps: usize,
-    state: Option<&Bound<'_, PyAny>>,
+    substeps: i64,
     f_ext: Option<&Bound<'_, PyAny>>,
     wall: Option<(f64, f64, f64)>,
-) -> PyResult<Setup> {
-    let ctrl = controller.inner.clone();
-    let demand = match (x_ref, f_ref) {
-        (Some(x), None) => {
+    sensors: Option<&PySensors>,
+    valve_time_constant: Option<f64>,
+) -> PyResult<Shared> {
+    let ctrl = inner(controller)?;
+    let demand = match (x_ref, f_ref, force_law) {
+        (Some(x), None, None) => {
             let outer = match position {
                 Some(p) => p.inner,
-                None => PositionController::new(*ctrl.model(), 20.0).py()?,
+                None => PositionController::new(*inner_model(&ctrl), 20.0).py()?,
             };
             ForceDemand::Position { outer, x_ref: x }
         }
-        (None, Some(f)) => ForceDemand::Direct { f_ref: f },
-        _ => return Err(input_error("give exactly one of x_ref (position control) and f_ref (force control)")),
+        (None, Some(f), None) => ForceDemand::Direct { f_ref: f },
+        (None, None, Some(law)) => {
+            if let Ok(l) = law.cast::<PyContactLaw>() {
+                ForceDemand::Contact(l.get().inner.clone())
+            } else if let Ok(l) = law.cast::<PyImpedanceLaw>() {
+                ForceDemand::Impedance(l.get().inner.clone())
+            } else {
+                return Err(type_error("force_law must be a ContactForceLaw or an ImpedanceLaw"));
+            }
+        }
+        _ => {
+            return Err(input_error(
+                "give exactly one of x_ref (position control), f_ref (force control) and force_law (contact)",
+            ))
+        }
     };
+    let needs_k = matches!(&ctrl, Inner::Independent(c) if c.mode() == Mode::Track);
     let k_ref = match k_ref {
         Some(k) => k,
-        None if ctrl.mode() == pneuctl_core::Mode::Track => {
-            return Err(input_error("k_ref is required in mode \"track\" (a stiffness demand, N/m)"));
-        }
-        None => pneuctl_core::Reference::Constant(0.0),
+        None if needs_k => return Err(input_error("k_ref is required in mode \"track\" (a stiffness demand, N/m)")),
+        None => Reference::Constant(0.0),
     };
-    let initial = state.map(crate::convert::state).transpose()?;
-    let f_ext = f_ext.map(|o| reference(o, "f_ext")).transpose()?;
-    let wall = wall.map(|(x, k, b)| Wall::new(x, k, b)).transpose().py()?;
-    let s = Setup { plant: params.0, initial, ctrl, demand, k_ref, f_ext, wall, dt_control, substeps, duration };
-    s.check().py()?;
-    Ok(s)
+    Ok(Shared {
+        ctrl,
+        demand,
+        k_ref,
+        f_ext: f_ext.map(|o| reference(o, "f_ext")).transpose()?,
+        wall: wall.map(|(x, k, b)| Wall::new(x, k, b)).transpose().py()?,
+        sensors: sensors.map(|s| s.inner),
+        valve_tau: valve_time_constant,
+        dt_control,
+        substeps: crate::convert::count(substeps, "substeps")?,
+        duration,
+        default_outer: position.is_none(),
+    })
+}
+
+impl Shared {
+    fn setup(&self, plant: Params, initial: Option<pneuctl_core::State>) -> PyResult<Setup> {
+        let s = Setup {
+            plant,
+            initial,
+            ctrl: self.ctrl.clone(),
+            demand: self.demand.clone(),
+            k_ref: self.k_ref.clone(),
+            f_ext: self.f_ext.clone(),
+            wall: self.wall,
+            sensors: self.sensors,
+            valve_tau: self.valve_tau,
+            dt_control: self.dt_control,
+            substeps: self.substeps,
+            duration: self.duration,
+        };
+        s.check().py()?;
+        if let Some(tau) = s.valve_tau {
+            pneuctl_core::error::positive("valve_time_constant", tau).py()?;
+        }
+        if let Some(st) = &s.initial {
+            pneuctl_core::model::check_initial_state(&s.plant, st).py()?;
+        }
+        Ok(s)
+    }
+}
+
+macro_rules! trace_columns {
+    ($put:ident) => {
+        $put!(
+            t, x, v, p_a, p_b, x_d, f, f_d, k, k_d, k_min, k_max, area_a, area_b, mdot_a, mdot_b, f_env, x_meas,
+            v_meas, f_meas, saturated, infeasible
+        )
+    };
 }
 
 /// The trace as a dict of numpy arrays (moved, not copied).
-pub fn trace_dict<'py>(py: Python<'py>, tr: Trace) -> PyResult<Bound<'py, PyDict>> {
+fn trace_dict<'py>(py: Python<'py>, tr: Trace) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     let fs = tr.final_state;
     macro_rules! put {
         ($($f:ident),*) => { $( d.set_item(stringify!($f), PyArray1::from_vec(py, tr.$f))?; )* };
     }
-    put!(
-        t, x, v, p_a, p_b, x_d, f, f_d, k, k_d, k_min, k_max, area_a, area_b, mdot_a, mdot_b, f_env, saturated,
-        infeasible
-    );
+    trace_columns!(put);
     d.set_item("final_state", (fs.x, fs.v, fs.p_a, fs.p_b))?;
     Ok(d)
 }
 
+fn conv<'py>(o: Option<&Bound<'py, PyAny>>, name: &str) -> PyResult<Option<Reference>> {
+    o.map(|r| reference(r, name)).transpose()
+}
+
 /// Run one closed loop in Rust (GIL released); see ``pneuctl.simulate``.
 #[pyfunction]
-#[pyo3(signature = (params, controller, *, duration, k_ref = None, x_ref = None, f_ref = None, position = None,
-                    dt_control = 1e-3, substeps = 10, state = None, f_ext = None, wall = None))]
+#[pyo3(signature = (params, controller, *, duration, k_ref = None, x_ref = None, f_ref = None, force_law = None,
+                    position = None, dt_control = 1e-3, substeps = 10, state = None, f_ext = None, wall = None,
+                    sensors = None, valve_time_constant = None))]
 #[allow(clippy::too_many_arguments)]
 pub fn simulate<'py>(
     py: Python<'py>,
     params: &PyParams,
-    controller: &PySmc,
+    controller: &Bound<'py, PyAny>,
     duration: f64,
     k_ref: Option<&Bound<'py, PyAny>>,
     x_ref: Option<&Bound<'py, PyAny>>,
     f_ref: Option<&Bound<'py, PyAny>>,
+    force_law: Option<&Bound<'py, PyAny>>,
     position: Option<PyRef<'py, PyPosition>>,
     dt_control: f64,
-    substeps: usize,
+    substeps: i64,
     state: Option<&Bound<'py, PyAny>>,
     f_ext: Option<&Bound<'py, PyAny>>,
     wall: Option<(f64, f64, f64)>,
+    sensors: Option<PyRef<'py, PySensors>>,
+    valve_time_constant: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let conv = |o: Option<&Bound<'py, PyAny>>, name| o.map(|r| reference(r, name)).transpose();
-    let (k_ref, x_ref, f_ref) = (conv(k_ref, "k_ref")?, conv(x_ref, "x_ref")?, conv(f_ref, "f_ref")?);
-    let s = setup(
-        params,
+    let sh = shared(
         controller,
         duration,
-        k_ref,
-        x_ref,
-        f_ref,
+        conv(k_ref, "k_ref")?,
+        conv(x_ref, "x_ref")?,
+        conv(f_ref, "f_ref")?,
+        force_law,
         position.as_deref(),
         dt_control,
         substeps,
-        state,
         f_ext,
         wall,
+        sensors.as_deref(),
+        valve_time_constant,
     )?;
+    let s = sh.setup(params.0, state.map(crate::convert::state).transpose()?)?;
     let tr = py.detach(|| core_simulate(&s)).py()?;
     trace_dict(py, tr)
 }
 
+type Size = Option<(usize, &'static str)>;
+
 /// Length of a per-run argument, checked against the batch size seen so far.
-fn agree(n: &mut Option<(usize, &'static str)>, len: usize, name: &'static str) -> PyResult<()> {
+fn agree(n: &mut Size, len: usize, name: &'static str) -> PyResult<()> {
     match *n {
         Some((m, other)) if m != len => Err(input_error(format!(
             "argument {name} has {len} runs but {other} has {m}: every per-run argument must have the same length"
@@ -123,12 +224,8 @@ fn agree(n: &mut Option<(usize, &'static str)>, len: usize, name: &'static str) 
     }
 }
 
-/// A per-run list of references (a Python sequence) or one shared reference.
-fn refs(
-    obj: Option<&Bound<'_, PyAny>>,
-    name: &'static str,
-    n: &mut Option<(usize, &'static str)>,
-) -> PyResult<Option<Vec<Reference>>> {
+/// A per-run list of references (a Python sequence), or `None` for one shared reference.
+fn refs(obj: Option<&Bound<'_, PyAny>>, name: &'static str, n: &mut Size) -> PyResult<Option<Vec<Reference>>> {
     let Some(o) = obj else { return Ok(None) };
     if o.cast::<crate::control::PyReference>().is_ok() || o.extract::<f64>().is_ok() {
         return Ok(None);
@@ -141,11 +238,7 @@ fn refs(
 }
 
 /// Per-run parameter overrides: dict keyword -> 1-D float array.
-fn overrides(
-    obj: Option<&Bound<'_, PyDict>>,
-    name: &'static str,
-    n: &mut Option<(usize, &'static str)>,
-) -> PyResult<Vec<(String, Vec<f64>)>> {
+fn overrides(obj: Option<&Bound<'_, PyDict>>, name: &'static str, n: &mut Size) -> PyResult<Vec<(String, Vec<f64>)>> {
     let Some(d) = obj else { return Ok(Vec::new()) };
     let mut out = Vec::new();
     for (k, v) in d.iter() {
@@ -160,11 +253,11 @@ fn overrides(
     Ok(out)
 }
 
-/// An (N, m) float64 array as rows.
+/// An (N, M) float64 array as rows.
 fn rows<const M: usize>(
     obj: Option<&Bound<'_, PyAny>>,
     name: &'static str,
-    n: &mut Option<(usize, &'static str)>,
+    n: &mut Size,
 ) -> PyResult<Option<Vec<[f64; M]>>> {
     let Some(o) = obj else { return Ok(None) };
     let arr: PyReadonlyArray2<'_, f64> =
@@ -177,7 +270,7 @@ fn rows<const M: usize>(
     Ok(Some(a.rows().into_iter().map(|r| core::array::from_fn(|j| r[j])).collect()))
 }
 
-fn with_overrides(base: &pneuctl_core::Params, ov: &[(String, Vec<f64>)], i: usize) -> PyResult<pneuctl_core::Params> {
+fn with_overrides(base: &Params, ov: &[(String, Vec<f64>)], i: usize) -> PyResult<Params> {
     if ov.is_empty() {
         return Ok(*base);
     }
@@ -185,27 +278,29 @@ fn with_overrides(base: &pneuctl_core::Params, ov: &[(String, Vec<f64>)], i: usi
     for (k, vals) in ov {
         v.set(k, vals[i]).py()?;
     }
-    pneuctl_core::Params::new(v).map_err(|e| input_error(format!("run {i}: {e}")))
+    Params::new(v).map_err(|e| input_error(format!("run {i}: {e}")))
 }
 
 /// Run N independent closed loops in parallel (rayon, GIL released); see
 /// ``pneuctl.simulate_batch``.
 #[pyfunction]
-#[pyo3(signature = (params, controller, *, duration, k_ref = None, x_ref = None, f_ref = None, position = None,
-                    dt_control = 1e-3, substeps = 10, states = None, plant = None, model = None, k = None, phi = None,
-                    f_ext = None, wall = None, n = None, threads = None))]
+#[pyo3(signature = (params, controller, *, duration, k_ref = None, x_ref = None, f_ref = None, force_law = None,
+                    position = None, dt_control = 1e-3, substeps = 10, states = None, plant = None, model = None,
+                    k = None, phi = None, f_ext = None, wall = None, walls = None, sensors = None,
+                    valve_time_constant = None, n = None, threads = None))]
 #[allow(clippy::too_many_arguments, clippy::too_many_lines)]
 pub fn simulate_batch<'py>(
     py: Python<'py>,
     params: &PyParams,
-    controller: &PySmc,
+    controller: &Bound<'py, PyAny>,
     duration: f64,
     k_ref: Option<&Bound<'py, PyAny>>,
     x_ref: Option<&Bound<'py, PyAny>>,
     f_ref: Option<&Bound<'py, PyAny>>,
+    force_law: Option<&Bound<'py, PyAny>>,
     position: Option<PyRef<'py, PyPosition>>,
     dt_control: f64,
-    substeps: usize,
+    substeps: i64,
     states: Option<&Bound<'py, PyAny>>,
     plant: Option<&Bound<'py, PyDict>>,
     model: Option<&Bound<'py, PyDict>>,
@@ -213,61 +308,81 @@ pub fn simulate_batch<'py>(
     phi: Option<&Bound<'py, PyAny>>,
     f_ext: Option<&Bound<'py, PyAny>>,
     wall: Option<(f64, f64, f64)>,
-    n: Option<usize>,
-    threads: Option<usize>,
+    walls: Option<&Bound<'py, PyAny>>,
+    sensors: Option<PyRef<'py, PySensors>>,
+    valve_time_constant: Option<f64>,
+    n: Option<i64>,
+    threads: Option<i64>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let mut size: Option<(usize, &'static str)> = n.map(|m| (m, "n"));
+    let n = n.map(|m| crate::convert::count(m, "n")).transpose()?;
+    let threads = threads.map(|m| crate::convert::count(m, "threads")).transpose()?;
+    let mut size: Size = n.map(|m| (m, "n"));
     let x_list = refs(x_ref, "x_ref", &mut size)?;
     let f_list = refs(f_ref, "f_ref", &mut size)?;
     let k_list = refs(k_ref, "k_ref", &mut size)?;
     let s_rows = rows::<4>(states, "states", &mut size)?;
     let k_rows = rows::<2>(k, "k", &mut size)?;
     let phi_rows = rows::<2>(phi, "phi", &mut size)?;
+    let wall_rows = rows::<3>(walls, "walls", &mut size)?;
     let plant_ov = overrides(plant, "plant", &mut size)?;
     let model_ov = overrides(model, "model", &mut size)?;
     let Some((count, _)) = size else {
         return Err(input_error(
-            "give the batch size: n, or per-run arrays (states, plant, model, k, phi) or lists of references",
+            "give the batch size: n, or per-run arrays (states, plant, model, k, phi, walls) or lists of references",
         ));
     };
     if count == 0 {
         return Err(input_error("argument n = 0 is invalid: a batch needs at least 1 run"));
     }
-    // The shared parts, checked once; a per-run list stands in with its first entry.
-    let shared = |l: &Option<Vec<Reference>>, o: Option<&Bound<'py, PyAny>>, name| -> PyResult<Option<Reference>> {
-        match l {
-            Some(v) => Ok(v.first().cloned()),
-            None => o.map(|r| reference(r, name)).transpose(),
-        }
+    if wall.is_some() && wall_rows.is_some() {
+        return Err(input_error("give wall (shared) or walls (per run), not both"));
+    }
+    // A per-run list stands in with its first entry for the shared checks.
+    let first = |l: &Option<Vec<Reference>>, o, name| match l {
+        Some(v) => Ok(v.first().cloned()),
+        None => conv(o, name),
     };
-    let base = setup(
-        params,
+    let sh = shared(
         controller,
         duration,
-        shared(&k_list, k_ref, "k_ref")?,
-        shared(&x_list, x_ref, "x_ref")?,
-        shared(&f_list, f_ref, "f_ref")?,
+        first(&k_list, k_ref, "k_ref")?,
+        first(&x_list, x_ref, "x_ref")?,
+        first(&f_list, f_ref, "f_ref")?,
+        force_law,
         position.as_deref(),
         dt_control,
         substeps,
-        None,
         f_ext,
         wall,
+        sensors.as_deref(),
+        valve_time_constant,
     )?;
+    let per_run_ctrl = !model_ov.is_empty() || k_rows.is_some() || phi_rows.is_some();
+    let smc = match &sh.ctrl {
+        Inner::Independent(c) => Some(c.clone()),
+        Inner::FourWay(_) if per_run_ctrl => {
+            return Err(input_error("per-run model, k and phi apply to a SlidingModeController only"));
+        }
+        Inner::FourWay(_) => None,
+    };
     let mut setups = Vec::with_capacity(count);
+    let run_err = |i: usize| move |e: PyErr| input_error(format!("run {i}: {e}"));
     for i in 0..count {
-        let mut s = base.clone();
-        s.plant = with_overrides(&params.0, &plant_ov, i)?;
-        let ctrl_model = with_overrides(controller.inner.model(), &model_ov, i)?;
-        let kappa = k_rows.as_ref().map_or(controller.inner.kappa(), |r| r[i]);
-        let layer = phi_rows.as_ref().map_or(controller.inner.phi(), |r| r[i]);
-        s.ctrl = pneuctl_core::SlidingModeController::new(ctrl_model, kappa, layer, controller.inner.mode())
-            .map_err(|e| input_error(format!("run {i}: {e}")))?;
+        let initial = s_rows.as_ref().map(|r| pneuctl_core::State::new(r[i][0], r[i][1], r[i][2], r[i][3]));
+        let mut s = sh.setup(with_overrides(&params.0, &plant_ov, i)?, initial).map_err(run_err(i))?;
+        if let (Some(c), true) = (&smc, per_run_ctrl) {
+            let m = with_overrides(c.model(), &model_ov, i)?;
+            let kappa = k_rows.as_ref().map_or(c.kappa(), |r| r[i]);
+            let layer = phi_rows.as_ref().map_or(c.phi(), |r| r[i]);
+            s.ctrl = Inner::Independent(
+                pneuctl_core::SlidingModeController::new(m, kappa, layer, c.mode()).py().map_err(run_err(i))?,
+            );
+            if let (ForceDemand::Position { outer, .. }, true) = (&mut s.demand, sh.default_outer) {
+                *outer = PositionController::new(m, outer.lam()).py()?;
+            }
+        }
         match &mut s.demand {
-            ForceDemand::Position { outer, x_ref } => {
-                if position.is_none() {
-                    *outer = PositionController::new(ctrl_model, outer.lam()).py()?;
-                }
+            ForceDemand::Position { x_ref, .. } => {
                 if let Some(l) = &x_list {
                     *x_ref = l[i].clone();
                 }
@@ -277,15 +392,13 @@ pub fn simulate_batch<'py>(
                     *f_ref = l[i].clone();
                 }
             }
+            ForceDemand::Contact(_) | ForceDemand::Impedance(_) => {}
         }
         if let Some(l) = &k_list {
             s.k_ref = l[i].clone();
         }
-        if let Some(r) = &s_rows {
-            let st = pneuctl_core::State::new(r[i][0], r[i][1], r[i][2], r[i][3]);
-            pneuctl_core::model::check_initial_state(&s.plant, &st)
-                .map_err(|e| input_error(format!("run {i}: {e}")))?;
-            s.initial = Some(st);
+        if let Some(w) = &wall_rows {
+            s.wall = Some(Wall::new(w[i][0], w[i][1], w[i][2]).py().map_err(run_err(i))?);
         }
         setups.push(s);
     }
@@ -308,10 +421,7 @@ fn stack<'py>(py: Python<'py>, traces: &[Trace]) -> PyResult<Bound<'py, PyDict>>
             d.set_item(stringify!($f), PyArray1::from_vec(py, flat).reshape([n, t])?)?;
         )* };
     }
-    put!(
-        t, x, v, p_a, p_b, x_d, f, f_d, k, k_d, k_min, k_max, area_a, area_b, mdot_a, mdot_b, f_env, saturated,
-        infeasible
-    );
+    trace_columns!(put);
     let fs: Vec<f64> = traces.iter().flat_map(|tr| tr.final_state.to_array()).collect();
     d.set_item("final_state", PyArray1::from_vec(py, fs).reshape([n, 4])?)?;
     Ok(d)
