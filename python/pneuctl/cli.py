@@ -1,7 +1,8 @@
 """The ``pneuctl`` command line.
 
     pneuctl demo                      open-loop valve sequence, printed as a table
-    pneuctl reproduce [--out DIR]     the paper's experiments: plots + summary
+    pneuctl reproduce [--out DIR]     the paper's experiments and the contact study: plots + summary
+    pneuctl contact [--out DIR]       contact stability on a stiff wall, proposed vs impedance control
 """
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from . import _core
 from .physics import force, stiffness
@@ -45,7 +47,16 @@ def _demo(args: argparse.Namespace) -> int:
 def _reproduce(args: argparse.Namespace) -> int:
     from .scenarios import reproduce
 
-    return reproduce(out=args.out, only=args.only, quiet=args.quiet)
+    return reproduce(out=args.out, only=args.only, quiet=args.quiet, contact=not args.no_contact)
+
+
+def _contact(args: argparse.Namespace) -> int:
+    from .contact import write_study
+
+    write_study(out=args.out, k_points=args.points, quiet=args.quiet)
+    if not args.quiet:
+        print(Path(args.out, "contact.md").read_text())
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -64,7 +75,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     r.add_argument("--out", default="pneuctl-results", help="output directory (default ./pneuctl-results)")
     r.add_argument("--only", nargs="+", metavar="NAME", help="run only these scenarios (e.g. fig4 fig6)")
     r.add_argument("--quiet", action="store_true", help="no progress display")
+    r.add_argument("--no-contact", action="store_true", help="skip the contact-stability study")
     r.set_defaults(func=_reproduce)
+
+    c = sub.add_parser("contact", help="contact stability on a stiff wall: proposed vs impedance control over K_env")
+    c.add_argument("--out", default="pneuctl-results", help="output directory (default ./pneuctl-results)")
+    c.add_argument("--points", type=int, default=9, help="K_env grid points from 1e3 to 1e7 N/m (default 9)")
+    c.add_argument("--quiet", action="store_true", help="no progress display")
+    c.set_defaults(func=_contact)
 
     args = ap.parse_args(argv)
     try:

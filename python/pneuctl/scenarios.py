@@ -177,9 +177,11 @@ def _progress(quiet: bool) -> Callable[[str], None]:
 
 
 def reproduce(out: str | Path = "pneuctl-results", only: Sequence[str] | None = None, quiet: bool = False,
-              plots: bool = True) -> int:
+              plots: bool = True, contact: bool = True) -> int:
     """Run the scenarios (all, or ``only``), write ``<name>.png``,
-    ``summary.md`` and ``summary.json`` into ``out``. Returns 0."""
+    ``summary.md`` and ``summary.json`` into ``out``; with ``contact`` (and
+    no ``only``) also the contact-stability study (``contact.md`` ...).
+    Returns 0."""
     names = list(only) if only else list(SCENARIOS)
     unknown = [n for n in names if n not in SCENARIOS]
     if unknown:
@@ -200,7 +202,16 @@ def reproduce(out: str | Path = "pneuctl-results", only: Sequence[str] | None = 
         say(f"[{i}/{len(names)}] {name:<12} {sc.duration:g} s simulated in {t_sim * 1e3:.0f} ms; "
             f"RMS x {_fmt(m['rms_x'], 1e3)} mm, RMS F {_fmt(m['rms_f'])} N, "
             f"RMS K {_fmt(m['rms_k_rel'], 100, 2)} %")
-    write_summary(rows, out)
+    extra = ""
+    if contact and not only:
+        from .contact import write_study
+
+        say("contact stability study (see contact.md):")
+        studies = write_study(out, quiet=quiet, plots=plots)
+        from .contact import _findings
+
+        extra = "\n## Contact stability on a stiff wall (details: contact.md)\n\n" + "\n".join(_findings(studies)) + "\n"
+    write_summary(rows, out, extra)
     say(f"wrote {out / 'summary.md'}, {out / 'summary.json'}" + (" and one PNG per scenario" if plots else ""))
     if not quiet:
         print((out / "summary.md").read_text())

@@ -195,7 +195,9 @@ impl SlidingModeController {
                 Mode::Track => {
                     // The ma of the exact 2x2 solution (Cramer) is where G = c2 on the line.
                     let ma_exact = (c1 * b22 - b12 * c2) / (b11 * b22 - b12 * b21);
-                    let ma = ma_exact.clamp(lo, hi);
+                    // max/min, not clamp: rounding can leave lo a hair above hi when
+                    // c1 sits on the box edge, and clamp panics on an inverted range.
+                    let ma = ma_exact.max(lo).min(hi);
                     (ma, ma != ma_exact)
                 }
             };

@@ -108,7 +108,7 @@ fn orifice_forward(p: &Params, p_u: f64, p_d: f64, area: f64) -> f64 {
     if r <= p.c_r {
         p.choked_coef * area * p_u
     } else {
-        let q = r.powf(p.inv_k);
+        let q = (r.ln() * p.inv_k).exp();
         let s = (q * q - r * q).max(0.0);
         p.unchoked_coef * area * p_u * s.sqrt()
     }
@@ -181,10 +181,19 @@ impl PortGains {
     }
 }
 
-/// Net flow into a chamber at `p_c` through a 3-way valve of signed area `a_v`, kg/s.
+/// Net flow into a chamber at `p_c` through a 3-way valve of signed area
+/// `a_v`, kg/s (SPEC 2: > 0 connects to supply, < 0 to exhaust). Evaluates
+/// Eq. (4) only for the port that is open: bitwise `PortGains::at(..).flow(a_v)`
+/// at half the cost.
 #[inline]
 pub fn valve_flow(p: &Params, p_c: f64, a_v: f64) -> f64 {
-    PortGains::at(p, p_c).flow(a_v)
+    if a_v > 0.0 {
+        a_v * mass_flow(p, p.p_s, p_c, 1.0)
+    } else if a_v < 0.0 {
+        -a_v * mass_flow(p, p.p_atm, p_c, 1.0)
+    } else {
+        0.0
+    }
 }
 
 /// Eq. (1): actuator force `F = P_a A_a - P_b A_b - P_atm A_r`, N.

@@ -4,7 +4,7 @@
 use nalgebra::{Vector2, Vector4};
 
 use crate::error::{finite, positive, CoreError, Result};
-use crate::model::{chamber_lengths, check_initial_state, force, PortGains, State};
+use crate::model::{chamber_lengths, check_initial_state, force, valve_flow, State};
 use crate::params::Params;
 
 /// Inputs held over a plant step.
@@ -111,8 +111,8 @@ fn resisting_force(p: &Params, s: &State, f_ext: f64, wall: Option<&Wall>) -> f6
 ///   V_a = A_a (x_mid,a + x), V̇_a = A_a v, V_b = A_b (x_mid,b - x), V̇_b = -A_b v
 #[inline]
 pub fn derivative(p: &Params, s: &State, u: &Input, wall: Option<&Wall>) -> (Vector4<f64>, Vector2<f64>) {
-    let mdot_a = PortGains::at(p, s.p_a).flow(u.area_a);
-    let mdot_b = PortGains::at(p, s.p_b).flow(u.area_b);
+    let mdot_a = valve_flow(p, s.p_a, u.area_a);
+    let mdot_b = valve_flow(p, s.p_b, u.area_b);
     let (l_a, l_b) = chamber_lengths(p, s.x);
     let (v_a, v_b) = (p.a_a * l_a, p.a_b * l_b);
     let n = p.n;

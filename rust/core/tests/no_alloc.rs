@@ -256,8 +256,9 @@ fn simulate_with_sensors_lag_and_contact_laws_allocates_independently_of_run_len
     let p = Params::default();
     let wall = Wall::new(0.0, 1e6, 2.0 * 0.1 * (1e6_f64 * p.m).sqrt()).expect("valid");
     let sensors = SensorSpec { pressure_noise: 300.0, force_noise: 0.2, delay: true, seed: 3, ..SensorSpec::default() };
-    let contact =
-        ForceDemand::Contact(ContactLaw::new(Reference::constant(50.0).expect("valid"), 1000.0, 0.5, 0.05).expect("valid"));
+    let contact = ForceDemand::Contact(
+        ContactLaw::new(Reference::constant(50.0).expect("valid"), 1000.0, 0.5, 0.05).expect("valid"),
+    );
     let x0 = Reference::Samples(Spline::new(vec![0.0, 1.0], vec![-0.04, 0.01]).expect("valid"));
     let impedance = ForceDemand::Impedance(ImpedanceLaw::new(p, x0, 5e3, 300.0, 1.0, 50.0).expect("valid"));
     let four_way = Inner::FourWay(FourWayController::new(p, 5e3, 10.0).expect("valid"));

@@ -1,0 +1,649 @@
+"""Benchmark pneuctl's closed loop (the "Fig. 4" scenario) against its peers.
+
+    python benches/run.py            # full run: writes BENCHMARKS.md and benches/benchmarks.png
+    python benches/run.py --smoke    # tiny sizes (< 60 s incl. numba JIT); gates still run
+    python benches/run.py --smoke --out DIR   # smoke, and write the report into DIR
+    python benches/run.py --out DIR  # full run, report into DIR
+
+Order: correctness gates first (every peer must reach pneuctl's final state
+to 1e-9 relative, scipy solve_ivp to a stated looser tolerance; the script
+exits with status 1 before timing anything if one fails), then timings.
+Loops are timed best-of-k with the candidates interleaved round by round
+(a shared machine drifts); per-call latencies are medians of timeit repeats.
+numba is timed after warm-up; its JIT compile time is reported separately.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import datetime as _dt
+import math
+import os
+import platform
+import shlex
+import statistics
+import subprocess
+import sys
+import time
+import timeit
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(HERE))
+
+import peers  # noqa: E402
+
+# Relative error: |a - b| / max(|b|, floor), per component (x m, v m/s, p_a Pa, p_b Pa).
+# The floors keep "relative" meaningful for x and v, which pass through 0
+# (x_d(2 s) = 0): 1 mm and 1 mm/s; pressures are ~1e5 Pa, far above theirs.
+FLOORS = np.array([1e-3, 1e-3, 1e3, 1e3])
+TOL = 1e-9
+TOL_IVP = 1e-4
+
+FULL = {
+    "T_loop": 2.0,      # s simulated: pneuctl.simulate, Python-API loop, numba loop
+    "T_pure": 2.0,      # s simulated: pure Python loop
+    "T_ivp": 2.0,       # s simulated: scipy solve_ivp loop
+    "N": 10_000,        # batch size
+    "T_batch": 0.2,     # s simulated per batch instance
+    "T_ceiling": 10.0,  # s simulated per numba loop in the 2-thread machine-ceiling check
+    "rounds_fast": 15,  # best-of-k rounds for the ms-scale loops
+    "rounds_slow": 3,   # for the pure Python and solve_ivp loops
+    "rounds_batch": 3,  # for the batch runs (numpy, simulate_batch threads=1/2/None)
+    "call_number": 20_000,
+    "call_repeat": 15,
+    "quiet_wait": 240,  # s to wait, at most, for the second core to be free before the batch
+}
+SMOKE = {
+    "T_loop": 0.05, "T_pure": 0.05, "T_ivp": 0.05, "N": 64, "T_batch": 0.05, "T_ceiling": 0.5,
+    "rounds_fast": 3, "rounds_slow": 1, "rounds_batch": 1, "call_number": 2_000, "call_repeat": 3,
+    "quiet_wait": 0,
+}
+
+
+# --------------------------------------------------------------------------
+# helpers
+
+
+def import_pneuctl(wait: float = 300.0):
+    """Import pneuctl. Another developer may be rebuilding it (Python sources
+    and the compiled ``_core`` briefly out of step): probe the import in a
+    fresh interpreter until it succeeds (an extension module that failed to
+    import cannot be reloaded in-process), then import it here."""
+    t0 = time.monotonic()
+    probe = [sys.executable, "-c", "import pneuctl; pneuctl.simulate; pneuctl.simulate_batch"]
+    while True:
+        r = subprocess.run(probe, capture_output=True, text=True, cwd=str(HERE))
+        if r.returncode == 0:
+            break
+        if time.monotonic() - t0 > wait:
+            raise SystemExit(f"cannot import pneuctl after {wait:.0f} s:\n{r.stderr.strip()}")
+        last = (r.stderr.strip().splitlines() or ["?"])[-1]
+        print(f"  pneuctl import failed ({last}); retrying in 10 s", flush=True)
+        time.sleep(10.0)
+    import pneuctl
+
+    return pneuctl
+
+
+# A controller input where, in the Track allocation, the clamp interval of
+# Cramer's solution comes out 1 ulp inverted (lo > hi: c1 sits within rounding
+# of the box edge h_max), found with the bitwise replica in peers.py.
+# `f64::clamp` asserts lo <= hi, so pneuctl panics there.
+PANIC_CASE = ((0.010956934985716343, -0.09208531449445188, 141306.23244682123, 128594.37047483513),
+              0.0, 28979.60342871592, 8000.0, 0.0)
+
+
+def check_clamp_panic(pc, p) -> str | None:
+    """None if SlidingModeController.step handles PANIC_CASE, else the exception it raised."""
+    ctrl = pc.SlidingModeController(p, k=peers.FIG4["k"], phi=peers.FIG4["phi"], mode="track")
+    saved = os.dup(2)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 2)  # the Rust panic hook prints a backtrace
+    try:
+        ctrl.step(*PANIC_CASE)
+        return None
+    except Exception as e:  # noqa: BLE001
+        return f"{type(e).__name__}: {e}"
+    except BaseException as e:  # pyo3's PanicException derives from BaseException
+        if isinstance(e, (KeyboardInterrupt, SystemExit)):
+            raise
+        return f"{type(e).__module__}.{type(e).__name__} (a BaseException): {e}"
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)
+
+
+def rel_err(a, ref, floors=FLOORS) -> float:
+    a = np.asarray(a, dtype=np.float64)
+    ref = np.asarray(ref, dtype=np.float64)
+    return float(np.max(np.abs(a - ref) / np.maximum(np.abs(ref), floors)))
+
+
+def interleaved(cands: dict, rounds: int) -> dict:
+    """{name: callable} -> {name: list of wall times}, one call of each per round."""
+    times = {k: [] for k in cands}
+    for _ in range(rounds):
+        for k, f in cands.items():
+            t0 = time.perf_counter()
+            f()
+            times[k].append(time.perf_counter() - t0)
+    return times
+
+
+def per_call(stmt: str, g: dict, number: int, repeat: int) -> dict:
+    r = [t / number * 1e9 for t in timeit.repeat(stmt, globals=g, number=number, repeat=repeat)]
+    return {"median": statistics.median(r), "min": min(r)}
+
+
+def fmt_ns(x: float) -> str:
+    if x >= 1e6:
+        return f"{x / 1e6:,.2f} ms"
+    if x >= 1e4:
+        return f"{x / 1e3:,.1f} µs"
+    return f"{x:,.0f} ns"
+
+
+def machine() -> dict:
+    info = {"platform": platform.platform(), "python": platform.python_version(),
+            "processor": platform.processor() or platform.machine()}
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=10).stdout
+        keep = ("Model name", "CPU(s)", "Thread(s) per core", "Core(s) per socket", "Socket(s)",
+                "Hypervisor vendor", "L1d cache", "L2 cache", "L3 cache", "CPU max MHz")
+        for line in out.splitlines():
+            k, _, v = line.partition(":")
+            if k.strip() in keep:
+                info[k.strip()] = v.strip()
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return info
+
+
+# --------------------------------------------------------------------------
+# main
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--smoke", action="store_true", help="tiny sizes, < 60 s; report only with --out")
+    ap.add_argument("--out", type=Path, default=None, help="directory for BENCHMARKS.md and benchmarks.png")
+    args = ap.parse_args(argv)
+    cfg = SMOKE if args.smoke else FULL
+    t_start = time.perf_counter()
+    load_before = os.getloadavg()
+
+    print(f"pneuctl benchmark ({'smoke' if args.smoke else 'full'}) — sizes: {cfg}", flush=True)
+    pc = import_pneuctl()
+    import numba
+    import scipy
+
+    p, ctrl, pos, x_ref, k_ref = peers.pneuctl_objects(pc)
+    c = peers.constants(p)
+    dt_c, sub = peers.FIG4["dt_control"], peers.FIG4["substeps"]
+
+    def simulate(T, state=None):
+        return pc.simulate(p, ctrl, duration=T, x_ref=x_ref, k_ref=k_ref, position=pos,
+                           dt_control=dt_c, substeps=sub, state=state)
+
+    def batch(T, S, threads):
+        return pc.simulate_batch(p, ctrl, duration=T, x_ref=x_ref, k_ref=k_ref, position=pos,
+                                 dt_control=dt_c, substeps=sub, states=S, threads=threads)
+
+    # ---------------------------------------------------------------- build peers
+    py_k = peers.build(c)
+    t0 = time.perf_counter()
+    nb_k = peers.numba_kernels(c)
+    nb_lazy = peers.numba_kernels(c, lazy_ports=True)
+    jit = {}
+    rest = peers.rest_state(c)
+
+    def first_call(name, f):
+        t0 = time.perf_counter()
+        out = f()
+        jit[name] = time.perf_counter() - t0
+        return out
+
+    nb_first = first_call("closed_loop", lambda: peers.pure_python_loop(nb_k, c, cfg["T_loop"]))
+    first_call("closed_loop (lazy ports)", lambda: peers.pure_python_loop(nb_lazy, c, cfg["T_loop"]))
+    first_call("plant_step", lambda: nb_k.plant_step(*rest, 0.0, 0.0))
+    first_call("smc_step", lambda: nb_k.smc_step(rest, 1.0, 0.0, 8000.0, 0.0))
+    first_call("smc_step_flat", lambda: nb_k.smc_step_flat(*rest, 1.0, 0.0, 8000.0, 0.0))
+
+    @numba.njit
+    def nb_noop(x, v, p_a, p_b, a, b):  # numba's dispatch floor: 6 floats in, 4-tuple out
+        return x, v, p_a, p_b
+
+    first_call("noop", lambda: nb_noop(*rest, 0.0, 0.0))
+    t_jit_total = time.perf_counter() - t0
+    # steady-state time of the first call's work, to report compile time net of running
+    t_run = min(timeit.repeat(lambda: peers.pure_python_loop(nb_k, c, cfg["T_loop"]), number=1, repeat=3))
+    jit["closed_loop"] -= t_run
+    t_run = min(timeit.repeat(lambda: peers.pure_python_loop(nb_lazy, c, cfg["T_loop"]), number=1, repeat=3))
+    jit["closed_loop (lazy ports)"] -= t_run
+    print(f"numba JIT compile: {t_jit_total:.2f} s wall, " +
+          ", ".join(f"{k} {v:.2f} s" for k, v in jit.items()), flush=True)
+
+    # ---------------------------------------------------------------- gates
+    print("\n== correctness gates (final state vs pneuctl; rel = |a-b|/max(|b|, floor), "
+          f"floors x 1 mm, v 1 mm/s, p 1 kPa) ==", flush=True)
+    gates = []
+
+    def gate(name, got, ref, tol, note="", floors=FLOORS):
+        e = rel_err(got, ref, floors)
+        bitwise = bool(np.array_equal(np.asarray(got, dtype=np.float64), np.asarray(ref, dtype=np.float64)))
+        ok = e <= tol
+        gates.append({"name": name, "err": e, "tol": tol, "ok": ok, "bitwise": bitwise, "note": note})
+        print(f"  {'PASS' if ok else 'FAIL'}  {name:<44} rel {e:.2e}  (tol {tol:.0e})"
+              f"{'  bitwise' if bitwise else ''}{'  ' + note if note else ''}", flush=True)
+
+    ref_cache = {}
+
+    def ref(T):
+        if T not in ref_cache:
+            ref_cache[T] = simulate(T).final_state
+        return ref_cache[T]
+
+    T = cfg["T_loop"]
+    gate("2. Python loop over pneuctl API", peers.python_api_loop(pc, p, ctrl, pos, x_ref, k_ref, T), ref(T), TOL)
+    gate("3. pure Python loop", peers.pure_python_loop(py_k, c, cfg["T_pure"]), ref(cfg["T_pure"]), TOL)
+    gate("4. numba loop", nb_first, ref(T), TOL)
+    gate("4'. numba loop, lazy ports (what-if)", peers.pure_python_loop(nb_lazy, c, T), ref(T), TOL)
+    ivp_state, ivp_nfev = peers.scipy_ivp_loop(py_k, c, cfg["T_ivp"])
+    gate("5. scipy solve_ivp (RK45, rtol 1e-10)", ivp_state, ref(cfg["T_ivp"]), TOL_IVP,
+         note="adaptive RK45 != fixed RK4: looser tolerance")
+    # per-call kernels against the bindings, one step from the same state
+    st1 = (0.004, 0.03, 3.9e5, 3.5e5)
+    plant = pc.Plant(p, dt=dt_c / sub, state=st1)
+    gate("numba plant_step vs Plant.step (1 RK4)", nb_k.plant_step(*st1, 4e-6, -3e-6), plant.step(4e-6, -3e-6), TOL)
+    gate("numba smc_step vs SlidingModeController.step", nb_k.smc_step(st1, 12.0, 30.0, 7000.0, 100.0),
+         ctrl.step(st1, 12.0, 30.0, 7000.0, 100.0), TOL, floors=np.array([1e-9, 1e-9]),
+         note="areas; floor 1e-9 m^2")
+    # batch
+    S = peers.batch_states(c, cfg["N"])
+    Tb = cfg["T_batch"]
+    b1 = batch(Tb, S, 1).final_state
+    b2 = batch(Tb, S, 2).final_state
+    gate(f"simulate_batch threads=2 vs threads=1 (N={cfg['N']})", b2, b1, 0.0, note="must be bitwise")
+    for i in (0, cfg["N"] // 3, cfg["N"] - 1):
+        gate(f"simulate_batch row {i} vs simulate", b1[i], simulate(Tb, state=tuple(S[i])).final_state, 0.0,
+             note="must be bitwise")
+    np_final = peers.NumpyBatch(c).run(S, Tb)
+    gate(f"6. numpy batch vs simulate_batch (N={cfg['N']})", np_final, b1, TOL,
+         note=f"{np.mean(np.all(np_final == b1, axis=1)):.1%} of rows bitwise")
+    panic = check_clamp_panic(pc, p)
+    print(f"  note: SlidingModeController.step at PANIC_CASE: {panic or 'handled, no exception'}", flush=True)
+    failed = [g for g in gates if not g["ok"]]
+    if failed:
+        print("\nCORRECTNESS GATE FAILED — no timings reported:", file=sys.stderr)
+        for g in failed:
+            print(f"  {g['name']}: rel {g['err']:.3e} > tol {g['tol']:.0e}", file=sys.stderr)
+        return 1
+
+    # ---------------------------------------------------------------- loop timings
+    print("\n== closed loop, one instance (best of k, interleaved) ==", flush=True)
+    ticks = peers.n_ticks(T)
+    tt = interleaved({
+        "pneuctl.simulate": lambda: simulate(T),
+        "numba loop": lambda: peers.pure_python_loop(nb_k, c, T),
+        "numba loop, lazy ports (what-if)": lambda: peers.pure_python_loop(nb_lazy, c, T),
+        "Python loop over pneuctl API": lambda: peers.python_api_loop(pc, p, ctrl, pos, x_ref, k_ref, T),
+    }, cfg["rounds_fast"])
+    loops = {k: {"best": min(v) / ticks * 1e9, "median": statistics.median(v) / ticks * 1e9, "T": T,
+                 "ticks": ticks, "rounds": len(v)} for k, v in tt.items()}
+    slow = interleaved({
+        "pure Python loop": lambda: peers.pure_python_loop(py_k, c, cfg["T_pure"]),
+        "scipy solve_ivp loop": lambda: peers.scipy_ivp_loop(py_k, c, cfg["T_ivp"]),
+    }, cfg["rounds_slow"])
+    for k, v in slow.items():
+        Tk = cfg["T_pure"] if k.startswith("pure") else cfg["T_ivp"]
+        n = peers.n_ticks(Tk)
+        loops[k] = {"best": min(v) / n * 1e9, "median": statistics.median(v) / n * 1e9, "T": Tk, "ticks": n,
+                    "rounds": len(v)}
+    loops["scipy solve_ivp loop"]["note"] = f"{ivp_nfev / peers.n_ticks(cfg['T_ivp']):.1f} RHS evals / sample"
+    # fixed cost of one simulate call (1 sample) — bindings + result objects
+    nsc = max(cfg["call_number"] // 20, 50)
+    sim_call = per_call("simulate(1e-3)", {"simulate": simulate}, nsc, cfg["call_repeat"])
+    from pneuctl import _core
+    core_call = per_call("_core.simulate(p, ctrl, duration=1e-3, x_ref=xr, k_ref=kr, position=pos)",
+                         {"_core": _core, "p": p, "ctrl": ctrl, "xr": x_ref, "kr": k_ref, "pos": pos},
+                         nsc, cfg["call_repeat"])
+    arrays = simulate(dt_c).arrays()
+    n_ch = len(arrays)
+    bytes_per_sample = sum(a.dtype.itemsize for a in arrays.values())
+    t_sim = loops["pneuctl.simulate"]["best"]
+    for k, v in loops.items():
+        print(f"  {k:<36} {fmt_ns(v['best']):>10} / control step   x{v['best'] / t_sim:7.2f} vs simulate", flush=True)
+    print(f"  (one simulate() call of 1 sample: {fmt_ns(sim_call['median'])} median, of which "
+          f"_core.simulate {fmt_ns(core_call['median'])}; trace: {n_ch} channels)")
+
+    # ---------------------------------------------------------------- per-call latency
+    print("\n== per-call latency from Python (median of repeats) ==", flush=True)
+    pl = pc.Plant(p, dt=dt_c / sub)  # at rest, valves closed below: a stationary state, same work every call
+    g = {"pl": pl, "nb": nb_k, "ctrl": ctrl, "pos": pos, "xr": x_ref, "s": rest, "noop": nb_noop,
+         "x": rest[0], "v": rest[1], "pa": rest[2], "pb": rest[3]}
+    calls = {}
+    specs = [
+        ("Plant.step(a, b)", "pl.step(0.0, 0.0)"),
+        ("numba plant_step(x, v, p_a, p_b, a, b)", "nb.plant_step(x, v, pa, pb, 0.0, 0.0)"),
+        ("SlidingModeController.step(state, ...)", "ctrl.step(s, 1.0, 0.0, 8000.0, 0.0)"),
+        ("numba smc_step(state, ...)", "nb.smc_step(s, 1.0, 0.0, 8000.0, 0.0)"),
+        ("numba smc_step_flat(x, v, p_a, p_b, ...)", "nb.smc_step_flat(x, v, pa, pb, 1.0, 0.0, 8000.0, 0.0)"),
+        ("Plant.step(a, b, 0.0, 10)", "pl.step(0.0, 0.0, 0.0, 10)"),
+        ("PositionController.step(state, 4 floats)", "pos.step(s, 0.01, 0.0, 0.0, 0.0)"),
+        ("Reference.__call__(t)", "xr(0.3)"),
+        ("Plant.t (getter: PyO3 call floor)", "pl.t"),
+        ("numba no-op (6 floats in, 4-tuple out)", "noop(x, v, pa, pb, 0.0, 0.0)"),
+    ]
+    # interleave the repeats across specs
+    raw = {name: [] for name, _ in specs}
+    for _ in range(cfg["call_repeat"]):
+        for name, stmt in specs:
+            raw[name].extend(t / cfg["call_number"] * 1e9
+                             for t in timeit.repeat(stmt, globals=g, number=cfg["call_number"], repeat=1))
+    for name, r in raw.items():
+        calls[name] = {"median": statistics.median(r), "min": min(r)}
+        print(f"  {name:<44} {calls[name]['median']:8.0f} ns  (min {calls[name]['min']:.0f})", flush=True)
+    assert abs(pl.state[0]) < 1e-9 and abs(pl.state[1]) < 1e-6, "the latency plant drifted"
+    # per-step cost inside Rust and the fixed per-call cost of Plant.step
+    rk4_in_rust = (calls["Plant.step(a, b, 0.0, 10)"]["median"] - calls["Plant.step(a, b)"]["median"]) / 9
+    plant_overhead = calls["Plant.step(a, b)"]["median"] - rk4_in_rust
+
+    # ---------------------------------------------------------------- batch
+    # Machine ceiling for 2 threads: two independent numba loops (nogil) in two
+    # threads vs one after the other. On a shared 2-core machine another job
+    # may hold the second core; wait (bounded) for it to be free, and measure
+    # the ceiling again after the batch.
+    pool = cf.ThreadPoolExecutor(2)
+
+    def ceiling(Tc, rounds):
+        one = lambda: peers.pure_python_loop(nb_k, c, Tc)  # noqa: E731
+
+        def two_threads():
+            list(pool.map(lambda _: one(), range(2)))
+
+        tc = interleaved({"seq": lambda: (one(), one()), "par": two_threads}, rounds)
+        return min(tc["seq"]) / min(tc["par"])
+
+    print(f"\n== batch: N = {cfg['N']}, {Tb} s each ({peers.n_ticks(Tb)} samples) ==", flush=True)
+    t_wait0 = time.monotonic()
+    while True:
+        ceil_before = ceiling(cfg["T_ceiling"] / 5, 3)
+        waited = time.monotonic() - t_wait0
+        if ceil_before >= 1.8 or waited >= cfg["quiet_wait"]:
+            break
+        print(f"  second core busy (2-thread ceiling x{ceil_before:.2f}, load {os.getloadavg()[0]:.2f}); "
+              f"waiting 15 s ({waited:.0f} s so far)", flush=True)
+        time.sleep(15.0)
+    print(f"  2-thread ceiling before the batch: x{ceil_before:.2f} (waited {waited:.0f} s)", flush=True)
+    nsteps = cfg["N"] * peers.n_ticks(Tb)
+    tb = interleaved({
+        "simulate_batch threads=1": lambda: batch(Tb, S, 1),
+        "simulate_batch threads=2": lambda: batch(Tb, S, 2),
+        "numpy batch": lambda: peers.NumpyBatch(c).run(S, Tb),
+    }, cfg["rounds_batch"])
+    tb.update(interleaved({"simulate_batch threads=None": lambda: batch(Tb, S, None)}, 1))
+    batches = {k: {"best_s": min(v), "ns_per_step": min(v) / nsteps * 1e9, "rounds": len(v)} for k, v in tb.items()}
+    for k, v in batches.items():
+        print(f"  {k:<28} {v['best_s']:8.3f} s  {v['ns_per_step']:8.0f} ns / instance-step", flush=True)
+    ceil_after = ceiling(cfg["T_ceiling"], max(cfg["rounds_fast"] // 3, 2))
+    pool.shutdown()
+    busy = min(ceil_before, ceil_after) < 1.8
+    t1b, t2b = batches["simulate_batch threads=1"]["best_s"], batches["simulate_batch threads=2"]["best_s"]
+    scaling = t1b / t2b
+    serial_fit = max(2 * t2b - t1b, 0.0)  # Amdahl with 2 ideal threads: t2 = S + P/2, t1 = S + P
+    out_mb = cfg["N"] * peers.n_ticks(Tb) * bytes_per_sample / 1e6
+    print(f"  scaling 1 -> 2 threads: x{scaling:.2f}; Amdahl-fitted serial part {serial_fit:.3f} s "
+          f"of {t1b:.3f} s; machine ceiling (2 numba loops in 2 threads) before x{ceil_before:.2f}, "
+          f"after x{ceil_after:.2f}{'  [second core busy: scaling verdict unreliable]' if busy else ''}",
+          flush=True)
+
+    # ---------------------------------------------------------------- targets
+    t_nb = loops["numba loop"]["best"]
+    nb_smc = min(calls["numba smc_step(state, ...)"]["median"], calls["numba smc_step_flat(x, v, p_a, p_b, ...)"]["median"])
+    targets = [
+        ("simulate >= 1.3x faster than the numba loop", t_nb / t_sim, 1.3,
+         f"numba {fmt_ns(t_nb)} vs simulate {fmt_ns(t_sim)} per control step"),
+        ("Plant.step >= 1.3x faster than numba's, called the same way",
+         calls["numba plant_step(x, v, p_a, p_b, a, b)"]["median"] / calls["Plant.step(a, b)"]["median"], 1.3,
+         f"numba {calls['numba plant_step(x, v, p_a, p_b, a, b)']['median']:.0f} ns vs "
+         f"{calls['Plant.step(a, b)']['median']:.0f} ns"),
+        ("controller step >= 1.3x faster than numba's, called the same way",
+         nb_smc / calls["SlidingModeController.step(state, ...)"]["median"], 1.3,
+         f"numba (faster variant) {nb_smc:.0f} ns vs {calls['SlidingModeController.step(state, ...)']['median']:.0f} ns"),
+        ("simulate_batch on 2 threads >= 1.9x one thread", scaling, 1.9,
+         f"{t1b:.3f} s -> {t2b:.3f} s (machine ceiling x{ceil_before:.2f} before / x{ceil_after:.2f} after"
+         + ("; second core busy, verdict unreliable)" if busy else ")")),
+    ]
+    print("\n== targets ==")
+    for name, r, tgt, detail in targets:
+        print(f"  {'PASS' if r >= tgt else 'MISS'}  {name}: x{r:.2f} (target x{tgt}) — {detail}")
+
+    elapsed = time.perf_counter() - t_start
+    print(f"\ntotal {elapsed:.1f} s", flush=True)
+
+    # ---------------------------------------------------------------- report
+    if args.smoke and args.out is None:
+        print("smoke run: no report written (give --out DIR to write one)")
+        return 0
+    md_path = (args.out / "BENCHMARKS.md") if args.out else ROOT / "BENCHMARKS.md"
+    png_path = (args.out / "benchmarks.png") if args.out else HERE / "benchmarks.png"
+    md_path.parent.mkdir(parents=True, exist_ok=True)
+    png_path.parent.mkdir(parents=True, exist_ok=True)
+    ctx = {
+        "cfg": cfg, "smoke": args.smoke, "gates": gates, "loops": loops, "calls": calls, "batches": batches,
+        "scaling": scaling, "serial_fit": serial_fit, "ceil_before": ceil_before, "ceil_after": ceil_after,
+        "busy": busy, "waited": waited, "out_mb": out_mb, "targets": targets,
+        "jit": jit, "jit_total": t_jit_total, "sim_call": sim_call, "core_call": core_call, "n_ch": n_ch,
+        "panic": panic, "rk4_in_rust": rk4_in_rust,
+        "plant_overhead": plant_overhead, "elapsed": elapsed, "load": (load_before, os.getloadavg()),
+        "versions": {"pneuctl": pc.__version__, "numpy": np.__version__, "numba": numba.__version__,
+                     "scipy": scipy.__version__},
+        "so_mtime": _so_mtime(pc), "ivp_nfev": ivp_nfev, "Tb": Tb, "png": png_path, "md": md_path,
+    }
+    md_path.write_text(render_md(ctx))
+    plot(ctx, png_path)
+    print(f"wrote {md_path} and {png_path}")
+    return 0
+
+
+def _so_mtime(pc) -> str:
+    try:
+        so = next(Path(pc.__file__).parent.glob("_core*.so"))
+        return _dt.datetime.fromtimestamp(so.stat().st_mtime, _dt.timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")
+    except (StopIteration, OSError):
+        return "?"
+
+
+# --------------------------------------------------------------------------
+# report
+
+
+def render_md(x: dict) -> str:
+    cfg, loops, calls, batches = x["cfg"], x["loops"], x["calls"], x["batches"]
+    now = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    m = machine()
+    cmd = "python benches/run.py" + ("" if len(sys.argv) < 2 else " " + shlex.join(sys.argv[1:]))
+    t_sim = loops["pneuctl.simulate"]["best"]
+    L = []
+    w = L.append
+    w("# pneuctl benchmarks — closed loop of the Fig. 4 scenario\n")
+    if x["smoke"]:
+        w("> **Smoke run** (tiny sizes): numbers are not meaningful, only the plumbing is.\n")
+    w(f"Generated by `{cmd}` on {now}, one run, {x['elapsed']:.0f} s in total.\n")
+    w("**Ratios come from one run on a shared 2-core machine** (other developers may have been "
+      "building at the same time); load average before/after the run: "
+      f"{' / '.join(f'{a:.2f}' for a in x['load'][0])} → {' / '.join(f'{a:.2f}' for a in x['load'][1])}. "
+      "Expect ±10-20 % between runs; loops are best-of-k with the candidates interleaved round by "
+      "round, per-call latencies are medians.\n")
+    w("## Machine and versions\n")
+    w("| | |\n|---|---|")
+    for k, v in m.items():
+        w(f"| {k} | {v} |")
+    for k, v in x["versions"].items():
+        w(f"| {k} | {v} |")
+    w(f"| pneuctl `_core` built | {x['so_mtime']} (editable install, release profile: fat LTO, codegen-units 1) |\n")
+    w("## Scenario and sizes\n")
+    w("`ActuatorParams()` defaults; `SlidingModeController(p, k=(5e3, 5e5), phi=(10, 1000), mode=\"track\")`; "
+      "`PositionController(p, lam=20)`; x_ref = `Reference.sine(0.04, 0.5)`, k_ref = "
+      "`Reference.sine(3000, 0.5, offset=8000)`; controller at 1 kHz, 10 RK4 substeps (plant dt = 0.1 ms); "
+      "start at rest (`Plant(p).state`). One **control step** = one controller sample + 10 RK4 plant steps.\n")
+    w(f"- single-instance loops: {cfg['T_loop']} s simulated ({peers.n_ticks(cfg['T_loop'])} control steps) for "
+      f"`pneuctl.simulate`, the Python-API loop and numba ({cfg['rounds_fast']} rounds); pure Python "
+      f"{cfg['T_pure']} s and solve_ivp {cfg['T_ivp']} s ({cfg['rounds_slow']} rounds);")
+    w(f"- batch: N = {cfg['N']:,} instances, initial x evenly spaced in ±0.03 m (else at rest), "
+      f"{cfg['T_batch']} s each ({peers.n_ticks(cfg['T_batch'])} control steps, "
+      f"{cfg['N'] * peers.n_ticks(cfg['T_batch']):,} instance-steps), {cfg['rounds_batch']} rounds;")
+    w(f"- per-call latency: `timeit`, {cfg['call_number']:,} calls × {cfg['call_repeat']} repeats, median; "
+      "the plant at rest with both valves closed (a stationary state: every call does the same work), "
+      "the controller at the rest state with F_d = 1 N, K_d = 8000 N/m.\n")
+    w("## Correctness gates (run before any timing)\n")
+    w("Final state after the run, relative error per component `|a - b| / max(|b|, floor)` with floors "
+      "1 mm (x), 1 mm/s (v), 1 kPa (pressures) because x and v pass through zero; max over components "
+      "(and over instances for the batch).\n")
+    w("| check | max rel. error | tolerance | bitwise | |\n|---|---:|---:|:---:|---|")
+    for g in x["gates"]:
+        w(f"| {g['name']} | {g['err']:.1e} | {g['tol']:.0e} | {'yes' if g['bitwise'] else 'no'} | "
+          f"{'PASS' if g['ok'] else 'FAIL'}{' — ' + g['note'] if g['note'] else ''} |")
+    w("\nsolve_ivp integrates the plant with adaptive RK45 (rtol 1e-10, atol 1e-12 m, 1e-10 m/s, 1e-4 Pa) "
+      "instead of fixed-step RK4, so it cannot agree to 1e-9 by construction; its stated tolerance is "
+      f"{TOL_IVP:.0e} relative (applied to all four components, not only the pressures). "
+      f"It takes {x['ivp_nfev'] / peers.n_ticks(cfg['T_ivp']):.1f} RHS evaluations per 1 ms sample (about one "
+      "RK45 step: the plant is smooth on this time scale), and lands much closer than its tolerance — both "
+      "integrators are converged.\n")
+    w("## Closed loop, ns per control step\n")
+    w("| peer | ns / control step (best) | median | × vs `simulate` | simulated |\n|---|---:|---:|---:|---|")
+    order = ["pneuctl.simulate", "numba loop", "numba loop, lazy ports (what-if)", "Python loop over pneuctl API",
+             "pure Python loop", "scipy solve_ivp loop"]
+    labels = {
+        "pneuctl.simulate": f"1. `pneuctl.simulate` (Rust loop, records a {x['n_ch']}-channel trace)",
+        "numba loop": "4. numba `@njit`, whole loop (same algorithm, no trace)",
+        "numba loop, lazy ports (what-if)": "4'. numba, lazy valve ports (what-if, bitwise-identical result)",
+        "Python loop over pneuctl API": "2. Python loop: `Plant.step` + controllers' `step` + `Reference()`",
+        "pure Python loop": "3. pure Python (floats, `math`)",
+        "scipy solve_ivp loop": "5. scipy `solve_ivp` RK45 per sample + Python controller",
+    }
+    for k in order:
+        v = loops[k]
+        w(f"| {labels[k]} | {fmt_ns(v['best'])} | {fmt_ns(v['median'])} | {v['best'] / t_sim:.2f} | "
+          f"{v['T']} s{', ' + v['note'] if v.get('note') else ''} |")
+    w(f"\nOne `simulate()` call of a single control step costs {fmt_ns(x['sim_call']['median'])} (median), of "
+      f"which `_core.simulate` (argument conversion, `Setup`, the run, {x['n_ch']} numpy arrays) is "
+      f"{fmt_ns(x['core_call']['median'])} and the Python `SimResult` wrapper (a frozen dataclass) the rest: "
+      "a fixed cost per call, irrelevant for long runs, visible for short ones.\n")
+    w("## Batch (N instances), ns per instance-step (wall time / (N × steps))\n")
+    w("| peer | wall time (best) | ns / instance-step | × vs `simulate_batch(threads=1)` |\n|---|---:|---:|---:|")
+    t1 = batches["simulate_batch threads=1"]["best_s"]
+    for k in ["simulate_batch threads=1", "simulate_batch threads=2", "simulate_batch threads=None", "numpy batch"]:
+        v = batches[k]
+        lab = "6. numpy, vectorised over N" if k == "numpy batch" else f"`pneuctl.{k}`"
+        w(f"| {lab} | {v['best_s']:.3f} s | {v['ns_per_step']:,.0f} | {t1 / v['best_s']:.2f} |")
+    w(f"\nScaling 1 → 2 threads: **×{x['scaling']:.2f}**. Machine ceiling, measured the same run: two "
+      f"independent numba loops (nogil) in two threads vs one after the other: ×{x['ceil_before']:.2f} "
+      f"just before the batch ({cfg['T_ceiling'] / 5} s loops; waited {x['waited']:.0f} s for it to reach "
+      f"×1.8, at most {cfg['quiet_wait']} s) and ×{x['ceil_after']:.2f} just after ({cfg['T_ceiling']} s loops)."
+      + (" **The second core was busy with other jobs, so the scaling verdict is unreliable.**"
+         if x["busy"] else "") + " Amdahl fit with two ideal threads (t₂ = S + P/2): serial part "
+      f"S ≈ {x['serial_fit']:.3f} s of {t1:.3f} s. The batch materialises every trace "
+      f"(≈{x['out_mb']:.0f} MB of (N, T) arrays here), stacked serially after the parallel part. "
+      "The batch's per-step cost is not comparable to the single run's: its instances start off the "
+      f"reference (x₀ in ±0.03 m) and spend their {x['Tb']} s in the initial transient.\n")
+    w("## Per-call latency from Python (median)\n")
+    w("| call | median ns | min ns | × vs numba |\n|---|---:|---:|---:|")
+    nb_plant = calls["numba plant_step(x, v, p_a, p_b, a, b)"]["median"]
+    nb_smc = min(calls["numba smc_step(state, ...)"]["median"], calls["numba smc_step_flat(x, v, p_a, p_b, ...)"]["median"])
+    for k, v in calls.items():
+        if k.startswith("Plant.step(a, b)"):
+            r = f"{nb_plant / v['median']:.2f}"
+        elif k.startswith("SlidingModeController"):
+            r = f"{nb_smc / v['median']:.2f}"
+        else:
+            r = ""
+        w(f"| `{k}` | {v['median']:,.0f} | {v['min']:,.0f} | {r} |")
+    w(f"\n× vs numba = numba's median / pneuctl's (the faster of the two numba controller variants). "
+      "numba is called as a Python user would: a jitted function per step, plain floats in, a tuple out "
+      "(the numba plant is stateless, so it takes the state as 4 floats). From `Plant.step` with n = 1 and "
+      f"n = 10: one RK4 step inside Rust ≈ {x['rk4_in_rust']:.0f} ns, fixed cost per call ≈ "
+      f"{x['plant_overhead']:.0f} ns.\n")
+    w("## Targets\n")
+    w("| target | measured | result |\n|---|---:|---|")
+    for name, r, tgt, detail in x["targets"]:
+        ok = r >= tgt
+        w(f"| {name} | ×{r:.2f} | {'**pass**' if ok else '**miss**'} "
+          f"({'+' if ok else ''}{(r / tgt - 1) * 100:.0f} % vs ×{tgt}; {detail}) |")
+    w("\n## numba JIT compile time (excluded from the timings above)\n")
+    w(f"Total {x['jit_total']:.2f} s wall for all jitted peers; " +
+      ", ".join(f"`{k}` {v:.2f} s" for k, v in x["jit"].items()) + ".\n")
+    w("## Notes\n")
+    w("- All peers replicate the Rust core operation for operation (folded constants, one-`pow` unchoked "
+      "flow, both `PortGains` per chamber, the Fig. 3 allocation with Cramer's solution clamped onto AB, "
+      "the valve inversion's port choice, RK4 weights); see `benches/peers.py`. The scalar peers reach "
+      "pneuctl's final state bitwise; numpy differs in the last bits (its SIMD `power`).")
+    w(f"- The peers do not record a trace; `pneuctl.simulate` records {x['n_ch']} channels per sample and computes "
+      "the feasible band for it, so its ratios are conservative.")
+    lazy = loops["numba loop"]["best"] / loops["numba loop, lazy ports (what-if)"]["best"]
+    w("- 4' (what-if) is the numba loop with the plant derivative evaluating only the valve port in use "
+      "(`area >= 0`: supply, else exhaust) instead of `PortGains::at` (both ports) followed by `flow`. The "
+      "result is bitwise the same; it skips the unused port's orifice law, which is a `pow` whenever that "
+      f"port is unchoked. Here it runs at {lazy:.2f}× the speed of the like-for-like numba loop"
+      + (": the same change in `plant.rs::derivative` is the cheapest speed-up available to pneuctl."
+         if lazy > 1.05 else " (within noise at this size)."))
+    if x["panic"]:
+        w("- **Bug found while replicating the allocation** (not a performance issue): in mode \"track\", "
+          "`lo = max(ma_lo, (c1 - b12 mb_lo)/b11)` and `hi = min(ma_hi, (c1 - b12 mb_hi)/b11)` can come out "
+          "1 ulp inverted when c1 lies within rounding of the box edge h_max (or h_min), and "
+          "`ma_exact.clamp(lo, hi)` then panics (`f64::clamp` asserts lo <= hi). Reproducer: "
+          f"`SlidingModeController(p, k=(5e3, 5e5), phi=(10, 1000)).step({PANIC_CASE[0]}, "
+          f"{PANIC_CASE[1]}, {PANIC_CASE[2]!r}, {PANIC_CASE[3]}, {PANIC_CASE[4]})` raises `{x['panic']}`. "
+          "It is a `BaseException`, so `except Exception` does not catch it, and inside `simulate` / "
+          "`simulate_batch` it aborts the whole run. `ma_exact.max(lo).min(hi)` (or ordering lo, hi) fixes it.")
+    else:
+        w("- The allocation's `clamp(lo, hi)` case `PANIC_CASE` in run.py (lo > hi by 1 ulp) no longer panics.")
+    w(f"- Chart: `{x['png'].relative_to(ROOT) if x['png'].is_relative_to(ROOT) else x['png']}` "
+      "(log scale, ns per control step; batch rows per instance-step).\n")
+    return "\n".join(L) + "\n"
+
+
+def plot(x: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    loops, batches = x["loops"], x["batches"]
+    rows = [
+        ("pneuctl.simulate", loops["pneuctl.simulate"]["best"], "C0"),
+        ("numba @njit loop", loops["numba loop"]["best"], "C1"),
+        ("numba, lazy ports (what-if)", loops["numba loop, lazy ports (what-if)"]["best"], "C1"),
+        ("Python loop over pneuctl API", loops["Python loop over pneuctl API"]["best"], "C0"),
+        ("pure Python", loops["pure Python loop"]["best"], "C2"),
+        ("scipy solve_ivp + Python ctrl", loops["scipy solve_ivp loop"]["best"], "C3"),
+        (f"simulate_batch 1 thread (N={x['cfg']['N']:,})", batches["simulate_batch threads=1"]["ns_per_step"], "C4"),
+        (f"simulate_batch 2 threads (N={x['cfg']['N']:,})", batches["simulate_batch threads=2"]["ns_per_step"], "C4"),
+        (f"numpy vectorised (N={x['cfg']['N']:,})", batches["numpy batch"]["ns_per_step"], "C5"),
+    ]
+    fig, ax = plt.subplots(figsize=(9, 4.8))
+    names = [r[0] for r in rows][::-1]
+    vals = [r[1] for r in rows][::-1]
+    cols = [r[2] for r in rows][::-1]
+    bars = ax.barh(names, vals, color=cols)
+    for b, v in zip(bars, vals):
+        ax.text(v * 1.08, b.get_y() + b.get_height() / 2, fmt_ns(v), va="center", fontsize=8)
+    ax.set_xscale("log")
+    ax.set_xlim(min(vals) / 2, max(vals) * 6)
+    ax.set_xlabel("ns per control step (1 controller sample + 10 RK4 steps); batch: per instance-step")
+    title = "pneuctl Fig. 4 closed loop vs peers" + (" (SMOKE)" if x["smoke"] else "")
+    ax.set_title(title + "\none run, shared 2-core machine")
+    ax.grid(axis="x", which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,576 @@
+"""Type stub of ``pneuctl._core``, the compiled PyO3 module (rust/python/src).
+
+Hand-written; keep in step with the ``#[pyo3(signature = ...)]`` attributes.
+Check with ``python -m mypy.stubtest pneuctl._core`` and
+``python -m mypy --strict python/pneuctl/_core.pyi``.
+SI units everywhere, pressures absolute.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Final, Literal, TypedDict, final, type_check_only
+
+import numpy as np
+from numpy.typing import NDArray
+from typing_extensions import Self, TypeAlias
+
+__all__ = [
+    "ParameterError",
+    "InputError",
+    "InfeasibleError",
+    "PneuctlTypeError",
+    "PneuctlError",
+    "ActuatorParams",
+    "Plant",
+    "SlidingModeController",
+    "PositionController",
+    "Reference",
+    "FourWayForceController",
+    "ContactForceLaw",
+    "ImpedanceLaw",
+    "Sensors",
+    "_params_from_dict",
+    "mass_flow",
+    "mass_flow_array",
+    "valve_flow",
+    "force",
+    "force_array",
+    "stiffness",
+    "stiffness_array",
+    "control_matrices",
+    "flow_bounds",
+    "stiffness_band",
+    "force_range",
+    "valve_area_for",
+    "derivative",
+    "wall_force",
+    "simulate",
+    "simulate_batch",
+    "DEFAULT_K",
+    "DEFAULT_PHI",
+    "__version__",
+]
+
+State: TypeAlias = tuple[float, float, float, float] | Sequence[float] | NDArray[np.float64]
+"""A state (x m, v m/s, p_a Pa abs, p_b Pa abs): a 4-tuple (fast path), a sequence or a 1-D array."""
+
+_Pair: TypeAlias = tuple[float, float] | Sequence[float] | NDArray[np.float64]
+"""Two reals, e.g. gains (k1 N/s, k2 N/(m s)) or layers (phi1 N, phi2 N/m)."""
+
+_Wall: TypeAlias = tuple[float, float, float]
+"""A unilateral wall (x_wall m, k_env N/m, b_env N s/m); must be a real tuple."""
+
+_RefLike: TypeAlias = Reference | float
+"""A reference signal, or a plain number taken as a constant one."""
+
+_Mode: TypeAlias = Literal["track", "max_stiffness", "min_stiffness"]
+"""Allocation mode of the sliding-mode controller."""
+
+_Tuple4: TypeAlias = tuple[float, float, float, float]
+
+__version__: Final[str]
+"""Version of the Rust crate the module was built from (CARGO_PKG_VERSION)."""
+
+DEFAULT_K: Final[list[float]]
+"""Default robustness gains kappa = [k1 N/s, k2 N/(m s)] = [5e3, 5e5]."""
+
+DEFAULT_PHI: Final[list[float]]
+"""Default boundary layers Phi = [phi1 N, phi2 N/m] = [10, 1000]."""
+
+# ---------------------------------------------------------------- exceptions
+
+class PneuctlError(Exception):
+    """Base class of every error pneuctl raises."""
+
+class ParameterError(PneuctlError, ValueError):
+    """A physical parameter broke its bound (the message names it and the bound)."""
+
+class InputError(PneuctlError, ValueError):
+    """A call argument (state, valve area, time step, gain, reference, ...) broke its bound."""
+
+class InfeasibleError(PneuctlError, ValueError):
+    """A demand no pair of chamber pressures in [p_atm, p_supply] can meet."""
+
+class PneuctlTypeError(PneuctlError, TypeError):
+    """An argument of the wrong type or shape."""
+
+# ---------------------------------------------------------------- typed dicts
+
+@type_check_only
+class _FieldInfo(TypedDict):
+    """Declaration of one parameter, as returned by ``ActuatorParams.fields()``."""
+
+    name: str
+    symbol: str
+    unit: str
+    doc: str
+    default: float
+
+@type_check_only
+class _Trace(TypedDict):
+    """What ``simulate`` returns: 1-D arrays of length T (one entry per controller sample)."""
+
+    t: NDArray[np.float64]
+    x: NDArray[np.float64]
+    v: NDArray[np.float64]
+    p_a: NDArray[np.float64]
+    p_b: NDArray[np.float64]
+    x_d: NDArray[np.float64]
+    f: NDArray[np.float64]
+    f_d: NDArray[np.float64]
+    k: NDArray[np.float64]
+    k_d: NDArray[np.float64]
+    k_min: NDArray[np.float64]
+    k_max: NDArray[np.float64]
+    area_a: NDArray[np.float64]
+    area_b: NDArray[np.float64]
+    mdot_a: NDArray[np.float64]
+    mdot_b: NDArray[np.float64]
+    f_env: NDArray[np.float64]
+    x_meas: NDArray[np.float64]
+    v_meas: NDArray[np.float64]
+    f_meas: NDArray[np.float64]
+    saturated: NDArray[np.bool_]
+    infeasible: NDArray[np.bool_]
+    final_state: tuple[float, float, float, float]
+
+@type_check_only
+class _BatchTrace(TypedDict):
+    """What ``simulate_batch`` returns: (N, T) arrays, and final_state shaped (N, 4)."""
+
+    t: NDArray[np.float64]
+    x: NDArray[np.float64]
+    v: NDArray[np.float64]
+    p_a: NDArray[np.float64]
+    p_b: NDArray[np.float64]
+    x_d: NDArray[np.float64]
+    f: NDArray[np.float64]
+    f_d: NDArray[np.float64]
+    k: NDArray[np.float64]
+    k_d: NDArray[np.float64]
+    k_min: NDArray[np.float64]
+    k_max: NDArray[np.float64]
+    area_a: NDArray[np.float64]
+    area_b: NDArray[np.float64]
+    mdot_a: NDArray[np.float64]
+    mdot_b: NDArray[np.float64]
+    f_env: NDArray[np.float64]
+    x_meas: NDArray[np.float64]
+    v_meas: NDArray[np.float64]
+    f_meas: NDArray[np.float64]
+    saturated: NDArray[np.bool_]
+    infeasible: NDArray[np.bool_]
+    final_state: NDArray[np.float64]
+
+# ---------------------------------------------------------------- parameters
+
+@final
+class ActuatorParams:
+    """Validated, immutable actuator parameters (SPEC 1, paper Table 1); SI units, pressures absolute."""
+
+    def __new__(cls, **overrides: float) -> Self:
+        """Defaults overridden by keyword (p_supply Pa, area_a m^2, mass kg, ...); raises ParameterError."""
+    def replace(self, **changes: float) -> ActuatorParams:
+        """A new validated parameter set equal to this one but for the given keywords (SI units)."""
+    def to_dict(self) -> dict[str, float]:
+        """The parameters as a dict of keyword -> value (SI units)."""
+    @staticmethod
+    def fields() -> list[_FieldInfo]:
+        """Declarations of every parameter: dicts with keys name, symbol, unit, doc, default (SI)."""
+    @property
+    def p_supply(self) -> float:
+        """Supply pressure P_s, Pa absolute."""
+    @property
+    def p_atm(self) -> float:
+        """Ambient (exhaust) pressure P_atm, Pa absolute."""
+    @property
+    def area_a(self) -> float:
+        """Cap-side piston area A_a, m^2."""
+    @property
+    def area_b(self) -> float:
+        """Rod-side piston area A_b, m^2."""
+    @property
+    def area_rod(self) -> float:
+        """Rod cross-section A_r, m^2."""
+    @property
+    def valve_area_max(self) -> float:
+        """Valve orifice area fully open A_v,max, m^2."""
+    @property
+    def discharge_coeff(self) -> float:
+        """Discharge coefficient C_f, dimensionless, in (0, 1]."""
+    @property
+    def mass(self) -> float:
+        """Moving mass M, kg."""
+    @property
+    def damping(self) -> float:
+        """Viscous friction B, N s/m."""
+    @property
+    def stroke(self) -> float:
+        """Stroke L, m; x in [-L/2, L/2]."""
+    @property
+    def dead_length(self) -> float:
+        """Dead length of each chamber l_dead, m."""
+    @property
+    def temperature(self) -> float:
+        """Air temperature T, K."""
+    @property
+    def gas_constant(self) -> float:
+        """Gas constant of air R, J/(kg K)."""
+    @property
+    def kappa(self) -> float:
+        """Ratio of specific heats k, dimensionless (> 1)."""
+    @property
+    def polytropic_n(self) -> float:
+        """Polytropic exponent n, dimensionless, in [1, kappa]."""
+    @property
+    def stop_stiffness(self) -> float:
+        """End-stop contact stiffness, N/m."""
+    @property
+    def stop_damping(self) -> float:
+        """End-stop contact damping, N s/m."""
+    @property
+    def coulomb_friction(self) -> float:
+        """Coulomb friction level, N (0 = off)."""
+    @property
+    def coulomb_velocity(self) -> float:
+        """Velocity scale of the tanh Coulomb smoothing, m/s."""
+    @property
+    def x_mid_a(self) -> float:
+        """Chamber a length at x = 0, L/2 + l_dead, m (Eq. (9))."""
+    @property
+    def x_mid_b(self) -> float:
+        """Chamber b length at x = 0, L/2 + l_dead, m (Eq. (14))."""
+    @property
+    def critical_ratio(self) -> float:
+        """Critical pressure ratio C_r = (2/(k+1))^(k/(k-1)), dimensionless."""
+    def __eq__(self, value: object, /) -> bool:
+        """Equal when every parameter value is equal."""
+    def __ne__(self, value: object, /) -> bool:
+        """Not equal when some parameter value differs."""
+    def __hash__(self) -> int:
+        """Hash of the parameter values."""
+    def __reduce__(self) -> tuple[Callable[[dict[str, float]], ActuatorParams], tuple[dict[str, float]]]:
+        """Pickle support: (_params_from_dict, (to_dict(),))."""
+
+def _params_from_dict(d: dict[str, float]) -> ActuatorParams:
+    """Rebuild an ActuatorParams from ``to_dict()`` output (SI units; pickling support)."""
+
+# ---------------------------------------------------------------- plant
+
+@final
+class Plant:
+    """A simulated actuator (SPEC 2): fixed-step RK4 of (x m, v m/s, p_a Pa, p_b Pa), inputs held per step."""
+
+    def __new__(cls, params: ActuatorParams, dt: float = 1e-4, state: State | None = None) -> Self:
+        """Plant with RK4 step dt (s) from state (default: at rest at x = 0 with F = 0); raises InputError."""
+    def step(
+        self, area_a: float, area_b: float, f_ext: float = 0.0, n: int = 1
+    ) -> tuple[float, float, float, float]:
+        """Advance n RK4 steps, signed valve areas (m^2) and load f_ext (N) held; the new state."""
+    def reset(self, state: State | None = None) -> None:
+        """Back to t = 0 s at state (x m, v m/s, p_a Pa, p_b Pa); default at rest, as at construction."""
+    @property
+    def state(self) -> tuple[float, float, float, float]:
+        """Present state (x m, v m/s, p_a Pa, p_b Pa)."""
+    @property
+    def t(self) -> float:
+        """Time since the last reset, s."""
+    @property
+    def dt(self) -> float:
+        """RK4 step, s."""
+    @property
+    def params(self) -> ActuatorParams:
+        """The plant's parameters."""
+    @property
+    def mass_in(self) -> tuple[float, float]:
+        """Net air mass that entered chambers (a, b) through their valves since the last reset, kg."""
+    @property
+    def wall(self) -> tuple[float, float, float] | None:
+        """The wall in the piston's way as (x_wall m, k_env N/m, b_env N s/m), or None."""
+    @wall.setter
+    def wall(self, wall: _Wall | None) -> None: ...
+    @property
+    def valve_time_constant(self) -> float | None:
+        """Valve spool time constant tau, s (None: ideal valves)."""
+    @valve_time_constant.setter
+    def valve_time_constant(self, tau: float | None) -> None: ...
+    @property
+    def valve_area(self) -> tuple[float, float]:
+        """Actual signed valve areas (a, b) after the last step, m^2."""
+
+# ---------------------------------------------------------------- controllers
+
+@final
+class SlidingModeController:
+    """MIMO sliding-mode force (N) / stiffness (N/m) controller, Eqs. (30)-(32): signed valve areas, m^2."""
+
+    def __new__(
+        cls,
+        params: ActuatorParams,
+        k: _Pair | None = None,
+        phi: _Pair | None = None,
+        mode: _Mode = "track",
+    ) -> Self:
+        """Controller on model params, gains k (N/s, N/(m s); DEFAULT_K), layers phi (N, N/m; DEFAULT_PHI)."""
+    def step(
+        self,
+        state: State,
+        f_d: float,
+        df_d: float = 0.0,
+        k_d: float = 0.0,
+        dk_d: float = 0.0,
+    ) -> tuple[float, float]:
+        """One sample for demands f_d (N), df_d (N/s), k_d (N/m), dk_d (N/(m s)): signed areas (a, b), m^2."""
+    @property
+    def params(self) -> ActuatorParams:
+        """The controller's model parameters."""
+    @property
+    def k(self) -> tuple[float, float]:
+        """Robustness gains kappa = (k1 N/s, k2 N/(m s))."""
+    @property
+    def phi(self) -> tuple[float, float]:
+        """Boundary layers Phi = (phi1 N, phi2 N/m)."""
+    @property
+    def mode(self) -> _Mode:
+        """Allocation mode name: "track", "max_stiffness" or "min_stiffness"."""
+    @property
+    def s(self) -> tuple[float, float]:
+        """Last step: sliding variables (s1 N, s2 N/m) of (30)."""
+    @property
+    def measured(self) -> tuple[float, float]:
+        """Last step: measured force F (N) and stiffness K (N/m) on the model."""
+    @property
+    def mdot(self) -> tuple[float, float]:
+        """Last step: allocated net inflows (mdot_a, mdot_b), kg/s."""
+    @property
+    def saturated(self) -> bool:
+        """Last step: the exact solution of (31) lay outside the valve box."""
+    @property
+    def force_saturated(self) -> bool:
+        """Last step: even the force row (35) could not be met."""
+    @property
+    def infeasible(self) -> bool:
+        """Last step: K_d outside the feasible band at (x, F_d), or F_d out of reach."""
+    @property
+    def band(self) -> tuple[float, float]:
+        """Last step: feasible stiffness band (K_min, K_max) at (x, F_d), N/m."""
+
+@final
+class PositionController:
+    """Outer PD position loop of Sec. VII producing the force demand F_d (N) and its rate (N/s)."""
+
+    def __new__(cls, params: ActuatorParams, lam: float = 20.0) -> Self:
+        """Position loop on model params with bandwidth lam, 1/s."""
+    def step(
+        self,
+        state: State,
+        x_d: float,
+        dx_d: float = 0.0,
+        ddx_d: float = 0.0,
+        dddx_d: float = 0.0,
+    ) -> tuple[float, float]:
+        """(F_d N, dF_d N/s) for reference x_d (m) and its derivatives (m/s, m/s^2, m/s^3)."""
+    @property
+    def lam(self) -> float:
+        """Bandwidth lambda, 1/s."""
+
+@final
+class Reference:
+    """A reference r(t) with its first three derivatives; built by the static methods (no constructor)."""
+
+    @staticmethod
+    def constant(value: float) -> Reference:
+        """r(t) = value (in the unit of the signal)."""
+    @staticmethod
+    def sine(amplitude: float, freq: float, offset: float = 0.0, phase: float = 0.0) -> Reference:
+        """r(t) = offset + amplitude sin(2 pi freq t + phase); freq in Hz, phase in rad."""
+    @staticmethod
+    def steps(
+        times: Sequence[float] | NDArray[np.float64],
+        values: Sequence[float] | NDArray[np.float64],
+        initial: float = 0.0,
+        rise: float = 0.05,
+    ) -> Reference:
+        """Staircase: initial until times[0] (s), then values[i]; C3 smoothstep transitions of rise s."""
+    @staticmethod
+    def samples(t: NDArray[np.float64], y: NDArray[np.float64]) -> Reference:
+        """Natural cubic spline through contiguous 1-D float64 samples (t s, y), held outside them."""
+    @staticmethod
+    def linear(t: NDArray[np.float64], y: NDArray[np.float64]) -> Reference:
+        """Piecewise-linear interpolation of contiguous 1-D float64 samples (t s, y), held outside them."""
+    def __call__(self, t: float) -> tuple[float, float, float, float]:
+        """(r, dr/dt, d2r/dt2, d3r/dt3) at time t, s."""
+    def sample(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The reference and its three derivatives at times t (s, 1-D float64): an (N, 4) array."""
+
+@final
+class FourWayForceController:
+    """The baseline's sliding-mode force loop on a 4-way valve: areas (u, -u), m^2."""
+
+    def __new__(cls, params: ActuatorParams, k: float = 5.0e3, phi: float = 10.0) -> Self:
+        """Controller on model params with robustness gain k (N/s, >= 0) and boundary layer phi (N, >= 0)."""
+    def step(self, state: State, f_d: float, df_d: float = 0.0) -> tuple[float, float]:
+        """Valve areas (u, -u), m^2, for force demand f_d (N) and its rate df_d (N/s)."""
+    @property
+    def gains(self) -> tuple[float, float]:
+        """(k N/s, phi N)."""
+
+@final
+class ContactForceLaw:
+    """Contact force demand F_d = F_c(t) - w damping v (N), with damping released on contact."""
+
+    def __new__(cls, f_c: _RefLike, damping: float, release: float = 0.0, hold: float = 0.05) -> Self:
+        """Law for contact force f_c (N), damping (N s/m), release fraction (0: never) and hold time (s)."""
+    @property
+    def damping(self) -> float:
+        """B_d, N s/m."""
+    @property
+    def release(self) -> float:
+        """Fraction of F_c that counts as contact, dimensionless."""
+    @property
+    def hold(self) -> float:
+        """Time below the threshold that counts as contact lost, s."""
+
+@final
+class ImpedanceLaw:
+    """Baseline impedance law: F_d = K_d (x0 - x) + B_d (dx0 - v) + k_f (F_c - F_meas), N."""
+
+    def __new__(
+        cls,
+        params: ActuatorParams,
+        x0: _RefLike,
+        stiffness: float,
+        damping: float,
+        force_gain: float,
+        f_c: float,
+    ) -> Self:
+        """Law with equilibrium x0 (m), stiffness (N/m), damping (N s/m), force_gain (-) and f_c (N)."""
+    def demand(self, t: float, state: State, f_meas: float) -> tuple[float, float]:
+        """(F_d N, dF_d N/s) at time t (s) for a measured state and load-cell reading f_meas (N)."""
+    @property
+    def gains(self) -> tuple[float, float, float, float]:
+        """(K_d N/m, B_d N s/m, k_f dimensionless, F_c N)."""
+
+@final
+class Sensors:
+    """Sampled, seeded, imperfect sensors: pressure (Pa), encoder (m), velocity (m/s), load cell (N)."""
+
+    def __new__(
+        cls,
+        pressure_noise: float = 0.0,
+        pressure_resolution: float = 0.0,
+        encoder_resolution: float = 1e-6,
+        velocity_cutoff: float = 200.0,
+        force_noise: float = 0.0,
+        force_resolution: float = 0.0,
+        delay: bool = False,
+        seed: int = 0,
+    ) -> Self:
+        """Noise sigma and resolution in Pa / m / N (0: none), velocity cutoff Hz, one-sample delay, seed."""
+    def with_seed(self, seed: int) -> Sensors:
+        """The same sensors with another noise seed (int >= 0)."""
+
+# ---------------------------------------------------------------- model functions
+
+def mass_flow(p_up: float, p_down: float, area: float, params: ActuatorParams) -> float:
+    """Eq. (4): orifice mass flow from p_up to p_down (Pa abs, > 0) through area (m^2, >= 0), kg/s."""
+
+def mass_flow_array(
+    p_up: NDArray[np.float64],
+    p_down: NDArray[np.float64],
+    area: NDArray[np.float64],
+    params: ActuatorParams,
+) -> NDArray[np.float64]:
+    """Vectorised Eq. (4) over equal-length contiguous 1-D float64 arrays (Pa, Pa, m^2): kg/s."""
+
+def valve_flow(p_chamber: float, area_signed: float, params: ActuatorParams) -> float:
+    """Net mass flow into a chamber at p_chamber (Pa abs) through a 3-way valve of signed area (m^2), kg/s."""
+
+def force(state: State, params: ActuatorParams) -> float:
+    """Eq. (1): F = p_a A_a - p_b A_b - p_atm A_r of one state, N."""
+
+def force_array(states: NDArray[np.float64], params: ActuatorParams) -> NDArray[np.float64]:
+    """Eq. (1) over an (N, 4) float64 array of states: N values, N."""
+
+def stiffness(state: State, params: ActuatorParams) -> float:
+    """Eq. (18): K = n (p_a A_a / l_a + p_b A_b / l_b) of one state, N/m."""
+
+def stiffness_array(states: NDArray[np.float64], params: ActuatorParams) -> NDArray[np.float64]:
+    """Eq. (18) over an (N, 4) float64 array of states: N values, N/m."""
+
+def control_matrices(state: State, params: ActuatorParams) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Eqs. (21)-(29), d[F, K]/dt = T + B mdot: T (2,) in (N/s, N/(m s)), B (2, 2) in (N/kg, N/(m kg))."""
+
+def flow_bounds(state: State, params: ActuatorParams) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Eqs. (36)-(37): ((mdot_a_min, mdot_a_max), (mdot_b_min, mdot_b_max)) at the present pressures, kg/s."""
+
+def stiffness_band(x: float, f: float, params: ActuatorParams) -> tuple[float, float]:
+    """Feasible (K_min, K_max), N/m, at position x (m) and force f (N); raises InfeasibleError."""
+
+def force_range(params: ActuatorParams) -> tuple[float, float]:
+    """(F_min, F_max) reachable with both pressures in [p_atm, p_supply], N."""
+
+def valve_area_for(p_chamber: float, mdot: float, params: ActuatorParams) -> float:
+    """Signed valve area (m^2, clipped to valve_area_max) giving inflow mdot (kg/s) at p_chamber (Pa)."""
+
+def derivative(
+    state: State,
+    area_a: float,
+    area_b: float,
+    params: ActuatorParams,
+    f_ext: float = 0.0,
+) -> tuple[float, float, float, float]:
+    """SPEC 2 state derivative (m/s, m/s^2, Pa/s, Pa/s) for valve areas (m^2) and load f_ext (N), no wall."""
+
+def wall_force(x: float, v: float, x_wall: float, k_env: float, b_env: float) -> float:
+    """Unilateral wall force on the piston (N), from x, x_wall (m), v (m/s), k_env (N/m), b_env (N s/m)."""
+
+# ---------------------------------------------------------------- simulation
+
+def simulate(
+    params: ActuatorParams,
+    controller: SlidingModeController | FourWayForceController,
+    *,
+    duration: float,
+    k_ref: _RefLike | None = None,
+    x_ref: _RefLike | None = None,
+    f_ref: _RefLike | None = None,
+    force_law: ContactForceLaw | ImpedanceLaw | None = None,
+    position: PositionController | None = None,
+    dt_control: float = 1e-3,
+    substeps: int = 10,
+    state: State | None = None,
+    f_ext: _RefLike | None = None,
+    wall: _Wall | None = None,
+    sensors: Sensors | None = None,
+    valve_time_constant: float | None = None,
+) -> _Trace:
+    """One closed loop of duration s, sampled every dt_control s, in Rust with the GIL released."""
+
+def simulate_batch(
+    params: ActuatorParams,
+    controller: SlidingModeController | FourWayForceController,
+    *,
+    duration: float,
+    k_ref: _RefLike | Sequence[_RefLike] | None = None,
+    x_ref: _RefLike | Sequence[_RefLike] | None = None,
+    f_ref: _RefLike | Sequence[_RefLike] | None = None,
+    force_law: ContactForceLaw | ImpedanceLaw | None = None,
+    position: PositionController | None = None,
+    dt_control: float = 1e-3,
+    substeps: int = 10,
+    states: NDArray[np.float64] | None = None,
+    plant: dict[str, NDArray[np.float64]] | None = None,
+    model: dict[str, NDArray[np.float64]] | None = None,
+    k: NDArray[np.float64] | None = None,
+    phi: NDArray[np.float64] | None = None,
+    f_ext: _RefLike | None = None,
+    wall: _Wall | None = None,
+    walls: NDArray[np.float64] | None = None,
+    sensors: Sensors | None = None,
+    valve_time_constant: float | None = None,
+    n: int | None = None,
+    threads: int | None = None,
+) -> _BatchTrace:
+    """N independent closed loops of duration s in parallel (rayon, GIL released); per-run args: N rows."""
