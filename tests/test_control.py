@@ -252,3 +252,12 @@ def test_references_and_their_derivatives() -> None:
         pc.Reference.steps([1.0, 0.5], [1.0, 2.0])
     with pytest.raises(pc.InputError, match="t"):
         pc.Reference.samples(np.array([0.0, 0.0]), np.array([1.0, 2.0]))
+
+
+def test_force_line_on_the_box_edge_does_not_panic() -> None:
+    # Found by the benchmark suite: c1 within rounding of the box edge left
+    # the segment AB inverted by one ulp, and clamp() panicked.
+    state = (0.010956934985716343, -0.09208531449445188, 141306.23244682123, 128594.37047483513)
+    c = pc.SlidingModeController(P, k=(5e3, 5e5), phi=(10.0, 1000.0), mode="track")
+    a = c.step(state, 0.0, 28979.60342871592, 8000.0, 0.0)
+    assert all(math.isfinite(v) and abs(v) <= P.valve_area_max for v in a)
