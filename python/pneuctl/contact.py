@@ -63,6 +63,7 @@ __all__ = [
     "CONTROLLERS",
     "ContactSetup",
     "contact_metrics",
+    "gain_sweep",
     "run_contact",
     "run_study",
     "substep_check",
@@ -352,6 +353,40 @@ def _table(study: dict[str, Any]) -> list[str]:
     return lines
 
 
+def _detail_table(study: dict[str, Any]) -> list[str]:
+    """Peak force, settling time and bounces per controller and wall."""
+    lines = ["| controller | metric | " + " | ".join(f"{k:.0e}" for k in study["k_env"]) + " |",
+             "|---|---|" + "---|" * len(study["k_env"])]
+    for name, rows in study["results"].items():
+        lines.append(f"| {name} | peak force [N] | " + " | ".join(f"{m['peak_force']:.0f}" for m in rows) + " |")
+        lines.append(f"| | settling [s] | " + " | ".join(
+            "never" if not np.isfinite(m["settling_time"]) else f"{m['settling_time']:.2f}" for m in rows) + " |")
+        lines.append(f"| | bounces | " + " | ".join(str(m["bounces"]) for m in rows) + " |")
+        lines.append(f"| | v at contact [m/s] | " + " | ".join(f"{m['v_contact']:.3f}" for m in rows) + " |")
+    return lines
+
+
+def gain_sweep(force_gains: Any = (0.0, 0.1, 0.3, 1.0, 3.0), k_envs: Any = None,
+               cs: ContactSetup | None = None) -> list[dict[str, Any]]:
+    """The baseline's trade-off over its force-feedback gain k_f: for each,
+    the stiffest wall it holds stably and its worst steady force error on
+    the walls it holds (the soft ones err because x_0 assumes a rigid wall)."""
+    cs = cs or ContactSetup()
+    k_envs = np.asarray(_k_grid(9) if k_envs is None else k_envs, dtype=np.float64)
+    rows = []
+    for k_f in force_gains:
+        st = run_study(k_envs, controllers=("impedance_force_feedback",),
+                       cs=ContactSetup(**{**asdict(cs), "force_gain": float(k_f)}))
+        res = st["results"]["impedance_force_feedback"]
+        first_bad = next((k for k, m in zip(k_envs, res) if m["verdict"] != "stable"), None)
+        stable = [k for k, m in zip(k_envs, res) if first_bad is None or k < first_bad]
+        err = [abs(m["steady_force"] - cs.f_c) for m in res if m["verdict"] == "stable"]
+        rows.append({"force_gain": float(k_f), "stable_up_to": float(max(stable)) if stable else float("nan"),
+                     "first_unstable": float(first_bad) if first_bad is not None else None,
+                     "worst_steady_error": float(max(err)) if err else float("nan")})
+    return rows
+
+
 def _findings(studies: dict[str, dict[str, Any]]) -> list[str]:
     out = []
     for title, st in studies.items():
@@ -376,6 +411,7 @@ def write_study(out: str | Path = "pneuctl-results", k_points: int = 9, quiet: b
         cs = ContactSetup(zeta_env=zeta)
         studies[f"zeta_env = {zeta:g}"] = run_study(_k_grid(k_points), cs=cs, progress=not quiet)
     check = substep_check()
+    sweep = gain_sweep()
     if plots:
         _plot_map(studies, out / "contact_map.png")
         _plot_traces(studies["zeta_env = 0.1"], [1e4, 1e6, 1e7], out / "contact_traces.png")
@@ -388,8 +424,16 @@ def write_study(out: str | Path = "pneuctl-results", k_points: int = 9, quiet: b
           f"{cs0.dt_control / cs0.substeps * 1e6:g} µs, {cs0.duration:g} s per run.", "",
           "Each cell: verdict, steady oscillation amplitude, steady mean wall force (last 0.5 s).", ""]
     for title, st in studies.items():
-        md += [f"## {title}", ""] + _table(st) + [""]
+        md += [f"## {title}", ""] + _table(st) + [""] + _detail_table(st) + [""]
     md += ["## Findings (generated from the runs above)", ""] + _findings(studies)
+    md += ["", "## Baseline tuning: the force-feedback gain k_f (zeta_env = 0.1)", "",
+           "The study's baseline uses k_f = 1. No k_f gives both: more force feedback corrects the steady",
+           "force on soft walls (where x_0, placed for a rigid wall, is short) and loses stability sooner.", "",
+           "| k_f | stable on every wall up to K_env [N/m] | first not stable | worst steady force error where stable [N] |",
+           "|---|---|---|---|"]
+    for row in sweep:
+        bad = "none" if row["first_unstable"] is None else f"{row['first_unstable']:.0e}"
+        md.append(f"| {row['force_gain']:g} | {row['stable_up_to']:.0e} | {bad} | {row['worst_steady_error']:.1f} |")
     md += ["", "## Plant step check (K_env = 1e7 N/m, zeta_env = 0.1)", "",
            "| controller | metric | 20 substeps | 40 substeps |", "|---|---|---|---|"]
     for name, row in check.items():
@@ -398,7 +442,7 @@ def write_study(out: str | Path = "pneuctl-results", k_points: int = 9, quiet: b
     md += ["", "## Method", ""] + [ln[4:] if ln.startswith("    ") else ln for ln in doc]
     (out / "contact.md").write_text("\n".join(md) + "\n")
     data = {"studies": {t: {k: v for k, v in st.items() if k != "traces"} for t, st in studies.items()},
-            "substep_check": check}
+            "substep_check": check, "baseline_gain_sweep": sweep}
     (out / "contact.json").write_text(json.dumps(data, indent=2) + "\n")
     if not quiet:
         print(f"wrote {out / 'contact.md'}, {out / 'contact.json'}"
