@@ -12,11 +12,10 @@ import math
 import os
 
 import numpy as np
+import pneuctl
 import pytest
 from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
-
-import pneuctl
 
 # ---------------------------------------------------------------------------
 # hypothesis profiles: "dev" (default) keeps the whole suite well under a
@@ -150,11 +149,11 @@ class Spec:
 
     # -- (1), (18) ---------------------------------------------------------
     def force(self, s) -> float:
-        x, v, p_a, p_b = s
+        _x, _v, p_a, p_b = s
         return p_a * self.A_a - p_b * self.A_b - self.p_atm * self.A_r
 
     def stiffness(self, s) -> float:
-        x, v, p_a, p_b = s
+        x, _v, p_a, p_b = s
         l_a, l_b = self.lengths(x)
         return self.n * (p_a * self.A_a / l_a + p_b * self.A_b / l_b)
 
@@ -213,7 +212,7 @@ class Spec:
 
     def air_mass(self, s):
         """Chamber air masses P V / (R T), kg (ideal gas, (8), (13))."""
-        x, v, p_a, p_b = s
+        x, _v, p_a, p_b = s
         V_a, V_b = self.volumes(x)
         return p_a * V_a / (self.R * self.T), p_b * V_b / (self.R * self.T)
 

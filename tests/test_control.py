@@ -7,11 +7,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pneuctl as pc
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-import pneuctl as pc
 from pneuctl.scenarios import SCENARIOS, run_scenario
 
 P = pc.ActuatorParams()
@@ -201,11 +200,11 @@ def test_bad_controller_arguments_raise(kwargs, word) -> None:
 def test_bad_step_arguments_raise() -> None:
     c = pc.SlidingModeController(P)
     s = pc.Plant(P).state
-    for bad in [dict(f_d=float("nan")), dict(df_d=float("inf")), dict(k_d=float("nan")), dict(dk_d=float("-inf"))]:
+    for bad in [{"f_d": float("nan")}, {"df_d": float("inf")}, {"k_d": float("nan")}, {"dk_d": float("-inf")}]:
         kw = {"f_d": 0.0, "df_d": 0.0, "k_d": 8000.0, "dk_d": 0.0} | bad
         with pytest.raises(ValueError, match=next(iter(bad))):
             c.step(s, **kw)
-    with pytest.raises(pc.InputError, match="state.p_a"):
+    with pytest.raises(pc.InputError, match=r"state\.p_a"):
         c.step((0.0, 0.0, -1.0, 2e5), 0.0)
     with pytest.raises(pc.PneuctlTypeError):
         c.step((0.0, 0.0, 2e5), 0.0)
@@ -225,7 +224,7 @@ def test_simulate_bad_arguments_raise() -> None:
         pc.simulate(P, c, duration=-1.0, x_ref=0.0, k_ref=8000.0)
     with pytest.raises(pc.InputError, match="substeps"):
         pc.simulate(P, c, duration=1.0, x_ref=0.0, k_ref=8000.0, substeps=0)
-    with pytest.raises(pc.InputError, match="state.x"):
+    with pytest.raises(pc.InputError, match=r"state\.x"):
         pc.simulate(P, c, duration=1.0, x_ref=0.0, k_ref=8000.0, state=(0.07, 0.0, 2e5, 2e5))
     with pytest.raises(pc.PneuctlTypeError, match="x_ref"):
         pc.simulate(P, c, duration=1.0, x_ref="sine", k_ref=8000.0)

@@ -5,12 +5,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pneuctl
 import pytest
 from conftest import Spec, areas, exponents, positions, pressures, rel_err, states
 from hypothesis import assume, given
 from hypothesis import strategies as st
-
-import pneuctl
 from pneuctl import ActuatorParams, InfeasibleError, InputError, PneuctlError, PneuctlTypeError
 
 P0 = ActuatorParams()
@@ -340,8 +339,8 @@ def test_control_form_reproduces_the_plant_derivative(s, a_a, a_b, n):
     """
     prm = params_n(n)
     spec = Spec(prm)
-    x, v, p_a, p_b = s
-    dx, dv, dp_a, dp_b = pneuctl.derivative(s, a_a, a_b, prm)
+    x, _v, p_a, p_b = s
+    dx, _dv, dp_a, dp_b = pneuctl.derivative(s, a_a, a_b, prm)
     l_a, l_b = spec.lengths(x)
     dF = spec.A_a * dp_a - spec.A_b * dp_b
     # K = n (p_a A_a / l_a + p_b A_b / l_b), dl_a/dt = v, dl_b/dt = -v
@@ -394,7 +393,9 @@ def test_valve_inversion_clips(p_c, factor, inflow):
     assert a == (AMAX if inflow else -AMAX)
 
 
-@pytest.mark.parametrize(("p_c", "mdot"), [(0.0, 1e-4), (-1.0, 1e-4), (math.nan, 0.0), (3e5, math.nan), (3e5, math.inf)])
+@pytest.mark.parametrize(
+    ("p_c", "mdot"), [(0.0, 1e-4), (-1.0, 1e-4), (math.nan, 0.0), (3e5, math.nan), (3e5, math.inf)]
+)
 def test_valve_area_for_bad_inputs(p_c, mdot):
     with pytest.raises(InputError):
         pneuctl.valve_area_for(p_c, mdot, P0)

@@ -8,12 +8,11 @@ import pickle
 import re
 
 import numpy as np
+import pneuctl
 import pytest
 from conftest import ALL_KEYWORDS, ISSUE_DEFAULTS, SPEC_DEFAULTS
 from hypothesis import given
 from hypothesis import strategies as st
-
-import pneuctl
 from pneuctl import ActuatorParams, ParameterError, PneuctlError, PneuctlTypeError
 
 # A valid non-default value for every keyword (respecting the cross-field
@@ -179,8 +178,8 @@ def test_repr():
     r = repr(p)
     assert r.startswith("ActuatorParams(") and "mass" in r and "valve_area_max" in r
     # The repr rebuilds an equal object.
-    assert eval(r, {"ActuatorParams": ActuatorParams}) == p  # noqa: S307
-    assert eval(repr(ActuatorParams()), {"ActuatorParams": ActuatorParams}) == ActuatorParams()  # noqa: S307
+    assert eval(r, {"ActuatorParams": ActuatorParams}) == p
+    assert eval(repr(ActuatorParams()), {"ActuatorParams": ActuatorParams}) == ActuatorParams()
 
 
 @given(
@@ -190,22 +189,22 @@ def test_repr():
 )
 def test_repr_roundtrip_property(mass, n, ps):
     p = ActuatorParams(mass=mass, polytropic_n=n, p_supply=ps)
-    assert eval(repr(p), {"ActuatorParams": ActuatorParams}) == p  # noqa: S307
+    assert eval(repr(p), {"ActuatorParams": ActuatorParams}) == p
 
 
 def test_equality_and_hash():
     a, b = ActuatorParams(), ActuatorParams()
-    assert a == b and not (a != b)
+    assert a == b and not (a != b)  # noqa: SIM202 (tests __ne__ itself)
     assert hash(a) == hash(b)
     c = ActuatorParams(mass=11.0)
-    assert a != c and not (a == c)
+    assert a != c and not (a == c)  # noqa: SIM201 (tests __eq__ itself)
     assert ActuatorParams(mass=11.0) == c and hash(ActuatorParams(mass=11.0)) == hash(c)
     # Usable as dict keys / in sets.
     assert len({a, b, c}) == 2
     assert {a: 1}[b] == 1
     # Comparison with other types is not an error.
     assert a != 1 and a != "x" and a != None  # noqa: E711
-    assert not (a == SPEC_DEFAULTS)
+    assert not (a == SPEC_DEFAULTS)  # noqa: SIM201 (tests __eq__ with a foreign type)
 
 
 @pytest.mark.parametrize("name", ALL_KEYWORDS)

@@ -7,17 +7,17 @@ the documented errors.
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import numpy as np
+import pneuctl
 import pytest
 from conftest import Spec
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy.integrate import solve_ivp
-
-import pneuctl
 from pneuctl import ActuatorParams, InputError, Plant, PneuctlError, PneuctlTypeError
+from scipy.integrate import solve_ivp
 
 P0 = ActuatorParams()
 AMAX = P0.valve_area_max
@@ -47,8 +47,8 @@ T_RANDOM = 0.3  # s
 
 def expand(seq, dt, t_total=T_RANDOM, base_dt=1e-4):
     """The sequence (hold in units of base_dt) cycled to t_total, as (steps at dt, a, b)."""
-    out, steps, total = [], 0, int(round(t_total / dt))
-    per = int(round(base_dt / dt))
+    out, steps, total = [], 0, round(t_total / dt)
+    per = round(base_dt / dt)
     i = 0
     while steps < total:
         hold, a, b = seq[i % len(seq)]
@@ -82,11 +82,11 @@ def run_recorded(plant: Plant, segments):
 def smooth_sequence(params: ActuatorParams, dt: float, t_end: float, seg_time=5e-3, amp=0.025, freq=1.0):
     spec = Spec(params)
     plant = Plant(params, dt=dt)
-    seg = int(round(seg_time / dt))
+    seg = round(seg_time / dt)
     p_mid = 3.5e5
     pb_mid = (p_mid * spec.A_a - spec.p_atm * spec.A_r) / spec.A_b
     segments = []
-    for _ in range(int(round(t_end / seg_time))):
+    for _ in range(round(t_end / seg_time)):
         t = plant.t
         x, v, p_a, p_b = plant.state
         x_d = amp * math.sin(2 * math.pi * freq * t)
@@ -349,7 +349,7 @@ def test_pressures_and_position_bounds_under_random_valves(seq, n):
     prm = ActuatorParams(polytropic_n=n)
     spec = Spec(prm)
     pl = Plant(prm)
-    S, U, _ = run_recorded(pl, expand(seq, pl.dt))
+    S, _U, _ = run_recorded(pl, expand(seq, pl.dt))
     x, v, p_a, p_b = S.T
     assert np.all(np.isfinite(S))
     assert np.all(p_a > 0) and np.all(p_b > 0)
@@ -524,10 +524,8 @@ def _raises_value(cls, fn):
     with pytest.raises(cls) as ei:
         fn()
     assert isinstance(ei.value, PneuctlError)
-    try:
+    with contextlib.suppress(ValueError):  # the contract: InputError is a ValueError
         fn()
-    except ValueError:  # the contract: InputError is a ValueError
-        pass
     return ei.value
 
 

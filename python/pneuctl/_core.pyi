@@ -9,47 +9,47 @@ SI units everywhere, pressures absolute.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Final, Literal, TypedDict, final, type_check_only
+from typing import Final, Literal, TypeAlias, TypedDict, final, type_check_only
 
 import numpy as np
 from numpy.typing import NDArray
-from typing_extensions import Self, TypeAlias
+from typing_extensions import Self
 
 __all__ = [
-    "ParameterError",
-    "InputError",
-    "InfeasibleError",
-    "PneuctlTypeError",
-    "PneuctlError",
-    "ActuatorParams",
-    "Plant",
-    "SlidingModeController",
-    "PositionController",
-    "Reference",
-    "FourWayForceController",
-    "ContactForceLaw",
-    "ImpedanceLaw",
-    "Sensors",
-    "_params_from_dict",
-    "mass_flow",
-    "mass_flow_array",
-    "valve_flow",
-    "force",
-    "force_array",
-    "stiffness",
-    "stiffness_array",
-    "control_matrices",
-    "flow_bounds",
-    "stiffness_band",
-    "force_range",
-    "valve_area_for",
-    "derivative",
-    "wall_force",
-    "simulate",
-    "simulate_batch",
     "DEFAULT_K",
     "DEFAULT_PHI",
+    "ActuatorParams",
+    "ContactForceLaw",
+    "FourWayForceController",
+    "ImpedanceLaw",
+    "InfeasibleError",
+    "InputError",
+    "ParameterError",
+    "Plant",
+    "PneuctlError",
+    "PneuctlTypeError",
+    "PositionController",
+    "Reference",
+    "Sensors",
+    "SlidingModeController",
     "__version__",
+    "_params_from_dict",
+    "control_matrices",
+    "derivative",
+    "flow_bounds",
+    "force",
+    "force_array",
+    "force_range",
+    "mass_flow",
+    "mass_flow_array",
+    "simulate",
+    "simulate_batch",
+    "stiffness",
+    "stiffness_array",
+    "stiffness_band",
+    "valve_area_for",
+    "valve_flow",
+    "wall_force",
 ]
 
 State: TypeAlias = tuple[float, float, float, float] | Sequence[float] | NDArray[np.float64]

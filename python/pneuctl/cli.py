@@ -26,7 +26,7 @@ def _demo(args: argparse.Namespace) -> int:
         ("vent a, fill b", -a, a),
         ("both to supply", a, a),
     ]
-    per_phase = int(round(args.phase / args.dt))
+    per_phase = round(args.phase / args.dt)
     rows_per_phase = 4
     print(f"pneuctl {_core.__version__}: open-loop demo, Table 1 actuator, RK4 dt = {args.dt:g} s, "
           f"valve opening {args.opening:.0%} of {p.valve_area_max * 1e6:.2f} mm^2")
@@ -61,7 +61,8 @@ def _contact(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``pneuctl`` command."""
-    ap = argparse.ArgumentParser(prog="pneuctl", description="Independent force/stiffness control of pneumatic actuators.")
+    ap = argparse.ArgumentParser(prog="pneuctl",
+                                 description="Independent force/stiffness control of pneumatic actuators.")
     ap.add_argument("--version", action="version", version=f"pneuctl {_core.__version__}")
     sub = ap.add_subparsers(dest="cmd", required=True)
 

@@ -55,8 +55,15 @@ from typing import Any
 import numpy as np
 
 from . import _core
-from ._core import ActuatorParams, ContactForceLaw, FourWayForceController, ImpedanceLaw, Reference, Sensors
-from ._core import SlidingModeController
+from ._core import (
+    ActuatorParams,
+    ContactForceLaw,
+    FourWayForceController,
+    ImpedanceLaw,
+    Reference,
+    Sensors,
+    SlidingModeController,
+)
 from .sim import BatchResult, SimResult, simulate, simulate_batch
 
 __all__ = [
@@ -245,7 +252,7 @@ def run_study(k_envs: Any = None, controllers: Any = CONTROLLERS, cs: ContactSet
         results[name] = [contact_metrics(arrays["t"][j], arrays["f_env"][j], cs.f_c, arrays["v"][j])
                          for j in range(len(k_envs))]
         if progress:
-            verdicts = ", ".join(f"{k:.0e}: {m['verdict']}" for k, m in zip(k_envs, results[name]))
+            verdicts = ", ".join(f"{k:.0e}: {m['verdict']}" for k, m in zip(k_envs, results[name], strict=False))
             print(f"[{i}/{len(controllers)}] {name} (zeta_env {cs.zeta_env:g}) in "
                   f"{time.perf_counter() - t0:.1f} s: {verdicts}", file=sys.stderr, flush=True)
     return {"setup": asdict(cs), "k_env": k_envs.tolist(), "results": results, "traces": traces}
@@ -359,10 +366,10 @@ def _detail_table(study: dict[str, Any]) -> list[str]:
              "|---|---|" + "---|" * len(study["k_env"])]
     for name, rows in study["results"].items():
         lines.append(f"| {name} | peak force [N] | " + " | ".join(f"{m['peak_force']:.0f}" for m in rows) + " |")
-        lines.append(f"| | settling [s] | " + " | ".join(
+        lines.append("| | settling [s] | " + " | ".join(
             "never" if not np.isfinite(m["settling_time"]) else f"{m['settling_time']:.2f}" for m in rows) + " |")
-        lines.append(f"| | bounces | " + " | ".join(str(m["bounces"]) for m in rows) + " |")
-        lines.append(f"| | v at contact [m/s] | " + " | ".join(f"{m['v_contact']:.3f}" for m in rows) + " |")
+        lines.append("| | bounces | " + " | ".join(str(m["bounces"]) for m in rows) + " |")
+        lines.append("| | v at contact [m/s] | " + " | ".join(f"{m['v_contact']:.3f}" for m in rows) + " |")
     return lines
 
 
@@ -378,8 +385,8 @@ def gain_sweep(force_gains: Any = (0.0, 0.1, 0.3, 1.0, 3.0), k_envs: Any = None,
         st = run_study(k_envs, controllers=("impedance_force_feedback",),
                        cs=ContactSetup(**{**asdict(cs), "force_gain": float(k_f)}))
         res = st["results"]["impedance_force_feedback"]
-        first_bad = next((k for k, m in zip(k_envs, res) if m["verdict"] != "stable"), None)
-        stable = [k for k, m in zip(k_envs, res) if first_bad is None or k < first_bad]
+        first_bad = next((k for k, m in zip(k_envs, res, strict=False) if m["verdict"] != "stable"), None)
+        stable = [k for k, m in zip(k_envs, res, strict=False) if first_bad is None or k < first_bad]
         err = [abs(m["steady_force"] - cs.f_c) for m in res if m["verdict"] == "stable"]
         rows.append({"force_gain": float(k_f), "stable_up_to": float(max(stable)) if stable else float("nan"),
                      "first_unstable": float(first_bad) if first_bad is not None else None,
@@ -392,7 +399,7 @@ def _findings(studies: dict[str, dict[str, Any]]) -> list[str]:
     for title, st in studies.items():
         k = st["k_env"]
         for name, rows in st["results"].items():
-            bad = [f"{kk:.0e}" for kk, m in zip(k, rows) if m["verdict"] != "stable"]
+            bad = [f"{kk:.0e}" for kk, m in zip(k, rows, strict=False) if m["verdict"] != "stable"]
             acc = max(abs(m["steady_force"] - st["setup"]["f_c"]) for m in rows if m["contact"])
             out.append(f"- {title}, {name}: " + (f"not stable at K_env = {', '.join(bad)} N/m" if bad
                                                  else "stable on every wall")
@@ -424,12 +431,13 @@ def write_study(out: str | Path = "pneuctl-results", k_points: int = 9, quiet: b
           f"{cs0.dt_control / cs0.substeps * 1e6:g} µs, {cs0.duration:g} s per run.", "",
           "Each cell: verdict, steady oscillation amplitude, steady mean wall force (last 0.5 s).", ""]
     for title, st in studies.items():
-        md += [f"## {title}", ""] + _table(st) + [""] + _detail_table(st) + [""]
-    md += ["## Findings (generated from the runs above)", ""] + _findings(studies)
+        md += [f"## {title}", "", *_table(st), "", *_detail_table(st), ""]
+    md += ["## Findings (generated from the runs above)", "", *_findings(studies)]
     md += ["", "## Baseline tuning: the force-feedback gain k_f (zeta_env = 0.1)", "",
            "The study's baseline uses k_f = 1. No k_f gives both: more force feedback corrects the steady",
            "force on soft walls (where x_0, placed for a rigid wall, is short) and loses stability sooner.", "",
-           "| k_f | stable on every wall up to K_env [N/m] | first not stable | worst steady force error where stable [N] |",
+           "| k_f | stable on every wall up to K_env [N/m] | first not stable "
+           "| worst steady force error where stable [N] |",
            "|---|---|---|---|"]
     for row in sweep:
         bad = "none" if row["first_unstable"] is None else f"{row['first_unstable']:.0e}"

@@ -39,7 +39,7 @@ def mass_flow(p_up: Any, p_down: Any, area: Any, params: ActuatorParams) -> Any:
         return _core.mass_flow(float(p_up), float(p_down), float(area), params)
     u, d, a = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64) for v in (p_up, p_down, area)))
     flat = [np.ascontiguousarray(v).ravel() for v in (u, d, a)]
-    return _core.mass_flow_array(*flat, params).reshape(u.shape)
+    return _core.mass_flow_array(flat[0], flat[1], flat[2], params).reshape(u.shape)
 
 
 def _states(state: Any) -> np.ndarray | None:

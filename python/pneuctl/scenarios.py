@@ -13,7 +13,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -28,6 +28,10 @@ __all__ = ["SCENARIOS", "Scenario", "reproduce", "run_scenario"]
 SKIP = 1.0
 
 
+#: The controller's allocation modes.
+Mode = Literal["track", "max_stiffness", "min_stiffness"]
+
+
 @dataclass(frozen=True)
 class Scenario:
     """One experiment: references, mode and plant/model parameters."""
@@ -36,7 +40,7 @@ class Scenario:
     title: str
     x_ref: Reference
     k_ref: Reference | None
-    mode: str = "track"
+    mode: Mode = "track"
     duration: float = 6.0
     plant: dict[str, float] = field(default_factory=dict)
     model: dict[str, float] = field(default_factory=dict)
@@ -210,7 +214,8 @@ def reproduce(out: str | Path = "pneuctl-results", only: Sequence[str] | None = 
         studies = write_study(out, quiet=quiet, plots=plots)
         from .contact import _findings
 
-        extra = "\n## Contact stability on a stiff wall (details: contact.md)\n\n" + "\n".join(_findings(studies)) + "\n"
+        extra = ("\n## Contact stability on a stiff wall (details: contact.md)\n\n"
+                 + "\n".join(_findings(studies)) + "\n")
     write_summary(rows, out, extra)
     say(f"wrote {out / 'summary.md'}, {out / 'summary.json'}" + (" and one PNG per scenario" if plots else ""))
     if not quiet:

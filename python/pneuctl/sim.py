@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -71,7 +72,7 @@ class SimResult:
     meta: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
-    def _from_core(cls, d: dict[str, Any], dt_control: float, meta: dict[str, Any] | None = None) -> SimResult:
+    def _from_core(cls, d: Mapping[str, Any], dt_control: float, meta: dict[str, Any] | None = None) -> SimResult:
         return cls(**{k: d[k] for k in _ARRAYS}, final_state=tuple(d["final_state"]),
                    dt_control=dt_control, meta=dict(meta or {}))
 
@@ -185,7 +186,7 @@ class BatchResult:
         return int(self.final_state.shape[0])
 
     def __getattr__(self, name: str) -> np.ndarray:
-        arrays = self.__dict__.get("arrays", {})
+        arrays: dict[str, np.ndarray] = self.__dict__.get("arrays", {})
         if name in arrays:
             return arrays[name]
         raise AttributeError(name)
@@ -241,10 +242,11 @@ def simulate_batch(
     Returns:
         BatchResult
     """
-    d = _core.simulate_batch(params, controller, duration=duration, k_ref=k_ref, x_ref=x_ref, f_ref=f_ref,
+    d: dict[str, Any] = dict(_core.simulate_batch(params, controller, duration=duration, k_ref=k_ref, x_ref=x_ref,
+                             f_ref=f_ref,
                              force_law=force_law, position=position, dt_control=dt_control, substeps=substeps,
                              states=states, plant=plant, model=model, k=k, phi=phi, f_ext=f_ext, wall=wall,
                              walls=walls, sensors=sensors, valve_time_constant=valve_time_constant, n=n,
-                             threads=threads)
+                             threads=threads))
     fs = d.pop("final_state")
     return BatchResult(arrays=d, final_state=fs, dt_control=dt_control)
