@@ -260,3 +260,13 @@ def test_force_line_on_the_box_edge_does_not_panic() -> None:
     c = pc.SlidingModeController(P, k=(5e3, 5e5), phi=(10.0, 1000.0), mode="track")
     a = c.step(state, 0.0, 28979.60342871592, 8000.0, 0.0)
     assert all(math.isfinite(v) and abs(v) <= P.valve_area_max for v in a)
+
+
+@pytest.mark.parametrize(("name", "rms_x", "rms_k_rel"), [("fig4_bench", 0.5e-3, 0.03), ("fig5_bench", 2e-3, 0.10)])
+def test_scenarios_through_bench_sensors_keep_the_paper_bounds(name: str, rms_x: float, rms_k_rel: float) -> None:
+    r = run_scenario(SCENARIOS[name])
+    m = r.metrics(1.0)
+    assert m["rms_x"] < rms_x
+    assert m["rms_k_rel"] < rms_k_rel
+    # The controller really saw noisy, delayed measurements.
+    assert not np.array_equal(r.v_meas, r.v)

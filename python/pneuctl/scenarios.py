@@ -18,7 +18,7 @@ from typing import Any, Literal
 import numpy as np
 
 from . import _core
-from ._core import ActuatorParams, Reference, SlidingModeController
+from ._core import ActuatorParams, Reference, Sensors, SlidingModeController
 from .physics import stiffness
 from .sim import SimResult, simulate
 
@@ -46,6 +46,10 @@ class Scenario:
     model: dict[str, float] = field(default_factory=dict)
     dt_control: float = 1e-3
     substeps: int = 10
+    #: keyword arguments of pneuctl.Sensors (None: the controller sees the true state)
+    sensors: dict[str, Any] | None = None
+    #: valve spool lag, s (None: ideal valves)
+    valve_time_constant: float | None = None
 
     def params(self) -> tuple[ActuatorParams, ActuatorParams]:
         """(plant parameters, controller model parameters)."""
@@ -53,6 +57,12 @@ class Scenario:
 
 
 _SINE_X = Reference.sine(0.04, 0.5)
+#: A bench's measurement chain (as in the contact study): noisy, quantized
+#: pressure transducers, a 1 µm encoder with a filtered-difference velocity,
+#: one sample of computation delay.
+BENCH_SENSORS: dict[str, Any] = {"pressure_noise": 200.0, "pressure_resolution": 50.0, "encoder_resolution": 1e-6,
+                                 "velocity_cutoff": 200.0, "delay": True, "seed": 1}
+BENCH_VALVE_TAU = 1.6e-3
 # Fig. 5: the band's floor peaks at the stroke ends (twice per motion period,
 # i.e. at 4 Hz), so the 4 Hz stiffness sine is phased to peak there too.
 _FIG5_K = Reference.sine(3000.0, 4.0, offset=9000.0, phase=-math.pi / 2)
@@ -75,6 +85,11 @@ SCENARIOS: dict[str, Scenario] = {
                  plant={"polytropic_n": 1.4, "discharge_coeff": 0.64, "mass": 10.43 * 1.1}),
         Scenario("robust_fig5", "Robustness: Fig. 5 on the same mismatched plant", Reference.sine(0.04, 2.0),
                  _FIG5_K, plant={"polytropic_n": 1.4, "discharge_coeff": 0.64, "mass": 10.43 * 1.1}),
+        Scenario("fig4_bench", "Fig. 4 through a bench's sensors (noise, quantization, encoder, 1-sample delay) "
+                 "and 1.6 ms valve lag", _SINE_X, Reference.sine(3000.0, 0.5, offset=8000.0),
+                 sensors=BENCH_SENSORS, valve_time_constant=BENCH_VALVE_TAU),
+        Scenario("fig5_bench", "Fig. 5 through the same sensors and valve lag", Reference.sine(0.04, 2.0), _FIG5_K,
+                 sensors=BENCH_SENSORS, valve_time_constant=BENCH_VALVE_TAU),
     ]
 }
 
@@ -83,8 +98,10 @@ def run_scenario(sc: Scenario, controller: SlidingModeController | None = None) 
     """Simulate one scenario (default controller gains on its model)."""
     plant, model = sc.params()
     ctrl = controller or SlidingModeController(model, mode=sc.mode)
+    sensors = None if sc.sensors is None else Sensors(**sc.sensors)
     return simulate(plant, ctrl, duration=sc.duration, x_ref=sc.x_ref, k_ref=sc.k_ref,
-                    dt_control=sc.dt_control, substeps=sc.substeps)
+                    dt_control=sc.dt_control, substeps=sc.substeps, sensors=sensors,
+                    valve_time_constant=sc.valve_time_constant)
 
 
 def scenario_metrics(sc: Scenario, r: SimResult) -> dict[str, Any]:
