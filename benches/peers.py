@@ -4,11 +4,16 @@ Every peer replicates, operation for operation, what the Rust core does in
 ``rust/core/src/{params,model,plant,control,reference,sim}.rs`` so that it
 reaches the same final state (to rounding; most are bitwise identical):
 
-* the folded constants of ``Params::fold`` (C_r, choked/unchoked prefactors, 1/k, x_mid);
-* the orifice law (4) with one ``pow`` in the unchoked branch
-  (q = r^(1/k), r^(2/k) = q*q, r^((k+1)/k) = r*q, ``max(q*q - r*q, 0)``);
-* the 3-way valve ``PortGains`` (flow, bounds (36)-(37), inversion ``area_for``);
-* the plant derivative (SPEC 2) and classical RK4 with the inputs held;
+* the folded constants of ``Params::fold`` (C_r, choked/unchoked prefactors, 1/k, x_mid,
+  n R T / A_a, n R T / A_b, 1/M, 1/P_s, P_atm / C_r);
+* the orifice law (4) with one power in the unchoked branch, q = r^(1/k) computed as
+  ``exp(log(r) * (1/k))``, r^(2/k) = q*q, r^((k+1)/k) = r*q, ``max(q*q - r*q, 0)``;
+* the per-port gains of ``model.rs`` (``supply_gain``: r = p_c * (1/P_s);
+  ``exhaust_gain``: a vent is choked when p_c >= P_atm / C_r, no division);
+* the 3-way valve ``PortGains`` (flow, bounds (36)-(37), inversion ``area_for``) and
+  ``valve_flow``, which evaluates only the port that is open;
+* the plant derivative (SPEC 2: one reciprocal per chamber length, 1/M as a multiply)
+  and classical RK4 with the inputs held;
 * the sliding-mode law (30)-(32) with the Fig. 3 allocation (force line
   against the box, Cramer's solution clamped onto segment AB);
 * the PD position loop of Sec. VII with the analytic dF_d;
@@ -101,6 +106,12 @@ def constants(p) -> dict:
     c["x_mid_a"] = x_mid
     c["x_mid_b"] = x_mid
     c["inv_k"] = 1.0 / k
+    nrt = c["n"] * rt
+    c["nrt_a"] = nrt / c["a_a"]
+    c["nrt_b"] = nrt / c["a_b"]
+    c["inv_m"] = 1.0 / c["m"]
+    c["inv_p_s"] = 1.0 / c["p_s"]
+    c["p_choke_exhaust"] = c["p_atm"] / c["c_r"]
     c["half"] = 0.5 * c["l"]
     # Scenario constants.
     c["lam"] = FIG4["lam"]
@@ -133,17 +144,11 @@ def rest_state(c) -> tuple:
 # Scalar kernels: one source, run as pure Python (jit = identity) or njit-ed.
 
 
-def build(c: dict, jit=None, lazy_ports: bool = False) -> SimpleNamespace:
+def build(c: dict, jit=None) -> SimpleNamespace:
     """Scalar kernels of the closed loop with the constants of ``c`` baked in
     (closure constants: numba freezes them at compile time, the fastest
     choice for the numba peer). ``jit`` wraps every function (``numba.njit``
-    or None for plain Python).
-
-    ``lazy_ports=True`` is a what-if, not pneuctl's algorithm: the plant
-    derivative evaluates only the valve port in use (supply for area >= 0,
-    exhaust otherwise) instead of both ``PortGains`` and then picking one.
-    The flow it returns is bitwise the same; it skips the unused port's
-    orifice law (often a ``pow``)."""
+    or None for plain Python)."""
     if jit is None:
         def jit(f):
             return f
@@ -162,6 +167,11 @@ def build(c: dict, jit=None, lazy_ports: bool = False) -> SimpleNamespace:
     CHOKED = c["choked_coef"]
     UNCHOKED = c["unchoked_coef"]
     INV_K = c["inv_k"]
+    NRT_A = c["nrt_a"]
+    NRT_B = c["nrt_b"]
+    INV_M = c["inv_m"]
+    INV_P_S = c["inv_p_s"]
+    P_CHOKE_EXHAUST = c["p_choke_exhaust"]
     X_MID_A = c["x_mid_a"]
     X_MID_B = c["x_mid_b"]
     HALF = c["half"]
@@ -181,15 +191,19 @@ def build(c: dict, jit=None, lazy_ports: bool = False) -> SimpleNamespace:
     SUBSTEPS = c["substeps"]
     DT = c["dt"]
 
-    # model.rs: orifice_forward with area = 1 (PortGains::at), x * 1.0 == x.
+    # model.rs: unchoked_root, the pressure-ratio factor of (4) above C_r
+    @jit
+    def unchoked_root(r):
+        q = math.exp(math.log(r) * INV_K)
+        return math.sqrt(max(q * q - r * q, 0.0))
+
+    # model.rs: orifice_forward with area = 1 (the ports), x * 1.0 == x.
     @jit
     def orifice_forward(p_u, p_d):
         r = p_d / p_u
         if r <= C_R:
             return CHOKED * p_u
-        q = r ** INV_K
-        s = max(q * q - r * q, 0.0)
-        return UNCHOKED * p_u * math.sqrt(s)
+        return UNCHOKED * p_u * unchoked_root(r)
 
     @jit
     def mass_flow(p_up, p_down):
@@ -197,16 +211,32 @@ def build(c: dict, jit=None, lazy_ports: bool = False) -> SimpleNamespace:
             return orifice_forward(p_up, p_down)
         return -orifice_forward(p_down, p_up)
 
+    # model.rs: supply_gain, exhaust_gain (NaN p_c never occurs here: 0.0 * p_c == 0.0)
+    @jit
+    def supply_gain(p_c):
+        if p_c < P_S:
+            r = p_c * INV_P_S
+            if r <= C_R:
+                return CHOKED * P_S
+            return UNCHOKED * P_S * unchoked_root(r)
+        if p_c > P_S:
+            return -orifice_forward(p_c, P_S)
+        return 0.0
+
+    @jit
+    def exhaust_gain(p_c):
+        if p_c > P_ATM:
+            if p_c >= P_CHOKE_EXHAUST:
+                return -(CHOKED * p_c)
+            return -(UNCHOKED * p_c * unchoked_root(P_ATM / p_c))
+        if p_c < P_ATM:
+            return orifice_forward(P_ATM, p_c)
+        return 0.0
+
     # PortGains::at(p_c) = (g_s, g_e)
     @jit
     def gains(p_c):
-        return mass_flow(P_S, p_c), mass_flow(P_ATM, p_c)
-
-    @jit
-    def port_flow(a_v, g_s, g_e):
-        if a_v >= 0.0:
-            return a_v * g_s
-        return -a_v * g_e
+        return supply_gain(p_c), exhaust_gain(p_c)
 
     @jit
     def clamp(x, lo, hi):  # f64::clamp for lo <= hi
@@ -238,33 +268,30 @@ def build(c: dict, jit=None, lazy_ports: bool = False) -> SimpleNamespace:
             return min(K_STOP * (x + HALF) + C_STOP * v, 0.0)
         return 0.0
 
+    # model.rs: valve_flow, only the port that is open
     @jit
-    def valve_flow_both(a_v, p_c):  # PortGains::at(p_c).flow(a_v): both ports, then one
-        g_s, g_e = gains(p_c)
-        return port_flow(a_v, g_s, g_e)
+    def valve_flow(a_v, p_c):
+        if a_v > 0.0:
+            return a_v * supply_gain(p_c)
+        if a_v < 0.0:
+            return -a_v * exhaust_gain(p_c)
+        return 0.0
 
-    @jit
-    def valve_flow_lazy(a_v, p_c):  # the same value, only the port in use
-        if a_v >= 0.0:
-            return a_v * mass_flow(P_S, p_c)
-        return -a_v * mass_flow(P_ATM, p_c)
-
-    valve_flow = valve_flow_lazy if lazy_ports else valve_flow_both
-
-    # plant.rs: derivative (no Coulomb, no f_ext, no wall in this scenario)
+    # plant.rs: rates / derivative (no Coulomb, no f_ext, no wall in this scenario)
     @jit
     def derivative(x, v, p_a, p_b, area_a, area_b):
         mdot_a = valve_flow(area_a, p_a)
         mdot_b = valve_flow(area_b, p_b)
         l_a = X_MID_A + x
         l_b = X_MID_B - x
-        v_a = A_A * l_a
-        v_b = A_B * l_b
-        dp_a = N * RT * mdot_a / v_a - N * p_a * v / l_a
-        dp_b = N * RT * mdot_b / v_b + N * p_b * v / l_b
+        ia = 1.0 / l_a
+        ib = 1.0 / l_b
+        nv = N * v
+        dp_a = (NRT_A * mdot_a - nv * p_a) * ia
+        dp_b = (NRT_B * mdot_b + nv * p_b) * ib
         f = p_a * A_A - p_b * A_B - P_ATM * A_R
         resist = B * v + stop_force(x, v)
-        dv = (f - resist) / M
+        dv = (f - resist) * INV_M
         return v, dv, dp_a, dp_b
 
     # plant.rs: rk4_step (state part)
@@ -302,16 +329,18 @@ def build(c: dict, jit=None, lazy_ports: bool = False) -> SimpleNamespace:
         k = N * (p_a * A_A / l_a + p_b * A_B / l_b)
         s1 = f - f_d
         s2 = k - k_d
-        # control_matrices
-        t1 = N * (-p_a * A_A * v / l_a - p_b * A_B * v / l_b)
-        la2 = l_a * l_a
-        lb2 = l_b * l_b
-        t2 = N * (N + 1.0) * (-p_a * A_A * v / la2 + p_b * A_B * v / lb2)
+        # control_matrices: one reciprocal per chamber length
+        ia = 1.0 / l_a
+        ib = 1.0 / l_b
+        ka = p_a * A_A * ia
+        kb = p_b * A_B * ib
+        t1 = N * (-ka * v - kb * v)
+        t2 = N * (N + 1.0) * (-ka * v * ia + kb * v * ib)
         nrt = N * RT
-        b11 = nrt / l_a
-        b12 = -nrt / l_b
-        b21 = N * nrt / la2
-        b22 = N * nrt / lb2
+        b11 = nrt * ia
+        b12 = -nrt * ib
+        b21 = N * nrt * ia * ia
+        b22 = N * nrt * ib * ib
         c1 = df_d - t1 - K1 * sat(s1, PHI1)
         c2 = dk_d - t2 - K2 * sat(s2, PHI2)
         gs_a, ge_a = gains(p_a)
@@ -332,7 +361,7 @@ def build(c: dict, jit=None, lazy_ports: bool = False) -> SimpleNamespace:
             lo = max(ma_lo, (c1 - b12 * mb_lo) / b11)
             hi = min(ma_hi, (c1 - b12 * mb_hi) / b11)
             ma_exact = (c1 * b22 - b12 * c2) / (b11 * b22 - b12 * b21)
-            mdot_a = clamp(ma_exact, lo, hi)
+            mdot_a = min(max(ma_exact, lo), hi)  # ma_exact.max(lo).min(hi): lo may exceed hi by 1 ulp
             mdot_b = clamp((c1 - b11 * mdot_a) / b12, mb_lo, mb_hi)
         return area_for(mdot_a, gs_a, ge_a), area_for(mdot_b, gs_b, ge_b)
 
@@ -420,13 +449,13 @@ def pure_python_loop(kernels, c, duration, state=None):
     return kernels.closed_loop(n_ticks(duration), *s)
 
 
-def numba_kernels(c, lazy_ports: bool = False):
+def numba_kernels(c):
     """The same kernels njit-ed (numba default: no fastmath, so no FMA
     contraction and the same rounding as the Rust core; nogil so that the
     machine-ceiling check of run.py can run two loops in two threads)."""
     import numba
 
-    return build(c, numba.njit(cache=False, nogil=True), lazy_ports=lazy_ports)
+    return build(c, numba.njit(cache=False, nogil=True))
 
 
 # --------------------------------------------------------------------------
@@ -476,23 +505,37 @@ class NumpyBatch:
     def __init__(self, c: dict):
         self.c = c
 
-    def _mass_flow(self, up, down):
+    def _root(self, r):
+        q = np.exp(np.log(r) * self.c["inv_k"])
+        return np.sqrt(np.maximum(q * q - r * q, 0.0))
+
+    def _supply_gain(self, p_c):
         c = self.c
-        fwd = up >= down
-        hi = np.where(fwd, up, down)
-        lo = np.where(fwd, down, up)
-        r = lo / hi
-        q = r ** c["inv_k"]
-        s = np.maximum(q * q - r * q, 0.0)
-        m = np.where(r <= c["c_r"], c["choked_coef"] * hi, c["unchoked_coef"] * hi * np.sqrt(s))
-        return np.where(fwd, m, -m)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r_in = p_c * c["inv_p_s"]
+            g_in = np.where(r_in <= c["c_r"], c["choked_coef"] * c["p_s"],
+                            c["unchoked_coef"] * c["p_s"] * self._root(r_in))
+            r_out = c["p_s"] / p_c
+            g_out = -np.where(r_out <= c["c_r"], c["choked_coef"] * p_c,
+                              c["unchoked_coef"] * p_c * self._root(r_out))
+        return np.where(p_c < c["p_s"], g_in, np.where(p_c > c["p_s"], g_out, 0.0))
+
+    def _exhaust_gain(self, p_c):
+        c = self.c
+        with np.errstate(divide="ignore", invalid="ignore"):
+            g_out = -np.where(p_c >= c["p_choke_exhaust"], c["choked_coef"] * p_c,
+                              c["unchoked_coef"] * p_c * self._root(c["p_atm"] / p_c))
+            r_in = p_c / c["p_atm"]
+            g_in = np.where(r_in <= c["c_r"], c["choked_coef"] * c["p_atm"],
+                            c["unchoked_coef"] * c["p_atm"] * self._root(r_in))
+        return np.where(p_c > c["p_atm"], g_out, np.where(p_c < c["p_atm"], g_in, 0.0))
 
     def _gains(self, p_c):
-        return self._mass_flow(self.c["p_s"], p_c), self._mass_flow(self.c["p_atm"], p_c)
+        return self._supply_gain(p_c), self._exhaust_gain(p_c)
 
     @staticmethod
     def _flow(a_v, g_s, g_e):
-        return np.where(a_v >= 0.0, a_v * g_s, -a_v * g_e)
+        return np.where(a_v > 0.0, a_v * g_s, np.where(a_v < 0.0, -a_v * g_e, 0.0))
 
     def _derivative(self, x, v, p_a, p_b, area_a, area_b):
         c = self.c
@@ -502,17 +545,17 @@ class NumpyBatch:
         mdot_b = self._flow(area_b, gs_b, ge_b)
         l_a = c["x_mid_a"] + x
         l_b = c["x_mid_b"] - x
-        v_a = c["a_a"] * l_a
-        v_b = c["a_b"] * l_b
-        n, nrt = c["n"], c["n"] * c["rt"]
-        dp_a = nrt * mdot_a / v_a - n * p_a * v / l_a
-        dp_b = nrt * mdot_b / v_b + n * p_b * v / l_b
+        ia = 1.0 / l_a
+        ib = 1.0 / l_b
+        nv = c["n"] * v
+        dp_a = (c["nrt_a"] * mdot_a - nv * p_a) * ia
+        dp_b = (c["nrt_b"] * mdot_b + nv * p_b) * ib
         f = p_a * c["a_a"] - p_b * c["a_b"] - c["p_atm"] * c["a_r"]
         h = c["half"]
         stop = np.where(x > h, np.maximum(c["k_stop"] * (x - h) + c["c_stop"] * v, 0.0),
                         np.where(x < -h, np.minimum(c["k_stop"] * (x + h) + c["c_stop"] * v, 0.0), 0.0))
         resist = c["b"] * v + stop
-        dv = (f - resist) / c["m"]
+        dv = (f - resist) * c["inv_m"]
         return v, dv, dp_a, dp_b
 
     def _rk4(self, y, area_a, area_b):
@@ -544,15 +587,17 @@ class NumpyBatch:
         k = n * (p_a * a_a / l_a + p_b * a_b / l_b)
         s1 = f - f_d
         s2 = k - k_d
-        t1 = n * (-p_a * a_a * v / l_a - p_b * a_b * v / l_b)
-        la2 = l_a * l_a
-        lb2 = l_b * l_b
-        t2 = n * (n + 1.0) * (-p_a * a_a * v / la2 + p_b * a_b * v / lb2)
+        ia = 1.0 / l_a
+        ib = 1.0 / l_b
+        ka = p_a * a_a * ia
+        kb = p_b * a_b * ib
+        t1 = n * (-ka * v - kb * v)
+        t2 = n * (n + 1.0) * (-ka * v * ia + kb * v * ib)
         nrt = n * c["rt"]
-        b11 = nrt / l_a
-        b12 = -nrt / l_b
-        b21 = n * nrt / la2
-        b22 = n * nrt / lb2
+        b11 = nrt * ia
+        b12 = -nrt * ib
+        b21 = n * nrt * ia * ia
+        b22 = n * nrt * ib * ib
         c1 = df_d - t1 - c["k1"] * np.minimum(np.maximum(s1 / c["phi1"], -1.0), 1.0)
         c2 = dk_d - t2 - c["k2"] * np.minimum(np.maximum(s2 / c["phi2"], -1.0), 1.0)
         gs_a, ge_a = self._gains(p_a)

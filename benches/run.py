@@ -199,7 +199,6 @@ def main(argv=None) -> int:
     py_k = peers.build(c)
     t0 = time.perf_counter()
     nb_k = peers.numba_kernels(c)
-    nb_lazy = peers.numba_kernels(c, lazy_ports=True)
     jit = {}
     rest = peers.rest_state(c)
 
@@ -210,7 +209,6 @@ def main(argv=None) -> int:
         return out
 
     nb_first = first_call("closed_loop", lambda: peers.pure_python_loop(nb_k, c, cfg["T_loop"]))
-    first_call("closed_loop (lazy ports)", lambda: peers.pure_python_loop(nb_lazy, c, cfg["T_loop"]))
     first_call("plant_step", lambda: nb_k.plant_step(*rest, 0.0, 0.0))
     first_call("smc_step", lambda: nb_k.smc_step(rest, 1.0, 0.0, 8000.0, 0.0))
     first_call("smc_step_flat", lambda: nb_k.smc_step_flat(*rest, 1.0, 0.0, 8000.0, 0.0))
@@ -224,8 +222,6 @@ def main(argv=None) -> int:
     # steady-state time of the first call's work, to report compile time net of running
     t_run = min(timeit.repeat(lambda: peers.pure_python_loop(nb_k, c, cfg["T_loop"]), number=1, repeat=3))
     jit["closed_loop"] -= t_run
-    t_run = min(timeit.repeat(lambda: peers.pure_python_loop(nb_lazy, c, cfg["T_loop"]), number=1, repeat=3))
-    jit["closed_loop (lazy ports)"] -= t_run
     print(f"numba JIT compile: {t_jit_total:.2f} s wall, " +
           ", ".join(f"{k} {v:.2f} s" for k, v in jit.items()), flush=True)
 
@@ -253,7 +249,6 @@ def main(argv=None) -> int:
     gate("2. Python loop over pneuctl API", peers.python_api_loop(pc, p, ctrl, pos, x_ref, k_ref, T), ref(T), TOL)
     gate("3. pure Python loop", peers.pure_python_loop(py_k, c, cfg["T_pure"]), ref(cfg["T_pure"]), TOL)
     gate("4. numba loop", nb_first, ref(T), TOL)
-    gate("4'. numba loop, lazy ports (what-if)", peers.pure_python_loop(nb_lazy, c, T), ref(T), TOL)
     ivp_state, ivp_nfev = peers.scipy_ivp_loop(py_k, c, cfg["T_ivp"])
     gate("5. scipy solve_ivp (RK45, rtol 1e-10)", ivp_state, ref(cfg["T_ivp"]), TOL_IVP,
          note="adaptive RK45 != fixed RK4: looser tolerance")
@@ -291,7 +286,6 @@ def main(argv=None) -> int:
     tt = interleaved({
         "pneuctl.simulate": lambda: simulate(T),
         "numba loop": lambda: peers.pure_python_loop(nb_k, c, T),
-        "numba loop, lazy ports (what-if)": lambda: peers.pure_python_loop(nb_lazy, c, T),
         "Python loop over pneuctl API": lambda: peers.python_api_loop(pc, p, ctrl, pos, x_ref, k_ref, T),
     }, cfg["rounds_fast"])
     loops = {k: {"best": min(v) / ticks * 1e9, "median": statistics.median(v) / ticks * 1e9, "T": T,
@@ -518,12 +512,11 @@ def render_md(x: dict) -> str:
       "integrators are converged.\n")
     w("## Closed loop, ns per control step\n")
     w("| peer | ns / control step (best) | median | × vs `simulate` | simulated |\n|---|---:|---:|---:|---|")
-    order = ["pneuctl.simulate", "numba loop", "numba loop, lazy ports (what-if)", "Python loop over pneuctl API",
+    order = ["pneuctl.simulate", "numba loop", "Python loop over pneuctl API",
              "pure Python loop", "scipy solve_ivp loop"]
     labels = {
         "pneuctl.simulate": f"1. `pneuctl.simulate` (Rust loop, records a {x['n_ch']}-channel trace)",
         "numba loop": "4. numba `@njit`, whole loop (same algorithm, no trace)",
-        "numba loop, lazy ports (what-if)": "4'. numba, lazy valve ports (what-if, bitwise-identical result)",
         "Python loop over pneuctl API": "2. Python loop: `Plant.step` + controllers' `step` + `Reference()`",
         "pure Python loop": "3. pure Python (floats, `math`)",
         "scipy solve_ivp loop": "5. scipy `solve_ivp` RK45 per sample + Python controller",
@@ -576,23 +569,45 @@ def render_md(x: dict) -> str:
         ok = r >= tgt
         w(f"| {name} | ×{r:.2f} | {'**pass**' if ok else '**miss**'} "
           f"({'+' if ok else ''}{(r / tgt - 1) * 100:.0f} % vs ×{tgt}; {detail}) |")
+    miss = {name: r < tgt for name, r, tgt, _ in x["targets"]}
+    if any(miss.values()):
+        w("\nWhy the misses (from this run's numbers):\n")
+    if miss.get("simulate >= 1.3x faster than the numba loop"):
+        t_nb = loops["numba loop"]["best"]
+        w(f"- **simulate vs numba** (×{t_nb / t_sim:.2f}, {(1 - t_nb / t_sim / 1.3) * 100:.0f} % short of ×1.3): "
+          "the numba peer is the same algorithm operation for operation (it reaches pneuctl's final state "
+          "bitwise, gate 4), compiled by the same backend (LLVM, no fast-math) and calling the same glibc "
+          "`log`/`exp`/`sqrt`. The closed loop is one serial dependency chain through the pressures: each RK4 "
+          "stage waits for the previous one, and each stage's chain runs through the valve flow "
+          "(multiply or divide → `log` → `exp` → `sqrt` → Eq. (3)). Both implementations run that chain at the "
+          "same latency, so after the plant optimisations (which numba mirrors) the remaining difference is the "
+          f"work only `simulate` does: the {x['n_ch']}-channel trace, the feasible band and the controller "
+          "diagnostics per sample, and the numpy conversion of the trace. A 1.3× margin over identical machine "
+          "code is not reachable by making the shared algorithm cheaper; it would need work numba does not "
+          "replicate (e.g. a vectorised log/exp pairing the two chambers), which would no longer be a "
+          "like-for-like comparison.")
+    if miss.get("simulate_batch on 2 threads >= 1.9x one thread"):
+        t1 = batches["simulate_batch threads=1"]["best_s"]
+        w(f"- **batch scaling** (×{x['scaling']:.2f}, {(1 - x['scaling'] / 1.9) * 100:.0f} % short of ×1.9; "
+          f"machine ceiling ×{x['ceil_before']:.2f} / ×{x['ceil_after']:.2f}): the Amdahl fit puts a serial part of "
+          f"S ≈ {x['serial_fit']:.3f} s ({x['serial_fit'] / t1:.0%} of the 1-thread time) outside the parallel "
+          f"loop — materialising ≈{x['out_mb']:.0f} MB of (N, T) trace arrays after the runs — and the faster the "
+          "per-instance loop gets, the larger that fixed serial share becomes. It lives in the bindings "
+          "(`rust/python`), not in the core.")
     w("\n## numba JIT compile time (excluded from the timings above)\n")
     w(f"Total {x['jit_total']:.2f} s wall for all jitted peers; " +
       ", ".join(f"`{k}` {v:.2f} s" for k, v in x["jit"].items()) + ".\n")
     w("## Notes\n")
-    w("- All peers replicate the Rust core operation for operation (folded constants, one-`pow` unchoked "
-      "flow, both `PortGains` per chamber, the Fig. 3 allocation with Cramer's solution clamped onto AB, "
-      "the valve inversion's port choice, RK4 weights); see `benches/peers.py`. The scalar peers reach "
-      "pneuctl's final state bitwise; numpy differs in the last bits (its SIMD `power`).")
+    w("- All peers replicate the Rust core operation for operation (the constants `Params::fold` folds: "
+      "n R T / A_a, n R T / A_b, 1/M, 1/P_s, P_atm / C_r; the unchoked flow with one power "
+      "q = exp(ln(r) / k); `valve_flow` evaluating only the open port; the supply port's r = p_c (1/P_s) "
+      "and the exhaust port's choked test p_c >= P_atm / C_r; one reciprocal per chamber length in the "
+      "derivative, `control_matrices` and the band; the Fig. 3 allocation with Cramer's solution "
+      "clamped onto AB, the valve inversion's port choice, RK4 weights); see `benches/peers.py`. The "
+      "scalar peers reach pneuctl's final state bitwise; numpy may differ in the last bits (its SIMD "
+      "`log`/`exp`).")
     w(f"- The peers do not record a trace; `pneuctl.simulate` records {x['n_ch']} channels per sample and computes "
       "the feasible band for it, so its ratios are conservative.")
-    lazy = loops["numba loop"]["best"] / loops["numba loop, lazy ports (what-if)"]["best"]
-    w("- 4' (what-if) is the numba loop with the plant derivative evaluating only the valve port in use "
-      "(`area >= 0`: supply, else exhaust) instead of `PortGains::at` (both ports) followed by `flow`. The "
-      "result is bitwise the same; it skips the unused port's orifice law, which is a `pow` whenever that "
-      f"port is unchoked. Here it runs at {lazy:.2f}× the speed of the like-for-like numba loop"
-      + (": the same change in `plant.rs::derivative` is the cheapest speed-up available to pneuctl."
-         if lazy > 1.05 else " (within noise at this size)."))
     if x["panic"]:
         w("- **Bug found while replicating the allocation** (not a performance issue): in mode \"track\", "
           "`lo = max(ma_lo, (c1 - b12 mb_lo)/b11)` and `hi = min(ma_hi, (c1 - b12 mb_hi)/b11)` can come out "
@@ -619,7 +634,6 @@ def plot(x: dict, path: Path) -> None:
     rows = [
         ("pneuctl.simulate", loops["pneuctl.simulate"]["best"], "C0"),
         ("numba @njit loop", loops["numba loop"]["best"], "C1"),
-        ("numba, lazy ports (what-if)", loops["numba loop, lazy ports (what-if)"]["best"], "C1"),
         ("Python loop over pneuctl API", loops["Python loop over pneuctl API"]["best"], "C0"),
         ("pure Python", loops["pure Python loop"]["best"], "C2"),
         ("scipy solve_ivp + Python ctrl", loops["scipy solve_ivp loop"]["best"], "C3"),

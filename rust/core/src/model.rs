@@ -108,9 +108,66 @@ fn orifice_forward(p: &Params, p_u: f64, p_d: f64, area: f64) -> f64 {
     if r <= p.c_r {
         p.choked_coef * area * p_u
     } else {
-        let q = (r.ln() * p.inv_k).exp();
-        let s = (q * q - r * q).max(0.0);
-        p.unchoked_coef * area * p_u * s.sqrt()
+        p.unchoked_coef * area * p_u * unchoked_root(p.inv_k, r)
+    }
+}
+
+/// The pressure-ratio factor of the unchoked branch of Eq. (4),
+/// `sqrt(r^(2/k) - r^((k+1)/k))` for r = p_d/p_u in (C_r, 1], dimensionless.
+///
+/// One power: q = r^(1/k) = exp(ln(r)/k), then r^(2/k) = q^2 and
+/// r^((k+1)/k) = r q; the radicand is clipped at 0 against rounding near r = 1.
+// Measured: without forced inlining the RK4 stages stay calls (spills around
+// ln/exp, ~30 % slower closed loop); see BENCHMARKS.md.
+#[allow(clippy::inline_always)]
+#[inline(always)]
+fn unchoked_root(inv_k: f64, r: f64) -> f64 {
+    let q = (r.ln() * inv_k).exp();
+    (q * q - r * q).max(0.0).sqrt()
+}
+
+/// Eq. (4) through the supply port: net mass flow INTO a chamber at `p_c`
+/// (Pa) per m^2 of supply opening, kg/(s m^2); negative when the chamber is
+/// above supply.
+///
+/// `mass_flow(p, P_s, p_c, 1.0)` but for rounding: below supply
+/// r = p_c (1/P_s) is a multiply. Zero at p_c = P_s (NaN for NaN p_c).
+#[inline]
+fn supply_gain(p: &Params, p_c: f64) -> f64 {
+    if p_c < p.p_s {
+        let r = p_c * p.inv_p_s;
+        if r <= p.c_r {
+            p.choked_coef * p.p_s
+        } else {
+            p.unchoked_coef * p.p_s * unchoked_root(p.inv_k, r)
+        }
+    } else if p_c > p.p_s {
+        -orifice_forward(p, p_c, p.p_s, 1.0)
+    } else {
+        0.0 * p_c
+    }
+}
+
+/// Eq. (4) through the exhaust port: net mass flow INTO a chamber at `p_c`
+/// (Pa) per m^2 of exhaust opening, kg/(s m^2); negative (venting) when the
+/// chamber is above P_atm.
+///
+/// `mass_flow(p, P_atm, p_c, 1.0)` but for rounding at the choking edge:
+/// venting, the choked test r = P_atm/p_c <= C_r is made as
+/// p_c >= P_atm/C_r, so a choked vent needs no division. Zero at
+/// p_c = P_atm (NaN for NaN p_c).
+#[inline]
+fn exhaust_gain(p: &Params, p_c: f64) -> f64 {
+    if p_c > p.p_atm {
+        if p_c >= p.p_choke_exhaust {
+            -(p.choked_coef * p_c)
+        } else {
+            -(p.unchoked_coef * p_c * unchoked_root(p.inv_k, p.p_atm / p_c))
+        }
+    } else if p_c < p.p_atm {
+        orifice_forward(p, p.p_atm, p_c, 1.0)
+    } else {
+        0.0 * p_c
     }
 }
 
@@ -139,10 +196,11 @@ pub struct PortGains {
 }
 
 impl PortGains {
-    /// Gains at chamber pressure `p_c` (Pa absolute), Eq. (4) twice.
+    /// Gains at chamber pressure `p_c` (Pa absolute), Eq. (4) twice (once
+    /// per port, as [`valve_flow`] evaluates them).
     #[inline]
     pub fn at(p: &Params, p_c: f64) -> Self {
-        Self { g_s: mass_flow(p, p.p_s, p_c, 1.0), g_e: mass_flow(p, p.p_atm, p_c, 1.0) }
+        Self { g_s: supply_gain(p, p_c), g_e: exhaust_gain(p, p_c) }
     }
 
     /// Net flow into the chamber for signed valve area `a_v` (m^2): > 0
@@ -185,12 +243,15 @@ impl PortGains {
 /// `a_v`, kg/s (SPEC 2: > 0 connects to supply, < 0 to exhaust). Evaluates
 /// Eq. (4) only for the port that is open: bitwise `PortGains::at(..).flow(a_v)`
 /// at half the cost.
-#[inline]
+// Measured: without forced inlining the RK4 stages stay calls (spills around
+// ln/exp, ~30 % slower closed loop); see BENCHMARKS.md.
+#[allow(clippy::inline_always)]
+#[inline(always)]
 pub fn valve_flow(p: &Params, p_c: f64, a_v: f64) -> f64 {
     if a_v > 0.0 {
-        a_v * mass_flow(p, p.p_s, p_c, 1.0)
+        a_v * supply_gain(p, p_c)
     } else if a_v < 0.0 {
-        -a_v * mass_flow(p, p.p_atm, p_c, 1.0)
+        -a_v * exhaust_gain(p, p_c)
     } else {
         0.0
     }
@@ -222,16 +283,19 @@ pub fn stiffness(p: &Params, s: &State) -> f64 {
 pub fn control_matrices(p: &Params, s: &State) -> (Vector2<f64>, Matrix2<f64>) {
     let n = p.n;
     let (l_a, l_b) = chamber_lengths(p, s.x);
+    // One reciprocal per chamber length serves every term.
+    let (ia, ib) = (1.0 / l_a, 1.0 / l_b);
+    // P A / l per chamber, N/m (the terms of (18)).
+    let (ka, kb) = (s.p_a * p.a_a * ia, s.p_b * p.a_b * ib);
     // V̇_a / V_a = v / l_a and V̇_b / V_b = -v / l_b.
-    let t1 = n * (-s.p_a * p.a_a * s.v / l_a - s.p_b * p.a_b * s.v / l_b);
-    let (la2, lb2) = (l_a * l_a, l_b * l_b);
-    let t2 = n * (n + 1.0) * (-s.p_a * p.a_a * s.v / la2 + s.p_b * p.a_b * s.v / lb2);
+    let t1 = n * (-ka * s.v - kb * s.v);
+    let t2 = n * (n + 1.0) * (-ka * s.v * ia + kb * s.v * ib);
     let nrt = n * p.rt;
     // A_a / V_a = 1 / l_a, A_b / V_b = 1 / l_b.
-    let b11 = nrt / l_a;
-    let b12 = -nrt / l_b;
-    let b21 = n * nrt / la2;
-    let b22 = n * nrt / lb2;
+    let b11 = nrt * ia;
+    let b12 = -nrt * ib;
+    let b21 = n * nrt * ia * ia;
+    let b22 = n * nrt * ib * ib;
     (Vector2::new(t1, t2), Matrix2::new(b11, b12, b21, b22))
 }
 
@@ -279,10 +343,11 @@ pub fn stiffness_band(p: &Params, x: f64, f: f64) -> Result<(f64, f64)> {
 #[inline]
 pub fn stiffness_band_unchecked(p: &Params, x: f64, f: f64) -> (f64, f64) {
     let (l_a, l_b) = chamber_lengths(p, x);
+    let (ia, ib) = (1.0 / l_a, 1.0 / l_b);
     let fp = f + p.p_atm * p.a_r;
     let y_lo = (p.p_atm * p.a_b).max(p.p_atm * p.a_a - fp);
     let y_hi = (p.p_s * p.a_b).min(p.p_s * p.a_a - fp);
-    let k_of = |y: f64| p.n * ((fp + y) / l_a + y / l_b);
+    let k_of = |y: f64| p.n * ((fp + y) * ia + y * ib);
     (k_of(y_lo), k_of(y_hi))
 }
 

@@ -164,6 +164,17 @@ pub struct Params {
     pub inv_k: f64,
     /// R T, J/kg
     pub rt: f64,
+    /// n R T / A_a, J/(kg m^2): Eq. (3) for chamber a, with V_a = A_a l_a
+    pub nrt_a: f64,
+    /// n R T / A_b, J/(kg m^2): Eq. (3) for chamber b, with V_b = A_b l_b
+    pub nrt_b: f64,
+    /// 1/M, 1/kg
+    pub inv_m: f64,
+    /// 1/P_s, 1/Pa: the supply port's pressure ratio r = P_c/P_s is a multiply
+    pub inv_p_s: f64,
+    /// P_atm/C_r, Pa: outflow through the exhaust port is choked for P_c >= P_atm/C_r
+    /// (r = P_atm/P_c <= C_r), tested without a division
+    pub p_choke_exhaust: f64,
 }
 
 impl core::ops::Deref for Params {
@@ -225,7 +236,22 @@ impl Params {
         let choked_coef = v.c_f * (k / rt * (2.0 / (k + 1.0)).powf((k + 1.0) / (k - 1.0))).sqrt();
         let unchoked_coef = v.c_f * (2.0 * k / (rt * (k - 1.0))).sqrt();
         let x_mid = 0.5 * v.l + v.l_dead;
-        Self { v, x_mid_a: x_mid, x_mid_b: x_mid, c_r, choked_coef, unchoked_coef, inv_k: 1.0 / k, rt }
+        let nrt = v.n * rt;
+        Self {
+            v,
+            x_mid_a: x_mid,
+            x_mid_b: x_mid,
+            c_r,
+            choked_coef,
+            unchoked_coef,
+            inv_k: 1.0 / k,
+            rt,
+            nrt_a: nrt / v.a_a,
+            nrt_b: nrt / v.a_b,
+            inv_m: 1.0 / v.m,
+            inv_p_s: 1.0 / v.p_s,
+            p_choke_exhaust: v.p_atm / c_r,
+        }
     }
 
     /// The raw values this set was built from.

@@ -82,7 +82,10 @@ impl Wall {
 
 /// End-stop force opposing +x, N: a stiff damped contact at x = +-L/2
 /// (SPEC 2, `F_stop`), one-sided (it never pulls).
-#[inline]
+// Measured: without forced inlining the RK4 stages stay calls (spills around
+// ln/exp, ~30 % slower closed loop); see BENCHMARKS.md.
+#[allow(clippy::inline_always)]
+#[inline(always)]
 fn stop_force(p: &Params, x: f64, v: f64) -> f64 {
     let h = p.half_stroke();
     if x > h {
@@ -96,46 +99,107 @@ fn stop_force(p: &Params, x: f64, v: f64) -> f64 {
 
 /// Everything but the valve areas that loads the piston, opposing +x, N:
 /// external load, wall, end stops, viscous and smoothed Coulomb friction.
-#[inline]
-fn resisting_force(p: &Params, s: &State, f_ext: f64, wall: Option<&Wall>) -> f64 {
-    let f_wall = wall.map_or(0.0, |w| w.force(s.x, s.v));
-    let f_coul = if p.f_coulomb > 0.0 { p.f_coulomb * (s.v / p.v_coulomb).tanh() } else { 0.0 };
-    p.b * s.v + f_coul + f_ext + f_wall + stop_force(p, s.x, s.v)
+// Measured: without forced inlining the RK4 stages stay calls (spills around
+// ln/exp, ~30 % slower closed loop); see BENCHMARKS.md.
+#[allow(clippy::inline_always)]
+#[inline(always)]
+fn resisting_force(p: &Params, x: f64, v: f64, f_ext: f64, wall: Option<&Wall>) -> f64 {
+    let f_wall = match wall {
+        Some(w) => w.force(x, v),
+        None => 0.0,
+    };
+    let f_coul = if p.f_coulomb > 0.0 { p.f_coulomb * (v / p.v_coulomb).tanh() } else { 0.0 };
+    p.b * v + f_coul + f_ext + f_wall + stop_force(p, x, v)
+}
+
+/// The right-hand side of SPEC 2 at one state, plain fields: the state
+/// derivative and the net inflows through the valves.
+#[derive(Debug, Clone, Copy)]
+struct Rates {
+    /// ẋ = v, m/s
+    dx: f64,
+    /// v̇, m/s^2
+    dv: f64,
+    /// Ṗ_a, Pa/s
+    dp_a: f64,
+    /// Ṗ_b, Pa/s
+    dp_b: f64,
+    /// net inflow into chamber a, kg/s
+    mdot_a: f64,
+    /// net inflow into chamber b, kg/s
+    mdot_b: f64,
+}
+
+/// SPEC 2 at state `(x, v, p_a, p_b)` (m, m/s, Pa, Pa) with `u` held:
+///
+/// - ẋ = v
+/// - M v̇ = F - B v - F_coul - F_ext - F_wall - F_stop, F from (1)
+/// - Eq. (3), polytropic: Ṗ = n R T ṁ / V - n P V̇ / V with V_a = A_a l_a,
+///   V̇_a = A_a v, V_b = A_b l_b, V̇_b = -A_b v (Eqs. (9), (14)), i.e.
+///   `Ṗ_a = (n R T/A_a ṁ_a - n v P_a)/l_a`, `Ṗ_b = (n R T/A_b ṁ_b + n v P_b)/l_b`
+///   (one reciprocal per chamber length; n R T/A folded in [`Params`]).
+// Measured: without forced inlining the RK4 stages stay calls (spills around
+// ln/exp, ~30 % slower closed loop); see BENCHMARKS.md.
+#[allow(clippy::inline_always)]
+#[inline(always)]
+fn rates(p: &Params, x: f64, v: f64, p_a: f64, p_b: f64, u: &Input, wall: Option<&Wall>) -> Rates {
+    let mdot_a = valve_flow(p, p_a, u.area_a);
+    let mdot_b = valve_flow(p, p_b, u.area_b);
+    let (l_a, l_b) = chamber_lengths(p, x);
+    // One reciprocal per chamber length; x is known early, so the division
+    // stays off the pressures' dependency chain.
+    let (ia, ib) = (1.0 / l_a, 1.0 / l_b);
+    let nv = p.n * v;
+    let dp_a = (p.nrt_a * mdot_a - nv * p_a) * ia;
+    let dp_b = (p.nrt_b * mdot_b + nv * p_b) * ib;
+    let f = force(p, &State::new(x, v, p_a, p_b));
+    let dv = (f - resisting_force(p, x, v, u.f_ext, wall)) * p.inv_m;
+    Rates { dx: v, dv, dp_a, dp_b, mdot_a, mdot_b }
 }
 
 /// State derivative (SPEC 2) and the net inflows `[mdot_a, mdot_b]`, kg/s.
 ///
-/// - ẋ = v
-/// - M v̇ = F - B v - F_coul - F_ext - F_wall - F_stop, F from (1)
+/// - ẋ = v, m/s
+/// - M v̇ = F - B v - F_coul - F_ext - F_wall - F_stop, F from (1), m/s^2
 /// - Eq. (3), polytropic: Ṗ = n R T ṁ / V - n P V̇ / V, with
-///   V_a = A_a (x_mid,a + x), V̇_a = A_a v, V_b = A_b (x_mid,b - x), V̇_b = -A_b v
+///   V_a = A_a (x_mid,a + x), V̇_a = A_a v, V_b = A_b (x_mid,b - x), V̇_b = -A_b v, Pa/s
 #[inline]
 pub fn derivative(p: &Params, s: &State, u: &Input, wall: Option<&Wall>) -> (Vector4<f64>, Vector2<f64>) {
-    let mdot_a = valve_flow(p, s.p_a, u.area_a);
-    let mdot_b = valve_flow(p, s.p_b, u.area_b);
-    let (l_a, l_b) = chamber_lengths(p, s.x);
-    let (v_a, v_b) = (p.a_a * l_a, p.a_b * l_b);
-    let n = p.n;
-    let dp_a = n * p.rt * mdot_a / v_a - n * s.p_a * s.v / l_a;
-    let dp_b = n * p.rt * mdot_b / v_b + n * s.p_b * s.v / l_b;
-    let dv = (force(p, s) - resisting_force(p, s, u.f_ext, wall)) / p.m;
-    (Vector4::new(s.v, dv, dp_a, dp_b), Vector2::new(mdot_a, mdot_b))
+    let r = rates(p, s.x, s.v, s.p_a, s.p_b, u, wall);
+    (Vector4::new(r.dx, r.dv, r.dp_a, r.dp_b), Vector2::new(r.mdot_a, r.mdot_b))
 }
 
-/// One classical RK4 step of length `dt` with `u` held. Returns the new
+/// One classical RK4 step of length `dt` (s) with `u` held. Returns the new
 /// state and the mass that entered each chamber over the step (kg),
 /// integrated with the same RK4 weights.
 #[inline]
 pub fn rk4_step(p: &Params, s: &State, u: &Input, wall: Option<&Wall>, dt: f64) -> (State, Vector2<f64>) {
-    let y = s.to_vector();
-    let (k1, m1) = derivative(p, s, u, wall);
-    let (k2, m2) = derivative(p, &State::from_vector(&(y + k1 * (0.5 * dt))), u, wall);
-    let (k3, m3) = derivative(p, &State::from_vector(&(y + k2 * (0.5 * dt))), u, wall);
-    let (k4, m4) = derivative(p, &State::from_vector(&(y + k3 * dt)), u, wall);
+    let (s1, dm) = rk4(p, s, u, wall, dt);
+    (s1, Vector2::new(dm[0], dm[1]))
+}
+
+/// [`rk4_step`] on plain fields: y1 = y + (k1 + 2 k2 + 2 k3 + k4) dt/6 with
+/// k2 at y + k1 dt/2, k3 at y + k2 dt/2, k4 at y + k3 dt.
+// Measured: without forced inlining the RK4 stages stay calls (spills around
+// ln/exp, ~30 % slower closed loop); see BENCHMARKS.md.
+#[allow(clippy::inline_always)]
+#[inline(always)]
+fn rk4(p: &Params, s: &State, u: &Input, wall: Option<&Wall>, dt: f64) -> (State, [f64; 2]) {
+    let h = 0.5 * dt;
+    let k1 = rates(p, s.x, s.v, s.p_a, s.p_b, u, wall);
+    let k2 = rates(p, s.x + k1.dx * h, s.v + k1.dv * h, s.p_a + k1.dp_a * h, s.p_b + k1.dp_b * h, u, wall);
+    let k3 = rates(p, s.x + k2.dx * h, s.v + k2.dv * h, s.p_a + k2.dp_a * h, s.p_b + k2.dp_b * h, u, wall);
+    let k4 = rates(p, s.x + k3.dx * dt, s.v + k3.dv * dt, s.p_a + k3.dp_a * dt, s.p_b + k3.dp_b * dt, u, wall);
     let w = dt / 6.0;
-    let y1 = y + (k1 + (k2 + k3) * 2.0 + k4) * w;
-    let dm = (m1 + (m2 + m3) * 2.0 + m4) * w;
-    (State::from_vector(&y1), dm)
+    let comb = |a: f64, b: f64, c: f64, d: f64| (a + (b + c) * 2.0 + d) * w;
+    let s1 = State::new(
+        s.x + comb(k1.dx, k2.dx, k3.dx, k4.dx),
+        s.v + comb(k1.dv, k2.dv, k3.dv, k4.dv),
+        s.p_a + comb(k1.dp_a, k2.dp_a, k3.dp_a, k4.dp_a),
+        s.p_b + comb(k1.dp_b, k2.dp_b, k3.dp_b, k4.dp_b),
+    );
+    let dm = [comb(k1.mdot_a, k2.mdot_a, k3.mdot_a, k4.mdot_a), comb(k1.mdot_b, k2.mdot_b, k3.mdot_b, k4.mdot_b)];
+    (s1, dm)
 }
 
 /// A simulated actuator: parameters, a clock and the state it integrates.
@@ -270,39 +334,60 @@ impl Plant {
     /// [`Plant::step`] without checking `u` (the caller did).
     pub fn step_unchecked(&mut self, u: &Input, n: usize) -> Result<State> {
         let p = &self.params;
+        let wall = self.wall.as_ref();
+        let dt = self.dt;
+        // The loop works on locals; the plant is written back once (also on error).
+        let mut s = self.state;
+        let mut mass = [self.mass_in[0], self.mass_in[1]];
+        let mut steps = self.steps;
+        let mut area = self.area;
+        let mut diverged = false;
         for _ in 0..n {
             let held = match self.lag {
                 None => {
-                    self.area = [u.area_a, u.area_b];
+                    area = [u.area_a, u.area_b];
                     *u
                 }
                 Some(lag) => {
                     let cmd = [u.area_a, u.area_b];
-                    let mean = |j: usize| cmd[j] + (self.area[j] - cmd[j]) * lag.mean;
+                    let mean = |j: usize| cmd[j] + (area[j] - cmd[j]) * lag.mean;
                     let held = Input { area_a: mean(0), area_b: mean(1), f_ext: u.f_ext };
-                    for (a, c) in self.area.iter_mut().zip(cmd) {
+                    for (a, c) in area.iter_mut().zip(cmd) {
                         *a = c + (*a - c) * lag.decay;
                     }
                     held
                 }
             };
-            let (s1, dm) = rk4_step(p, &self.state, &held, self.wall.as_ref(), self.dt);
+            let (s1, dm) = rk4(p, &s, &held, wall, dt);
             let inside = s1.x > -p.x_mid_a && s1.x < p.x_mid_b;
             if !(s1.is_finite() && s1.p_a > 0.0 && s1.p_b > 0.0 && inside) {
-                return Err(CoreError::arg(
-                    "dt",
-                    self.dt,
-                    format!(
-                        "short enough for the plant's fastest dynamics: integration diverged at t = {} s",
-                        self.t()
-                    ),
-                ));
+                diverged = true;
+                break;
             }
-            self.state = s1;
-            self.mass_in += dm;
-            self.steps += 1;
+            s = s1;
+            mass[0] += dm[0];
+            mass[1] += dm[1];
+            steps += 1;
+        }
+        self.state = s;
+        self.mass_in = Vector2::new(mass[0], mass[1]);
+        self.steps = steps;
+        self.area = area;
+        if diverged {
+            return Err(self.diverged());
         }
         Ok(self.state)
+    }
+
+    /// The error of a step that left the valid states (at the present time).
+    #[cold]
+    #[inline(never)]
+    fn diverged(&self) -> CoreError {
+        CoreError::arg(
+            "dt",
+            self.dt,
+            format!("short enough for the plant's fastest dynamics: integration diverged at t = {} s", self.t()),
+        )
     }
 }
 
