@@ -270,3 +270,22 @@ def test_scenarios_through_bench_sensors_keep_the_paper_bounds(name: str, rms_x:
     assert m["rms_k_rel"] < rms_k_rel
     # The controller really saw noisy, delayed measurements.
     assert not np.array_equal(r.v_meas, r.v)
+
+
+def test_record_every_thins_the_trace_and_keeps_the_run() -> None:
+    c = pc.SlidingModeController(P)
+    kw = {"duration": 1.0, "x_ref": X_SINE, "k_ref": K_SINE}
+    full = pc.simulate(P, c, **kw)
+    thin = pc.simulate(P, c, record_every=10, **kw)
+    none = pc.simulate(P, c, record_every=0, **kw)
+    np.testing.assert_array_equal(thin.x, full.x[::10])
+    assert thin.final_state == full.final_state == none.final_state
+    assert len(none) == 0
+    assert thin.dt_control == pytest.approx(10 * full.dt_control)
+    with pytest.raises(pc.InputError, match="record_every"):
+        none.metrics()
+    with pytest.raises(pc.InputError, match="record_every"):
+        pc.simulate(P, c, record_every=-1, **kw)
+    b = pc.simulate_batch(P, c, n=3, record_every=0, **kw)
+    assert b.x.shape == (3, 0)
+    np.testing.assert_array_equal(b.final_state[0], full.final_state)

@@ -545,6 +545,7 @@ def simulate(
     wall: _Wall | None = None,
     sensors: Sensors | None = None,
     valve_time_constant: float | None = None,
+    record_every: int = 1,
 ) -> _Trace:
     """One closed loop of duration s, sampled every dt_control s, in Rust with the GIL released."""
 
@@ -570,6 +571,7 @@ def simulate_batch(
     walls: NDArray[np.float64] | None = None,
     sensors: Sensors | None = None,
     valve_time_constant: float | None = None,
+    record_every: int = 1,
     n: int | None = None,
     threads: int | None = None,
 ) -> _BatchTrace:

@@ -42,7 +42,8 @@ class SimResult:
         controller measured: encoder, velocity estimate, load cell),
         saturated and infeasible (bool flags).
         final_state: plant state after the last command.
-        dt_control: the controller period, s.
+        dt_control: the spacing of the recorded samples, s (the controller
+            period times ``record_every``).
     """
 
     t: np.ndarray
@@ -88,6 +89,8 @@ class SimResult:
             mean demand), time_saturated and time_infeasible (s, over the
             whole run).
         """
+        if len(self.t) == 0:
+            raise _core.InputError("no samples were recorded (record_every = 0): only final_state is known")
         sel = self.t >= skip
         if not np.any(sel):
             raise _core.InputError(f"argument skip = {skip} is invalid: must be < the run length {self.t[-1]} s")
@@ -134,6 +137,7 @@ def simulate(
     wall: tuple[float, float, float] | None = None,
     sensors: Sensors | None = None,
     valve_time_constant: float | None = None,
+    record_every: int = 1,
 ) -> SimResult:
     """Run plant and controllers in Rust (GIL released) and sample the loop.
 
@@ -160,6 +164,8 @@ def simulate(
         wall: (x_wall m, k_env N/m, b_env N s/m): a unilateral wall.
         sensors: sampled, noisy sensors (default: the controller sees the true state).
         valve_time_constant: valve spool lag τ, s (default: ideal valves).
+        record_every: keep every k-th controller sample (default 1: all;
+            0: none, only ``final_state``).
 
     Returns:
         SimResult
@@ -167,8 +173,8 @@ def simulate(
     d = _core.simulate(params, controller, duration=duration, k_ref=k_ref, x_ref=x_ref, f_ref=f_ref,
                        force_law=force_law, position=position, dt_control=dt_control, substeps=substeps,
                        state=state, f_ext=f_ext, wall=wall, sensors=sensors,
-                       valve_time_constant=valve_time_constant)
-    return SimResult._from_core(d, dt_control)
+                       valve_time_constant=valve_time_constant, record_every=record_every)
+    return SimResult._from_core(d, dt_control * max(record_every, 1))
 
 
 @dataclass(frozen=True)
@@ -219,6 +225,7 @@ def simulate_batch(
     walls: np.ndarray | None = None,
     sensors: Sensors | None = None,
     valve_time_constant: float | None = None,
+    record_every: int = 1,
     n: int | None = None,
     threads: int | None = None,
 ) -> BatchResult:
@@ -237,6 +244,8 @@ def simulate_batch(
         walls: (N, 3) walls (x_wall, k_env, b_env) per run.
         x_ref, f_ref, k_ref: a Reference or number shared by all runs, or a
             sequence of N of them.
+        record_every: keep every k-th sample (default 1; 0: only the final
+            states, for sweeps that need no trajectories).
         threads: worker threads (default: one per core).
 
     Returns:
@@ -246,7 +255,7 @@ def simulate_batch(
                              f_ref=f_ref,
                              force_law=force_law, position=position, dt_control=dt_control, substeps=substeps,
                              states=states, plant=plant, model=model, k=k, phi=phi, f_ext=f_ext, wall=wall,
-                             walls=walls, sensors=sensors, valve_time_constant=valve_time_constant, n=n,
-                             threads=threads))
+                             walls=walls, sensors=sensors, valve_time_constant=valve_time_constant,
+                             record_every=record_every, n=n, threads=threads))
     fs = d.pop("final_state")
-    return BatchResult(arrays=d, final_state=fs, dt_control=dt_control)
+    return BatchResult(arrays=d, final_state=fs, dt_control=dt_control * max(record_every, 1))

@@ -43,6 +43,7 @@ fn fig4_setup(p: Params) -> Setup {
         dt_control: 1e-3,
         substeps: 10,
         duration: 1.0,
+        record_every: 1,
     }
 }
 

@@ -74,6 +74,9 @@ pub struct Setup {
     pub substeps: usize,
     /// simulated time, s (rounded to whole controller samples)
     pub duration: f64,
+    /// keep every `record_every`-th sample in the trace (1: all; 0: none,
+    /// only the final state; long sweeps need not hold every trajectory)
+    pub record_every: usize,
 }
 
 /// The sampled trajectory, one entry per controller sample, taken at the
@@ -201,7 +204,7 @@ pub fn simulate(setup: &Setup) -> Result<Trace> {
     // The outer laws may keep memory (the contact law's fade): a run owns its copy.
     let mut demand = setup.demand.clone();
     let mut pending = [0.0; 2];
-    let mut tr = Trace::with_capacity(n);
+    let mut tr = Trace::with_capacity(if setup.record_every == 0 { 0 } else { n.div_ceil(setup.record_every) });
     for i in 0..n {
         let t = i as f64 * setup.dt_control;
         let s = plant.state();
@@ -248,6 +251,11 @@ pub fn simulate(setup: &Setup) -> Result<Trace> {
         };
         let applied = if delay { core::mem::replace(&mut pending, area) } else { area };
         let f_ext = setup.f_ext.as_ref().map_or(0.0, |r| r.eval(t)[0]);
+        let u = Input { area_a: applied[0], area_b: applied[1], f_ext };
+        if setup.record_every == 0 || i % setup.record_every != 0 {
+            plant.step_unchecked(&u, setup.substeps)?;
+            continue;
+        }
         tr.t.push(t);
         tr.x.push(s.x);
         tr.v.push(s.v);
@@ -270,7 +278,6 @@ pub fn simulate(setup: &Setup) -> Result<Trace> {
         tr.f_meas.push(f_meas);
         tr.saturated.push(saturated);
         tr.infeasible.push(infeasible);
-        let u = Input { area_a: applied[0], area_b: applied[1], f_ext };
         plant.step_unchecked(&u, setup.substeps)?;
     }
     tr.final_state = plant.state();
@@ -321,6 +328,7 @@ mod tests {
             dt_control: 1e-3,
             substeps: 10,
             duration: 0.5,
+            record_every: 1,
         }
     }
 
@@ -334,6 +342,21 @@ mod tests {
             }
         }
         assert!(simulate_batch(&setups, Some(0)).is_err());
+    }
+
+    #[test]
+    fn record_every_keeps_a_subset_and_the_same_final_state() {
+        let full = simulate(&fig4(0.0)).unwrap();
+        let mut s = fig4(0.0);
+        s.record_every = 7;
+        let part = simulate(&s).unwrap();
+        assert_eq!(part.len(), full.len().div_ceil(7));
+        assert_eq!(part.x[3], full.x[21]);
+        assert_eq!(part.final_state, full.final_state);
+        s.record_every = 0;
+        let none = simulate(&s).unwrap();
+        assert!(none.is_empty());
+        assert_eq!(none.final_state, full.final_state);
     }
 
     #[test]

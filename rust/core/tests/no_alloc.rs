@@ -220,6 +220,7 @@ fn setup(duration: f64, demand: ForceDemand, wall: Option<Wall>) -> Setup {
         dt_control: 1e-3,
         substeps: 10,
         duration,
+        record_every: 1,
     }
 }
 

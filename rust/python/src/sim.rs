@@ -47,6 +47,7 @@ struct Shared {
     dt_control: f64,
     substeps: usize,
     duration: f64,
+    record_every: usize,
     /// the position loop was left to default (it then follows the controller's model)
     default_outer: bool,
 }
@@ -66,6 +67,7 @@ fn shared(
     wall: Option<(f64, f64, f64)>,
     sensors: Option<&PySensors>,
     valve_time_constant: Option<f64>,
+    record_every: i64,
 ) -> PyResult<Shared> {
     let ctrl = inner(controller)?;
     let demand = match (x_ref, f_ref, force_law) {
@@ -109,6 +111,9 @@ fn shared(
         dt_control,
         substeps: crate::convert::count(substeps, "substeps")?,
         duration,
+        record_every: usize::try_from(record_every).map_err(|_| {
+            input_error(format!("argument record_every = {record_every} is invalid: must be an integer >= 0"))
+        })?,
         default_outer: position.is_none(),
     })
 }
@@ -128,6 +133,7 @@ impl Shared {
             dt_control: self.dt_control,
             substeps: self.substeps,
             duration: self.duration,
+            record_every: self.record_every,
         };
         s.check().py()?;
         if let Some(tau) = s.valve_tau {
@@ -169,7 +175,7 @@ fn conv<'py>(o: Option<&Bound<'py, PyAny>>, name: &str) -> PyResult<Option<Refer
 #[pyfunction]
 #[pyo3(signature = (params, controller, *, duration, k_ref = None, x_ref = None, f_ref = None, force_law = None,
                     position = None, dt_control = 1e-3, substeps = 10, state = None, f_ext = None, wall = None,
-                    sensors = None, valve_time_constant = None))]
+                    sensors = None, valve_time_constant = None, record_every = 1))]
 #[allow(clippy::too_many_arguments)]
 pub fn simulate<'py>(
     py: Python<'py>,
@@ -188,6 +194,7 @@ pub fn simulate<'py>(
     wall: Option<(f64, f64, f64)>,
     sensors: Option<PyRef<'py, PySensors>>,
     valve_time_constant: Option<f64>,
+    record_every: i64,
 ) -> PyResult<Bound<'py, PyDict>> {
     let sh = shared(
         controller,
@@ -203,6 +210,7 @@ pub fn simulate<'py>(
         wall,
         sensors.as_deref(),
         valve_time_constant,
+        record_every,
     )?;
     let s = sh.setup(params.0, state.map(crate::convert::state).transpose()?)?;
     let tr = py.detach(|| core_simulate(&s)).py()?;
@@ -287,7 +295,7 @@ fn with_overrides(base: &Params, ov: &[(String, Vec<f64>)], i: usize) -> PyResul
 #[pyo3(signature = (params, controller, *, duration, k_ref = None, x_ref = None, f_ref = None, force_law = None,
                     position = None, dt_control = 1e-3, substeps = 10, states = None, plant = None, model = None,
                     k = None, phi = None, f_ext = None, wall = None, walls = None, sensors = None,
-                    valve_time_constant = None, n = None, threads = None))]
+                    valve_time_constant = None, record_every = 1, n = None, threads = None))]
 #[allow(clippy::too_many_arguments, clippy::too_many_lines)]
 pub fn simulate_batch<'py>(
     py: Python<'py>,
@@ -311,6 +319,7 @@ pub fn simulate_batch<'py>(
     walls: Option<&Bound<'py, PyAny>>,
     sensors: Option<PyRef<'py, PySensors>>,
     valve_time_constant: Option<f64>,
+    record_every: i64,
     n: Option<i64>,
     threads: Option<i64>,
 ) -> PyResult<Bound<'py, PyDict>> {
@@ -356,6 +365,7 @@ pub fn simulate_batch<'py>(
         wall,
         sensors.as_deref(),
         valve_time_constant,
+        record_every,
     )?;
     let per_run_ctrl = !model_ov.is_empty() || k_rows.is_some() || phi_rows.is_some();
     let smc = match &sh.ctrl {
