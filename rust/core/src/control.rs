@@ -108,6 +108,14 @@ fn sat(s: f64, phi: f64) -> f64 {
 }
 
 impl SlidingModeController {
+    /// Default robustness gains κ = (k1 N/s, k2 N/(m s)). With the default
+    /// boundary layers the sliding loops have bandwidth k/φ = 500 1/s, half
+    /// the rate at which a 1 kHz controller was seen to chatter (2000 1/s
+    /// saturates the valves in the Fig. 4 scenario).
+    pub const DEFAULT_KAPPA: [f64; 2] = [5.0e3, 5.0e5];
+    /// Default boundary layers Φ = (φ1 N, φ2 N/m).
+    pub const DEFAULT_PHI: [f64; 2] = [10.0, 1000.0];
+
     /// Robustness gains κ = (k1 N/s, k2 N/(m s)) >= 0, boundary layers
     /// Φ = (φ1 N, φ2 N/m) >= 0.
     pub fn new(model: Params, kappa: [f64; 2], phi: [f64; 2], mode: Mode) -> Result<Self> {

@@ -10,9 +10,9 @@ use crate::errors::{type_error, IntoPyResult};
 use crate::params::PyParams;
 
 /// Default robustness gains κ = (k1 N/s, k2 N/(m s)).
-pub const DEFAULT_K: [f64; 2] = [5.0e3, 5.0e5];
+pub const DEFAULT_K: [f64; 2] = SlidingModeController::DEFAULT_KAPPA;
 /// Default boundary layers Φ = (φ1 N, φ2 N/m).
-pub const DEFAULT_PHI: [f64; 2] = [10.0, 1000.0];
+pub const DEFAULT_PHI: [f64; 2] = SlidingModeController::DEFAULT_PHI;
 
 /// MIMO sliding-mode force/stiffness controller, Eqs. (30)-(32):
 ///
