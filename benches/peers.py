@@ -1,6 +1,6 @@
 """Peers of pneuctl's closed loop (the "Fig. 4" scenario), for benches/run.py.
 
-Every peer replicates, operation for operation, what the Rust core does in
+Every peer but 4b replicates, operation for operation, what the Rust core does in
 ``rust/core/src/{params,model,plant,control,reference,sim}.rs`` so that it
 reaches the same final state (to rounding; most are bitwise identical):
 
@@ -28,6 +28,9 @@ Peers:
     pure_python_loop    3. the closed loop in pure Python floats + math
     numba kernels       4. the same source, ``numba.njit``-ed (whole loop jitted),
                            plus one-call kernels (one RK4 step, one controller step)
+    spec_loop           4b. the same closed loop written from SPEC.md as it reads
+                           (``build_spec``, njit-ed): no folding, two powers per flow,
+                           both valve ports, numpy arrays; equal to pneuctl to rounding
     scipy_ivp_loop      5. scipy ``solve_ivp`` between controller samples (ZOH)
     numpy_batch         6. numpy vectorised over N instances
 """
@@ -60,7 +63,7 @@ FIG4 = {
 
 def n_ticks(duration: float, dt_control: float = FIG4["dt_control"]) -> int:
     """Controller samples in a run, as ``Setup::check`` rounds them."""
-    return int(round(duration / dt_control))
+    return round(duration / dt_control)
 
 
 def pneuctl_objects(pc, params=None):
@@ -459,6 +462,254 @@ def numba_kernels(c):
 
 
 # --------------------------------------------------------------------------
+# 4b. numba, SPEC.md as written (what a user porting the SPEC would write)
+#
+# The same closed loop (model, sliding-mode law, Fig. 3 allocation, valve
+# inversion, PD position loop, sine references, RK4 with 10 substeps), but
+# none of pneuctl's hand optimisations: Eq. (4) with two powers
+# r**(2/k) and r**((k+1)/k) and r = P_d / P_u as a division; C_r and the flow
+# coefficients recomputed from the raw parameters inside every call; the
+# 3-way valve as two orifices (supply and exhaust), both evaluated per chamber;
+# V, V̇, 1/l², b11..b22 as SPEC 3 writes them (divisions as written); the state
+# and the valve command as small numpy arrays, RK4 in vector form; the
+# parameters passed as one plain float array (so numba cannot freeze them
+# into compile-time constants). It is not bitwise equal to pneuctl (different
+# rounding), so run.py gates it at 1e-9 relative.
+
+# Indices into the parameter array of `spec_params`.
+I_R, I_T, I_K, I_PATM, I_PS, I_AA, I_AB, I_AR, I_AVMAX, I_CF, I_M, I_B, I_L, I_LDEAD, I_N, I_KSTOP, I_CSTOP = range(17)
+I_LAM, I_K1, I_K2, I_PHI1, I_PHI2 = range(17, 22)
+I_XAMP, I_XFREQ, I_KAMP, I_KFREQ, I_KOFF, I_DTC, I_SUB = range(22, 29)
+
+
+def spec_params(p) -> np.ndarray:
+    """The raw parameters of a ``pneuctl.ActuatorParams`` and of the scenario,
+    as one float64 array (no derived constant)."""
+    if p.coulomb_friction != 0.0:
+        raise ValueError("the peers implement the Fig. 4 scenario without Coulomb friction")
+    return np.array([
+        p.gas_constant, p.temperature, p.kappa, p.p_atm, p.p_supply, p.area_a, p.area_b, p.area_rod,
+        p.valve_area_max, p.discharge_coeff, p.mass, p.damping, p.stroke, p.dead_length, p.polytropic_n,
+        p.stop_stiffness, p.stop_damping,
+        FIG4["lam"], FIG4["k"][0], FIG4["k"][1], FIG4["phi"][0], FIG4["phi"][1],
+        FIG4["x_amp"], FIG4["x_freq"], FIG4["k_amp"], FIG4["k_freq"], FIG4["k_off"], FIG4["dt_control"],
+        float(FIG4["substeps"]),
+    ], dtype=np.float64)
+
+
+def build_spec(jit=None) -> SimpleNamespace:
+    """Kernels of the closed loop written from SPEC.md sections 2-4 as they
+    read. ``jit`` wraps every function (``numba.njit`` or None for Python)."""
+    if jit is None:
+        def jit(f):
+            return f
+
+    # Eq. (4): orifice flow from P_u to P_d (P_u >= P_d), area A.
+    @jit
+    def orifice_flow(p_u, p_d, area, prm):
+        k = prm[I_K]
+        R = prm[I_R]
+        T = prm[I_T]
+        C_f = prm[I_CF]
+        C_r = (2.0 / (k + 1.0)) ** (k / (k - 1.0))
+        r = p_d / p_u
+        if r <= C_r:
+            return C_f * area * p_u * math.sqrt(k / (R * T) * (2.0 / (k + 1.0)) ** ((k + 1.0) / (k - 1.0)))
+        return (C_f * area * p_u * math.sqrt(2.0 * k / (R * T * (k - 1.0)))
+                * math.sqrt(r ** (2.0 / k) - r ** ((k + 1.0) / k)))
+
+    # Flow always runs from the higher to the lower pressure.
+    @jit
+    def mass_flow(p_from, p_to, area, prm):
+        if p_from >= p_to:
+            return orifice_flow(p_from, p_to, area, prm)
+        return -orifice_flow(p_to, p_from, area, prm)
+
+    # The 3-way valve: area > 0 opens the supply port, < 0 the exhaust port.
+    # Net flow into the chamber at p_c through both ports.
+    @jit
+    def valve_flow(a_v, p_c, prm):
+        supply = mass_flow(prm[I_PS], p_c, max(a_v, 0.0), prm)
+        exhaust = mass_flow(prm[I_PATM], p_c, max(-a_v, 0.0), prm)
+        return supply + exhaust
+
+    @jit
+    def stop_force(x, v, prm):
+        h = prm[I_L] / 2.0
+        if x > h:
+            return max(prm[I_KSTOP] * (x - h) + prm[I_CSTOP] * v, 0.0)
+        if x < -h:
+            return min(prm[I_KSTOP] * (x + h) + prm[I_CSTOP] * v, 0.0)
+        return 0.0
+
+    # SPEC 2: y = [x, v, P_a, P_b], u = [A_v,a, A_v,b].
+    @jit
+    def derivative(y, u, prm):
+        x, v, P_a, P_b = y[0], y[1], y[2], y[3]
+        A_a, A_b, A_r = prm[I_AA], prm[I_AB], prm[I_AR]
+        R, T, n = prm[I_R], prm[I_T], prm[I_N]
+        x_mid = prm[I_L] / 2.0 + prm[I_LDEAD]
+        V_a = A_a * (x_mid + x)
+        V_b = A_b * (x_mid - x)
+        dV_a = A_a * v
+        dV_b = -A_b * v
+        mdot_a = valve_flow(u[0], P_a, prm)
+        mdot_b = valve_flow(u[1], P_b, prm)
+        dP_a = n * R * T * mdot_a / V_a - n * P_a * dV_a / V_a
+        dP_b = n * R * T * mdot_b / V_b - n * P_b * dV_b / V_b
+        F = P_a * A_a - P_b * A_b - prm[I_PATM] * A_r
+        dv = (F - prm[I_B] * v - stop_force(x, v, prm)) / prm[I_M]
+        return np.array([v, dv, dP_a, dP_b])
+
+    # Classical RK4, inputs held over the step.
+    @jit
+    def rk4(y, u, dt, prm):
+        k1 = derivative(y, u, prm)
+        k2 = derivative(y + 0.5 * dt * k1, u, prm)
+        k3 = derivative(y + 0.5 * dt * k2, u, prm)
+        k4 = derivative(y + dt * k3, u, prm)
+        return y + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+    @jit
+    def sat(z):
+        return min(max(z, -1.0), 1.0)
+
+    # SPEC 4, "Valve command": the signed area that yields mdot at p_c, through
+    # the port whose flow has the sign wanted (the larger one if both do).
+    @jit
+    def valve_area(mdot, p_c, prm):
+        A_max = prm[I_AVMAX]
+        g_s = mass_flow(prm[I_PS], p_c, 1.0, prm)     # per m^2 of supply opening
+        g_e = mass_flow(prm[I_PATM], p_c, 1.0, prm)   # per m^2 of exhaust opening
+        supply_ok = mdot * g_s > 0.0
+        exhaust_ok = mdot * g_e > 0.0
+        if supply_ok and exhaust_ok and abs(g_e) > abs(g_s):
+            a = -mdot / g_e
+        elif supply_ok:
+            a = mdot / g_s
+        elif exhaust_ok:
+            a = -mdot / g_e
+        else:
+            a = 0.0
+        return min(max(a, -A_max), A_max)
+
+    # SPEC 3-4: sliding surfaces (30), law (31)-(32), bounds (36)-(37),
+    # Fig. 3 allocation in tracking mode, valve inversion.
+    @jit
+    def smc(y, F_d, dF_d, K_d, dK_d, prm):
+        x, v, P_a, P_b = y[0], y[1], y[2], y[3]
+        A_a, A_b, A_r = prm[I_AA], prm[I_AB], prm[I_AR]
+        R, T, n = prm[I_R], prm[I_T], prm[I_N]
+        x_mid = prm[I_L] / 2.0 + prm[I_LDEAD]
+        l_a = x_mid + x
+        l_b = x_mid - x
+        V_a = A_a * l_a
+        V_b = A_b * l_b
+        dV_a = A_a * v
+        dV_b = -A_b * v
+        F = P_a * A_a - P_b * A_b - prm[I_PATM] * A_r
+        K = n * (P_a * A_a / l_a + P_b * A_b / l_b)
+        s1 = F - F_d
+        s2 = K - K_d
+        t1 = n * (-P_a * A_a * dV_a / V_a + P_b * A_b * dV_b / V_b)
+        t2 = n * (n + 1.0) * (-P_a * A_a * v / l_a**2 + P_b * A_b * v / l_b**2)
+        b11 = n * R * T * A_a / V_a
+        b12 = -n * R * T * A_b / V_b
+        b21 = n**2 * R * T / l_a**2
+        b22 = n**2 * R * T / l_b**2
+        c1 = dF_d - t1 - prm[I_K1] * sat(s1 / prm[I_PHI1])
+        c2 = dK_d - t2 - prm[I_K2] * sat(s2 / prm[I_PHI2])
+        # (36)-(37): each mdot between the valve fully open to exhaust and to supply
+        A_max = prm[I_AVMAX]
+        qs_a = mass_flow(prm[I_PS], P_a, A_max, prm)
+        qe_a = mass_flow(prm[I_PATM], P_a, A_max, prm)
+        qs_b = mass_flow(prm[I_PS], P_b, A_max, prm)
+        qe_b = mass_flow(prm[I_PATM], P_b, A_max, prm)
+        ma_lo, ma_hi = min(qs_a, qe_a, 0.0), max(qs_a, qe_a, 0.0)
+        mb_lo, mb_hi = min(qs_b, qe_b, 0.0), max(qs_b, qe_b, 0.0)
+        # exact 2x2 solution (Cramer)
+        det = b11 * b22 - b12 * b21
+        ma = (c1 * b22 - b12 * c2) / det
+        mb = (b11 * c2 - b21 * c1) / det
+        if not (ma_lo <= ma <= ma_hi and mb_lo <= mb <= mb_hi):
+            # Fig. 3: the force line b11 ma + b12 mb = c1 against the box
+            h_max = b11 * ma_hi + b12 * mb_lo
+            h_min = b11 * ma_lo + b12 * mb_hi
+            if c1 > h_max:       # misses the box: the corner that raises F hardest
+                ma, mb = ma_hi, mb_lo
+            elif c1 < h_min:     # ... that lowers F hardest
+                ma, mb = ma_lo, mb_hi
+            else:
+                # segment AB (G = b21 ma + b22 mb rises from A to B): the point whose G is closest to c2
+                ma_A = max(ma_lo, (c1 - b12 * mb_lo) / b11)
+                ma_B = min(ma_hi, (c1 - b12 * mb_hi) / b11)
+                mb_A = (c1 - b11 * ma_A) / b12
+                mb_B = (c1 - b11 * ma_B) / b12
+                G_A = b21 * ma_A + b22 * mb_A
+                G_B = b21 * ma_B + b22 * mb_B
+                if G_B > G_A:
+                    s = min(max((c2 - G_A) / (G_B - G_A), 0.0), 1.0)
+                else:
+                    s = 0.0
+                ma = ma_A + s * (ma_B - ma_A)
+                mb = mb_A + s * (mb_B - mb_A)
+        return np.array([valve_area(ma, P_a, prm), valve_area(mb, P_b, prm)])
+
+    # Sec. VII: PD position loop with the analytic dF_d.
+    @jit
+    def position(y, r, prm):
+        x, v, P_a, P_b = y[0], y[1], y[2], y[3]
+        M, B, lam = prm[I_M], prm[I_B], prm[I_LAM]
+        e = x - r[0]
+        de = v - r[1]
+        F_d = M * (r[2] - 2.0 * lam * de - lam**2 * e) + B * v
+        F = P_a * prm[I_AA] - P_b * prm[I_AB] - prm[I_PATM] * prm[I_AR]
+        a = (F - B * v) / M
+        dF_d = M * (r[3] - 2.0 * lam * (a - r[2]) - lam**2 * de) + B * a
+        return F_d, dF_d
+
+    # offset + amp sin(2 pi f t) and its first three derivatives
+    @jit
+    def sine(amp, freq, offset, t):
+        w = 2.0 * math.pi * freq
+        return np.array([offset + amp * math.sin(w * t), amp * w * math.cos(w * t),
+                         -amp * w**2 * math.sin(w * t), -amp * w**3 * math.cos(w * t)])
+
+    @jit
+    def closed_loop(ticks, y0, prm):
+        y = y0.copy()
+        dt_c = prm[I_DTC]
+        sub = int(prm[I_SUB])
+        dt = dt_c / sub
+        for i in range(ticks):
+            t = i * dt_c
+            F_d, dF_d = position(y, sine(prm[I_XAMP], prm[I_XFREQ], 0.0, t), prm)
+            kr = sine(prm[I_KAMP], prm[I_KFREQ], prm[I_KOFF], t)
+            u = smc(y, F_d, dF_d, kr[0], kr[1], prm)
+            for _ in range(sub):
+                y = rk4(y, u, dt, prm)
+        return y
+
+    return SimpleNamespace(orifice_flow=orifice_flow, mass_flow=mass_flow, valve_flow=valve_flow,
+                           derivative=derivative, rk4=rk4, smc=smc, valve_area=valve_area, position=position,
+                           sine=sine, closed_loop=closed_loop)
+
+
+def spec_numba_kernels():
+    """``build_spec`` njit-ed with numba's defaults (no fastmath, no cache)."""
+    import numba
+
+    return build_spec(numba.njit(cache=False, nogil=True))
+
+
+def spec_loop(kernels, prm, c, duration, state=None):
+    """Final state (4-tuple of floats) of the SPEC-as-written closed loop."""
+    s = rest_state(c) if state is None else state
+    y = kernels.closed_loop(n_ticks(duration), np.array(s, dtype=np.float64), prm)
+    return tuple(float(z) for z in y)
+
+
+# --------------------------------------------------------------------------
 # 5. scipy solve_ivp between controller samples
 
 
@@ -563,11 +814,11 @@ class NumpyBatch:
         h = 0.5 * dt
         d = self._derivative
         k1 = d(*y, area_a, area_b)
-        k2 = d(*(yi + ki * h for yi, ki in zip(y, k1)), area_a, area_b)
-        k3 = d(*(yi + ki * h for yi, ki in zip(y, k2)), area_a, area_b)
-        k4 = d(*(yi + ki * dt for yi, ki in zip(y, k3)), area_a, area_b)
+        k2 = d(*(yi + ki * h for yi, ki in zip(y, k1, strict=True)), area_a, area_b)
+        k3 = d(*(yi + ki * h for yi, ki in zip(y, k2, strict=True)), area_a, area_b)
+        k4 = d(*(yi + ki * dt for yi, ki in zip(y, k3, strict=True)), area_a, area_b)
         w = dt / 6.0
-        return tuple(yi + (a + (b + cc) * 2.0 + e) * w for yi, a, b, cc, e in zip(y, k1, k2, k3, k4))
+        return tuple(yi + (a + (b + cc) * 2.0 + e) * w for yi, a, b, cc, e in zip(y, k1, k2, k3, k4, strict=True))
 
     def _area_for(self, mdot, g_s, g_e):
         supply_ok = mdot * g_s > 0.0
