@@ -289,3 +289,12 @@ def test_record_every_thins_the_trace_and_keeps_the_run() -> None:
     b = pc.simulate_batch(P, c, n=3, record_every=0, **kw)
     assert b.x.shape == (3, 0)
     np.testing.assert_array_equal(b.final_state[0], full.final_state)
+
+
+def test_result_plots_to_a_file(tmp_path) -> None:
+    r = pc.simulate(P, pc.SlidingModeController(P), duration=0.3, x_ref=X_SINE, k_ref=K_SINE)
+    out = tmp_path / "run.png"
+    assert r.plot("Fig. 4, short", out) is None
+    assert out.stat().st_size > 10_000
+    fig = r.plot()
+    assert len(fig.axes) == 3

@@ -20,6 +20,7 @@ import numpy as np
 from . import _core
 from ._core import ActuatorParams, Reference, Sensors, SlidingModeController
 from .physics import stiffness
+from .plotting import plot_result
 from .sim import SimResult, simulate
 
 __all__ = ["SCENARIOS", "Scenario", "reproduce", "run_scenario"]
@@ -127,32 +128,8 @@ def scenario_metrics(sc: Scenario, r: SimResult) -> dict[str, Any]:
 
 
 def plot_scenario(sc: Scenario, r: SimResult, path: Path) -> None:
-    """Three panels laid out like the paper's figures: position, force,
-    stiffness; desired dashed, actual solid; the feasible band shaded."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(3, 1, figsize=(8, 8.5), sharex=True, constrained_layout=True)
-    ax[0].plot(r.t, r.x_d * 1e3, "k--", lw=1.2, label="desired")
-    ax[0].plot(r.t, r.x * 1e3, "C0", lw=1.2, label="actual")
-    ax[0].set_ylabel("position [mm]")
-    ax[1].plot(r.t, r.f_d, "k--", lw=1.2, label="desired")
-    ax[1].plot(r.t, r.f, "C1", lw=1.2, label="actual")
-    ax[1].set_ylabel("force [N]")
-    ax[2].fill_between(r.t, r.k_min / 1e3, r.k_max / 1e3, color="0.85", label="feasible band")
-    if sc.k_ref is not None and sc.mode == "track":
-        ax[2].plot(r.t, r.k_d / 1e3, "k--", lw=1.2, label="desired")
-    ax[2].plot(r.t, r.k / 1e3, "C2", lw=1.2, label="actual")
-    ax[2].set_ylabel("stiffness [kN/m]")
-    ax[2].set_xlabel("time [s]")
-    for a in ax:
-        a.grid(alpha=0.3)
-        a.legend(loc="upper right", fontsize=8, ncols=3)
-    fig.suptitle(sc.title, fontsize=11)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    """The scenario's figure, laid out like the paper's (see :func:`pneuctl.plotting.plot_result`)."""
+    plot_result(r, sc.title, path, stiffness_demand=sc.k_ref is not None and sc.mode == "track")
 
 
 def _fmt(v: float, scale: float = 1.0, digits: int = 3) -> str:

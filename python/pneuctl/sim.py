@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -114,6 +115,14 @@ class SimResult:
             "time_saturated": float(np.count_nonzero(self.saturated)) * self.dt_control,
             "time_infeasible": float(np.count_nonzero(self.infeasible)) * self.dt_control,
         }
+
+    def plot(self, title: str = "", path: str | Path | None = None) -> Any:
+        """Position, force and stiffness panels like the paper's figures
+        (desired dashed, actual solid, feasible band shaded); written to
+        ``path`` if given, else the matplotlib Figure is returned."""
+        from .plotting import plot_result
+
+        return plot_result(self, title, path)
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The trajectory as a dict of arrays (for numpy.savez, pandas, ...)."""
