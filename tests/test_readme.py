@@ -8,7 +8,8 @@ from pathlib import Path
 README = Path(__file__).resolve().parents[1] / "README.md"
 
 
-def test_readme_quick_start_runs() -> None:
+def test_readme_quick_start_runs(tmp_path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)  # the quick start writes a figure
     blocks = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
     assert blocks, "README has no python block"
     for code in blocks:
