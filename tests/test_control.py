@@ -298,3 +298,14 @@ def test_result_plots_to_a_file(tmp_path) -> None:
     assert out.stat().st_size > 10_000
     fig = r.plot()
     assert len(fig.axes) == 3
+
+
+def test_oversized_traces_are_refused_not_allocated() -> None:
+    c = pc.SlidingModeController(P)
+    kw = {"x_ref": X_SINE, "k_ref": K_SINE, "dt_control": 1e-5, "substeps": 1}
+    with pytest.raises(pc.InputError, match="record_every"):
+        pc.simulate(P, c, duration=1000.0, **kw)  # 1e8 samples
+    with pytest.raises(pc.InputError, match="record_every"):
+        pc.simulate_batch(P, c, duration=100.0, n=3, **kw)  # 3e7 samples in all
+    with pytest.raises(pc.InputError, match="t"):
+        X_SINE(float("nan"))

@@ -188,9 +188,34 @@ impl Setup {
                 format!("between 1 and 1e9 controller samples of {} s", self.dt_control),
             ));
         }
-        Ok(n as usize)
+        let n = n as usize;
+        let kept = self.recorded(n);
+        if kept > MAX_RECORDED {
+            return Err(CoreError::arg(
+                "record_every",
+                self.record_every as f64,
+                format!(
+                    "large enough to keep at most {MAX_RECORDED} samples (this run has {n}; a trace costs ~180 bytes \
+                     a sample): thin it, or use 0 to keep only the final state"
+                ),
+            ));
+        }
+        Ok(n)
+    }
+
+    /// Samples the trace keeps out of `n` controller samples.
+    pub fn recorded(&self, n: usize) -> usize {
+        if self.record_every == 0 {
+            0
+        } else {
+            n.div_ceil(self.record_every)
+        }
     }
 }
+
+/// Most trace samples one call may keep (runs of a batch together), about
+/// 3.6 GB: past that, allocating the trace would abort the process.
+pub const MAX_RECORDED: usize = 20_000_000;
 
 /// Run one closed loop. See the module doc for the sampling.
 pub fn simulate(setup: &Setup) -> Result<Trace> {
@@ -204,7 +229,7 @@ pub fn simulate(setup: &Setup) -> Result<Trace> {
     // The outer laws may keep memory (the contact law's fade): a run owns its copy.
     let mut demand = setup.demand.clone();
     let mut pending = [0.0; 2];
-    let mut tr = Trace::with_capacity(if setup.record_every == 0 { 0 } else { n.div_ceil(setup.record_every) });
+    let mut tr = Trace::with_capacity(setup.recorded(n));
     for i in 0..n {
         let t = i as f64 * setup.dt_control;
         let s = plant.state();
@@ -290,6 +315,20 @@ pub fn simulate(setup: &Setup) -> Result<Trace> {
 /// `threads`: `None` uses rayon's global pool (one thread per core);
 /// `Some(n)` runs on a pool of `n >= 1` threads made for this call.
 pub fn simulate_batch(setups: &[Setup], threads: Option<usize>) -> Result<Vec<Result<Trace>>> {
+    let mut kept = 0usize;
+    for s in setups {
+        kept = kept.saturating_add(s.recorded(s.check()?));
+    }
+    if kept > MAX_RECORDED {
+        return Err(CoreError::arg(
+            "record_every",
+            setups.first().map_or(1.0, |s| s.record_every as f64),
+            format!(
+                "large enough that the batch keeps at most {MAX_RECORDED} samples in all (it would keep {kept}): \
+                 thin the traces, or use 0 to keep only the final states"
+            ),
+        ));
+    }
     let run = || setups.par_iter().map(simulate).collect();
     match threads {
         None => Ok(run()),

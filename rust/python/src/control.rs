@@ -257,14 +257,19 @@ impl PyReference {
     }
 
     /// (r, dr/dt, d²r/dt², d³r/dt³) at time t (s).
-    fn __call__(&self, t: f64) -> (f64, f64, f64, f64) {
+    fn __call__(&self, t: f64) -> PyResult<(f64, f64, f64, f64)> {
+        pneuctl_core::error::finite("t", t).py()?;
         let r = self.inner.eval(t);
-        (r[0], r[1], r[2], r[3])
+        Ok((r[0], r[1], r[2], r[3]))
     }
 
     /// The reference and its derivatives at many times: an (N, 4) array.
     fn sample<'py>(&self, py: Python<'py>, t: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let rows: Vec<Vec<f64>> = t.as_slice()?.iter().map(|&ti| self.inner.eval(ti).to_vec()).collect();
+        let ts = t.as_slice()?;
+        if let Some((i, &bad)) = ts.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(crate::errors::input_error(format!("argument t[{i}] = {bad} is invalid: must be finite")));
+        }
+        let rows: Vec<Vec<f64>> = ts.iter().map(|&ti| self.inner.eval(ti).to_vec()).collect();
         if rows.is_empty() {
             return Ok(PyArray2::zeros(py, [0, 4], false));
         }
