@@ -12,10 +12,11 @@ import math
 import os
 
 import numpy as np
-import pneuctl
 import pytest
 from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
+
+import pneuctl
 
 # ---------------------------------------------------------------------------
 # hypothesis profiles: "dev" (default) keeps the whole suite well under a

@@ -6,10 +6,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pneuctl as pc
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
+import pneuctl as pc
 from pneuctl.contact import ContactSetup, contact_metrics, run_contact, run_study, verdict
 
 P = pc.ActuatorParams()

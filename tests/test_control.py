@@ -7,10 +7,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pneuctl as pc
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
+import pneuctl as pc
 from pneuctl.scenarios import SCENARIOS, run_scenario
 
 P = pc.ActuatorParams()

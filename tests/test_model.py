@@ -5,11 +5,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pneuctl
 import pytest
 from conftest import Spec, areas, exponents, positions, pressures, rel_err, states
 from hypothesis import assume, given
 from hypothesis import strategies as st
+
+import pneuctl
 from pneuctl import ActuatorParams, InfeasibleError, InputError, PneuctlError, PneuctlTypeError
 
 P0 = ActuatorParams()

@@ -8,11 +8,12 @@ import pickle
 import re
 
 import numpy as np
-import pneuctl
 import pytest
 from conftest import ALL_KEYWORDS, ISSUE_DEFAULTS, SPEC_DEFAULTS
 from hypothesis import given
 from hypothesis import strategies as st
+
+import pneuctl
 from pneuctl import ActuatorParams, ParameterError, PneuctlError, PneuctlTypeError
 
 # A valid non-default value for every keyword (respecting the cross-field

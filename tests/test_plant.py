@@ -11,13 +11,14 @@ import contextlib
 import math
 
 import numpy as np
-import pneuctl
 import pytest
 from conftest import Spec
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from pneuctl import ActuatorParams, InputError, Plant, PneuctlError, PneuctlTypeError
 from scipy.integrate import solve_ivp
+
+import pneuctl
+from pneuctl import ActuatorParams, InputError, Plant, PneuctlError, PneuctlTypeError
 
 P0 = ActuatorParams()
 AMAX = P0.valve_area_max

@@ -212,6 +212,22 @@ class BatchResult:
         return SimResult._from_core(d, self.dt_control)
 
 
+def _floats(a: Any, name: str, cols: int | None) -> Any:
+    """A per-run argument as a contiguous float64 array: (N, cols), or (N,)
+    when cols is None; None stays None. Wrong shapes or non-numbers raise
+    PneuctlTypeError naming the argument."""
+    if a is None:
+        return None
+    try:
+        arr = np.ascontiguousarray(a, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise _core.PneuctlTypeError(f"{name} must be an array of real numbers") from None
+    want = "(N,)" if cols is None else f"(N, {cols})"
+    if (cols is None and arr.ndim != 1) or (cols is not None and (arr.ndim != 2 or arr.shape[1] != cols)):
+        raise _core.PneuctlTypeError(f"{name} must be shaped {want}, got {arr.shape}")
+    return arr
+
+
 def simulate_batch(
     params: ActuatorParams,
     controller: SlidingModeController | FourWayForceController,
@@ -260,6 +276,10 @@ def simulate_batch(
     Returns:
         BatchResult
     """
+    states, k, phi, walls = (_floats(a, name, cols) for a, name, cols in
+                             ((states, "states", 4), (k, "k", 2), (phi, "phi", 2), (walls, "walls", 3)))
+    plant = None if plant is None else {key: _floats(v, f"plant[{key!r}]", None) for key, v in plant.items()}
+    model = None if model is None else {key: _floats(v, f"model[{key!r}]", None) for key, v in model.items()}
     d: dict[str, Any] = dict(_core.simulate_batch(params, controller, duration=duration, k_ref=k_ref, x_ref=x_ref,
                              f_ref=f_ref,
                              force_law=force_law, position=position, dt_control=dt_control, substeps=substeps,

@@ -11,6 +11,8 @@
 //! [`control`] (sliding-mode and position controllers), [`reference`]
 //! (signals with derivatives), [`sim`] (closed loops). No Python here.
 
+#![warn(missing_docs)]
+
 pub mod control;
 pub mod error;
 pub mod model;

@@ -1,0 +1,83 @@
+"""Issue 5: simulate_batch is every run alone, in parallel; its per-run
+arguments are validated with clear errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import pneuctl as pc
+
+P = pc.ActuatorParams()
+X = pc.Reference.sine(0.04, 0.5)
+K = pc.Reference.sine(3000.0, 0.5, offset=8000.0)
+KW = {"duration": 0.4, "x_ref": X, "k_ref": K}
+
+
+def _states(n: int) -> np.ndarray:
+    s = np.tile(np.array(pc.Plant(P).state), (n, 1))
+    s[:, 0] = np.linspace(-0.03, 0.03, n)
+    return s
+
+
+@pytest.mark.parametrize("threads", [None, 1, 2])
+def test_batch_is_bitwise_each_run_alone(threads) -> None:
+    c = pc.SlidingModeController(P)
+    st = _states(5)
+    masses = np.linspace(9.5, 11.5, 5)
+    gains = np.column_stack([np.linspace(2e3, 6e3, 5), np.full(5, 5e5)])
+    b = pc.simulate_batch(P, c, states=st, plant={"mass": masses}, k=gains, threads=threads, **KW)
+    assert b.x.shape == (5, 400) and b.final_state.shape == (5, 4) and b.saturated.dtype == bool
+    for i in range(5):
+        ci = pc.SlidingModeController(P, k=tuple(gains[i]), phi=c.phi)
+        r = pc.simulate(P.replace(mass=masses[i]), ci, state=tuple(st[i]), **KW)
+        for name in ("x", "v", "p_a", "p_b", "f", "k", "area_a", "area_b"):
+            np.testing.assert_array_equal(getattr(b, name)[i], getattr(r, name), err_msg=name)
+        assert tuple(b.final_state[i]) == r.final_state
+        np.testing.assert_array_equal(b[i].x, r.x)
+
+
+def test_per_run_references_walls_and_model() -> None:
+    c = pc.SlidingModeController(P)
+    refs = [pc.Reference.sine(a, 0.5) for a in (0.01, 0.02, 0.03)]
+    b = pc.simulate_batch(P, c, duration=0.4, x_ref=refs, k_ref=8000.0, model={"damping": np.array([10.0, 13.1, 16.0])})
+    for i, ref in enumerate(refs):
+        ci = pc.SlidingModeController(P.replace(damping=[10.0, 13.1, 16.0][i]), k=c.k, phi=c.phi)
+        r = pc.simulate(P, ci, duration=0.4, x_ref=ref, k_ref=8000.0)
+        np.testing.assert_array_equal(b.x[i], r.x)
+    law = pc.ContactForceLaw(50.0, 1000.0, release=1.0)
+    walls = np.array([[0.0, 1e4, 60.0], [0.0, 1e6, 600.0]])
+    bw = pc.simulate_batch(P, c, duration=0.5, force_law=law, k_ref=6000.0, walls=walls,
+                           states=np.array([[-0.02, 0.0, 3e5, 3.1e5]] * 2))
+    r1 = pc.simulate(P, c, duration=0.5, force_law=law, k_ref=6000.0, wall=tuple(walls[1]),
+                     state=(-0.02, 0.0, 3e5, 3.1e5))
+    np.testing.assert_array_equal(bw.f_env[1], r1.f_env)
+
+
+def test_integer_arrays_are_accepted() -> None:
+    c = pc.SlidingModeController(P)
+    b = pc.simulate_batch(P, c, k=np.array([[5000, 500000], [2000, 200000]]), **KW)
+    assert b.x.shape == (2, 400)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "err", "word"),
+    [
+        ({"states": np.zeros((3, 3))}, pc.PneuctlTypeError, "states"),
+        ({"states": [[0.0, 0.0, 2e5]]}, pc.PneuctlTypeError, "states"),
+        ({"k": np.ones(3)}, pc.PneuctlTypeError, "k"),
+        ({"phi": "wide"}, pc.PneuctlTypeError, "phi"),
+        ({"walls": np.zeros((2, 2))}, pc.PneuctlTypeError, "walls"),
+        ({"plant": {"mass": np.ones((2, 2))}}, pc.PneuctlTypeError, "mass"),
+        ({"plant": {"mass": np.ones(2)}, "states": _states(3)}, pc.InputError, "same length"),
+        ({"plant": {"mass": np.array([10.0, -1.0])}}, pc.InputError, "run 1"),
+        ({"plant": {"nonsense": np.ones(2)}}, pc.ParameterError, "nonsense"),
+        ({"states": np.array([[0.09, 0.0, 2e5, 2e5]])}, pc.InputError, "run 0"),
+        ({"n": 0}, pc.InputError, "n"),
+        ({"n": 2, "threads": 0}, pc.InputError, "threads"),
+        ({}, pc.InputError, "batch size"),
+    ],
+)
+def test_bad_batch_arguments_raise(kwargs, err, word) -> None:
+    with pytest.raises(err, match=word):
+        pc.simulate_batch(P, pc.SlidingModeController(P), **KW, **kwargs)
