@@ -81,3 +81,11 @@ def test_integer_arrays_are_accepted() -> None:
 def test_bad_batch_arguments_raise(kwargs, err, word) -> None:
     with pytest.raises(err, match=word):
         pc.simulate_batch(P, pc.SlidingModeController(P), **KW, **kwargs)
+
+
+def test_results_have_short_reprs() -> None:
+    c = pc.SlidingModeController(P)
+    r = pc.simulate(P, c, **KW)
+    assert repr(r).startswith("SimResult(400 samples") and len(repr(r)) < 200
+    b = pc.simulate_batch(P, c, n=2, **KW)
+    assert repr(b) == "BatchResult(2 runs x 400 samples, every 0.001 s)"

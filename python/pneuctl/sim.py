@@ -81,6 +81,11 @@ class SimResult:
     def __len__(self) -> int:
         return len(self.t)
 
+    def __repr__(self) -> str:
+        span = f"t = {self.t[0]:g} .. {self.t[-1]:g} s" if len(self.t) else "no samples recorded"
+        return (f"SimResult({len(self.t)} samples, {span}, every {self.dt_control:g} s, "
+                f"final_state={tuple(round(v, 6) for v in self.final_state)})")
+
     def metrics(self, skip: float = 1.0) -> dict[str, float]:
         """Tracking errors after the first ``skip`` seconds.
 
@@ -199,6 +204,11 @@ class BatchResult:
 
     def __len__(self) -> int:
         return int(self.final_state.shape[0])
+
+    def __repr__(self) -> str:
+        t = self.arrays.get("t")
+        samples = 0 if t is None else t.shape[1]
+        return f"BatchResult({len(self)} runs x {samples} samples, every {self.dt_control:g} s)"
 
     def __getattr__(self, name: str) -> np.ndarray:
         arrays: dict[str, np.ndarray] = self.__dict__.get("arrays", {})
