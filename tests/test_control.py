@@ -310,3 +310,10 @@ def test_oversized_traces_are_refused_not_allocated() -> None:
         pc.simulate_batch(P, c, duration=100.0, n=3, **kw)  # 3e7 samples in all
     with pytest.raises(pc.InputError, match="t"):
         X_SINE(float("nan"))
+
+
+def test_a_diverging_closed_loop_names_substeps() -> None:
+    p = pc.ActuatorParams(valve_area_max=1e-4, dead_length=1e-4)
+    with pytest.raises(pc.InputError, match="substeps"):
+        pc.simulate(p, pc.SlidingModeController(p), duration=1.0, x_ref=pc.Reference.sine(0.04, 2.0),
+                    k_ref=5000.0, substeps=1, dt_control=2e-2)

@@ -278,7 +278,7 @@ pub fn simulate(setup: &Setup) -> Result<Trace> {
         let f_ext = setup.f_ext.as_ref().map_or(0.0, |r| r.eval(t)[0]);
         let u = Input { area_a: applied[0], area_b: applied[1], f_ext };
         if setup.record_every == 0 || i % setup.record_every != 0 {
-            plant.step_unchecked(&u, setup.substeps)?;
+            plant.step_unchecked(&u, setup.substeps).map_err(|e| diverged(setup, e))?;
             continue;
         }
         tr.t.push(t);
@@ -303,10 +303,27 @@ pub fn simulate(setup: &Setup) -> Result<Trace> {
         tr.f_meas.push(f_meas);
         tr.saturated.push(saturated);
         tr.infeasible.push(infeasible);
-        plant.step_unchecked(&u, setup.substeps)?;
+        plant.step_unchecked(&u, setup.substeps).map_err(|e| diverged(setup, e))?;
     }
     tr.final_state = plant.state();
     Ok(tr)
+}
+
+/// A plant divergence inside a closed loop, said in the loop's own terms:
+/// the user chose `substeps`, not the plant's dt.
+#[cold]
+fn diverged(setup: &Setup, e: CoreError) -> CoreError {
+    match e {
+        CoreError::InvalidArgument { name, bound, .. } if name == "dt" => CoreError::arg(
+            "substeps",
+            setup.substeps as f64,
+            format!(
+                "large enough that the plant step dt_control/substeps = {} s is {bound}",
+                setup.dt_control / setup.substeps as f64
+            ),
+        ),
+        other => other,
+    }
 }
 
 /// Run independent closed loops in parallel (rayon), each exactly as
