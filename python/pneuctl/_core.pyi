@@ -108,8 +108,8 @@ class _FieldInfo(TypedDict):
     default: float
 
 @type_check_only
-class _Trace(TypedDict):
-    """What ``simulate`` returns: 1-D arrays of length T (one entry per controller sample)."""
+class _Columns(TypedDict):
+    """The trajectory columns ``simulate`` (length T) and ``simulate_batch`` ((N, T)) return."""
 
     t: NDArray[np.float64]
     x: NDArray[np.float64]
@@ -133,34 +133,17 @@ class _Trace(TypedDict):
     f_meas: NDArray[np.float64]
     saturated: NDArray[np.bool_]
     infeasible: NDArray[np.bool_]
+
+@type_check_only
+class _Trace(_Columns):
+    """What ``simulate`` returns: 1-D arrays of length T (one entry per recorded controller sample)."""
+
     final_state: tuple[float, float, float, float]
 
 @type_check_only
-class _BatchTrace(TypedDict):
+class _BatchTrace(_Columns):
     """What ``simulate_batch`` returns: (N, T) arrays, and final_state shaped (N, 4)."""
 
-    t: NDArray[np.float64]
-    x: NDArray[np.float64]
-    v: NDArray[np.float64]
-    p_a: NDArray[np.float64]
-    p_b: NDArray[np.float64]
-    x_d: NDArray[np.float64]
-    f: NDArray[np.float64]
-    f_d: NDArray[np.float64]
-    k: NDArray[np.float64]
-    k_d: NDArray[np.float64]
-    k_min: NDArray[np.float64]
-    k_max: NDArray[np.float64]
-    area_a: NDArray[np.float64]
-    area_b: NDArray[np.float64]
-    mdot_a: NDArray[np.float64]
-    mdot_b: NDArray[np.float64]
-    f_env: NDArray[np.float64]
-    x_meas: NDArray[np.float64]
-    v_meas: NDArray[np.float64]
-    f_meas: NDArray[np.float64]
-    saturated: NDArray[np.bool_]
-    infeasible: NDArray[np.bool_]
     final_state: NDArray[np.float64]
 
 # ---------------------------------------------------------------- parameters
