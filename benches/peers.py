@@ -1,13 +1,18 @@
 """Peers of pneuctl's closed loop (the "Fig. 4" scenario), for benches/run.py.
 
 Every peer but 4b replicates, operation for operation, what the Rust core does in
-``rust/core/src/{params,model,plant,control,reference,sim}.rs`` so that it
-reaches the same final state (to rounding; most are bitwise identical):
+``rust/core/src/{params,flow_table,model,plant,control,reference,sim}.rs`` so
+that it reaches the same final state (to rounding; most are bitwise identical):
 
 * the folded constants of ``Params::fold`` (C_r, choked/unchoked prefactors, 1/k, x_mid,
-  n R T / A_a, n R T / A_b, 1/M, 1/P_s, P_atm / C_r);
-* the orifice law (4) with one power in the unchoked branch, q = r^(1/k) computed as
-  ``exp(log(r) * (1/k))``, r^(2/k) = q*q, r^((k+1)/k) = r*q, ``max(q*q - r*q, 0)``;
+  n R T / A_a, n R T / A_b, 1/M, 1/P_s, 1/P_atm, P_atm / C_r);
+* the unchoked factor of the orifice law (4), either as pneuctl computes it now
+  (``build(c, jit, table)``: ``flow_table.rs``, sqrt(1 - r) g(r) and, venting,
+  sqrt(w - 1) G(w) with w = p_c (1/P_atm), g and G piecewise polynomials whose
+  coefficients come from ``ActuatorParams.flow_table()``) or with one power as
+  the issue's arithmetic rules have it (``table=None``: q = r^(1/k) computed as
+  ``exp(log(r) * (1/k))``, r^(2/k) = q*q, r^((k+1)/k) = r*q, ``max(q*q - r*q, 0)``,
+  the vent ratio r = P_atm / p_c divided);
 * the per-port gains of ``model.rs`` (``supply_gain``: r = p_c * (1/P_s);
   ``exhaust_gain``: a vent is choked when p_c >= P_atm / C_r, no division);
 * the 3-way valve ``PortGains`` (flow, bounds (36)-(37), inversion ``area_for``) and
@@ -25,14 +30,15 @@ them out).
 
 Peers:
     python_api_loop     2. Python loop over pneuctl's public Plant / controllers / Reference
-    pure_python_loop    3. the closed loop in pure Python floats + math
-    numba kernels       4. the same source, ``numba.njit``-ed (whole loop jitted),
+    pure_python_loop    3. the closed loop in pure Python floats + math (with the table)
+    numba kernels       4. the same source, ``numba.njit``-ed (whole loop jitted), one
+                           power per flow; 4c. the same with pneuctl's flow table;
                            plus one-call kernels (one RK4 step, one controller step)
     spec_loop           4b. the same closed loop written from SPEC.md as it reads
                            (``build_spec``, njit-ed): no folding, two powers per flow,
                            both valve ports, numpy arrays; equal to pneuctl to rounding
     scipy_ivp_loop      5. scipy ``solve_ivp`` between controller samples (ZOH)
-    numpy_batch         6. numpy vectorised over N instances
+    numpy_batch         6. numpy vectorised over N instances (one power per flow)
 """
 
 from __future__ import annotations
@@ -114,6 +120,7 @@ def constants(p) -> dict:
     c["nrt_b"] = nrt / c["a_b"]
     c["inv_m"] = 1.0 / c["m"]
     c["inv_p_s"] = 1.0 / c["p_s"]
+    c["inv_p_atm"] = 1.0 / c["p_atm"]
     c["p_choke_exhaust"] = c["p_atm"] / c["c_r"]
     c["half"] = 0.5 * c["l"]
     # Scenario constants.
@@ -147,11 +154,19 @@ def rest_state(c) -> tuple:
 # Scalar kernels: one source, run as pure Python (jit = identity) or njit-ed.
 
 
-def build(c: dict, jit=None) -> SimpleNamespace:
+def build(c: dict, jit=None, table=None) -> SimpleNamespace:
     """Scalar kernels of the closed loop with the constants of ``c`` baked in
     (closure constants: numba freezes them at compile time, the fastest
     choice for the numba peer). ``jit`` wraps every function (``numba.njit``
-    or None for plain Python)."""
+    or None for plain Python).
+
+    ``table``: None for the unchoked factor of (4) with one power,
+    ``sqrt(q*q - r*q)``, q = exp(log(r)/k) (the issue's arithmetic rules: what
+    a careful numba user writes, and pneuctl's own flow until it was
+    tabulated); or ``ActuatorParams.flow_table()`` to port pneuctl's present
+    flow line by line (``flow_table.rs``: ``sqrt(1 - r) g(r)`` and, venting,
+    ``sqrt(w - 1) G(w)`` with w = p_c (1/P_atm), g and G piecewise degree-5
+    polynomials in Estrin's order), which reaches pneuctl's state bitwise."""
     if jit is None:
         def jit(f):
             return f
@@ -194,11 +209,48 @@ def build(c: dict, jit=None) -> SimpleNamespace:
     SUBSTEPS = c["substeps"]
     DT = c["dt"]
 
-    # model.rs: unchoked_root, the pressure-ratio factor of (4) above C_r
-    @jit
-    def unchoked_root(r):
-        q = math.exp(math.log(r) * INV_K)
-        return math.sqrt(max(q * q - r * q, 0.0))
+    if table is None:
+        # model.rs before flow_table.rs: the pressure-ratio factor of (4) above C_r
+        @jit
+        def unchoked_root(r):
+            q = math.exp(math.log(r) * INV_K)
+            return math.sqrt(max(q * q - r * q, 0.0))
+
+        @jit
+        def vent_root(p_c):  # the factor for venting to P_atm: r = P_atm / p_c
+            return unchoked_root(P_ATM / p_c)
+    else:
+        if not table["tabulated"]:
+            raise ValueError("the table port needs a tabulated flow (kappa within the verified range)")
+        ROWS_G = np.ascontiguousarray(table["ratio"]["rows"])
+        LO_G = table["ratio"]["lo"]
+        INV_H_G = table["ratio"]["inv_h"]
+        ROWS_BIG_G = np.ascontiguousarray(table["inverse"]["rows"])
+        LO_BIG_G = table["inverse"]["lo"]
+        INV_H_BIG_G = table["inverse"]["inv_h"]
+        LAST = ROWS_G.shape[0] - 1  # flow_table.rs: SEGMENTS (rows are 0..=SEGMENTS)
+        MAGIC = 6755399441055744.0  # 1.5 * 2^52: t + MAGIC - MAGIC rounds t to an integer, ties to even
+        INV_P_ATM = c["inv_p_atm"]
+
+        @jit
+        def segments_eval(rows, lo, inv_h, z):  # flow_table.rs: Segments::eval
+            j = int(((z - lo) * inv_h + MAGIC) - MAGIC) & 0xFF  # Rust reads the low bits of t + MAGIC
+            if j > LAST:
+                j = LAST
+            d = z - rows[j, 0]
+            d2 = d * d
+            d4 = d2 * d2
+            return ((rows[j, 1] + rows[j, 2] * d) + d2 * (rows[j, 3] + rows[j, 4] * d)) + d4 * (
+                rows[j, 5] + rows[j, 6] * d)
+
+        @jit
+        def unchoked_root(r):  # FlowTable::psi
+            return math.sqrt(max(1.0 - r, 0.0)) * segments_eval(ROWS_G, LO_G, INV_H_G, r)
+
+        @jit
+        def vent_root(p_c):  # FlowTable::psi_inverse at w = p_c (1/P_atm)
+            w = p_c * INV_P_ATM
+            return math.sqrt(max(w - 1.0, 0.0)) * segments_eval(ROWS_BIG_G, LO_BIG_G, INV_H_BIG_G, w)
 
     # model.rs: orifice_forward with area = 1 (the ports), x * 1.0 == x.
     @jit
@@ -231,7 +283,7 @@ def build(c: dict, jit=None) -> SimpleNamespace:
         if p_c > P_ATM:
             if p_c >= P_CHOKE_EXHAUST:
                 return -(CHOKED * p_c)
-            return -(UNCHOKED * p_c * unchoked_root(P_ATM / p_c))
+            return -(UNCHOKED * p_c * vent_root(p_c))
         if p_c < P_ATM:
             return orifice_forward(P_ATM, p_c)
         return 0.0
@@ -452,13 +504,14 @@ def pure_python_loop(kernels, c, duration, state=None):
     return kernels.closed_loop(n_ticks(duration), *s)
 
 
-def numba_kernels(c):
+def numba_kernels(c, table=None):
     """The same kernels njit-ed (numba default: no fastmath, so no FMA
     contraction and the same rounding as the Rust core; nogil so that the
-    machine-ceiling check of run.py can run two loops in two threads)."""
+    machine-ceiling check of run.py can run two loops in two threads).
+    ``table`` as in ``build``."""
     import numba
 
-    return build(c, numba.njit(cache=False, nogil=True))
+    return build(c, numba.njit(cache=False, nogil=True), table)
 
 
 # --------------------------------------------------------------------------

@@ -96,6 +96,56 @@ def test_unchoked_flow_equals_spec(prm, p_u, frac, area):
     assert rel_err(got, expected) < 1e-10
 
 
+def _table_eval(seg: dict, z: float) -> float:
+    """A documented ``flow_table()`` segment set evaluated at z: the row of the
+    nearest grid point c = lo + j h, the polynomial sum b_i (z - c)^i."""
+    j = min(max(round((z - seg["lo"]) * seg["inv_h"]), 0), seg["rows"].shape[0] - 1)
+    c, *b = seg["rows"][j][:7]
+    return sum(bi * (z - c) ** i for i, bi in enumerate(b))
+
+
+def test_flow_table_of_the_defaults():
+    t = P0.flow_table()
+    assert t["tabulated"] is True
+    assert 0.0 < t["verified_error"] < 1e-14
+    for name, lo, hi in [("ratio", P0.critical_ratio, 1.0), ("inverse", 1.0, 1.0 / P0.critical_ratio)]:
+        seg = t[name]
+        assert seg["rows"].shape == (65, 8) and seg["rows"].dtype == np.float64
+        assert seg["lo"] == lo
+        assert math.isclose(seg["lo"] + 64 / seg["inv_h"], hi, rel_tol=1e-14)
+        # row j is centred on lo + j h
+        np.testing.assert_allclose(seg["rows"][:, 0], lo + np.arange(65) / seg["inv_h"], rtol=1e-15)
+
+
+@given(st.floats(1.1, 1.67), st.floats(0.0, 1.0))
+def test_flow_table_rows_give_the_spec_factor(k, frac):
+    # The documented layout reproduces sqrt(r^(2/k) - r^((k+1)/k)) of (4), both
+    # as sqrt(1 - r) g(r) and, for the inverse ratio w = 1/r, sqrt(w - 1) G(w).
+    prm = ActuatorParams(kappa=k)
+    t = prm.flow_table()
+    c_r = prm.critical_ratio
+    r = c_r + (0.999 - c_r) * frac
+    want = math.sqrt(r ** (2 / k) - r ** ((k + 1) / k))
+    assert rel_err(math.sqrt(1 - r) * _table_eval(t["ratio"], r), want) < 1e-11
+    w = 1 / r
+    assert rel_err(math.sqrt(w - 1) * _table_eval(t["inverse"], w), want) < 1e-11
+
+
+def test_flow_falls_back_to_the_power_formula_past_the_verified_kappa():
+    prm = ActuatorParams(kappa=6.0)
+    t = prm.flow_table()
+    assert t["tabulated"] is False and t["verified_error"] > 1e-13
+    k, R, T, cf = prm.kappa, prm.gas_constant, prm.temperature, prm.discharge_coeff
+    for r in (0.3, 0.6, 0.9):
+        expected = cf * 1e-5 * 5e5 * math.sqrt(2 * k / (R * T * (k - 1))) * math.sqrt(r ** (2 / k) - r ** ((k + 1) / k))
+        assert rel_err(pneuctl.mass_flow(5e5, r * 5e5, 1e-5, prm), expected) < 1e-12
+        # venting (downstream P_atm): the inverse-ratio path
+        p_c = prm.p_atm / r
+        expected_vent = cf * 1e-5 * p_c * math.sqrt(2 * k / (R * T * (k - 1))) * math.sqrt(
+            r ** (2 / k) - r ** ((k + 1) / k))
+        assert rel_err(pneuctl.valve_flow(p_c, -1e-5, prm), -expected_vent) < 1e-12
+
+
 @given(gas_params, upstream, upstream, orifice_areas)
 def test_reverse_flow_is_the_negative(prm, p1, p2, area):
     fwd = pneuctl.mass_flow(p1, p2, area, prm)

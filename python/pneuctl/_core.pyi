@@ -108,6 +108,25 @@ class _FieldInfo(TypedDict):
     default: float
 
 @type_check_only
+class _Segments(TypedDict):
+    """Piecewise polynomials on [lo, lo + 64/inv_h]: row j of ``rows`` (64, 8)
+    is [c, b0, .., b5, 0], the polynomial sum b_i (z - c)^i."""
+
+    lo: float
+    inv_h: float
+    rows: NDArray[np.float64]
+
+@type_check_only
+class _FlowTable(TypedDict):
+    """``ActuatorParams.flow_table()``: g(r) on [C_r, 1] (``ratio``) and
+    G(w) on [1, 1/C_r] (``inverse``)."""
+
+    tabulated: bool
+    verified_error: float
+    ratio: _Segments
+    inverse: _Segments
+
+@type_check_only
 class _Columns(TypedDict):
     """The trajectory columns ``simulate`` (length T) and ``simulate_batch`` ((N, T)) return."""
 
@@ -227,6 +246,12 @@ class ActuatorParams:
     @property
     def critical_ratio(self) -> float:
         """Critical pressure ratio C_r = (2/(k+1))^(k/(k-1)), dimensionless."""
+    def flow_table(self) -> _FlowTable:
+        """The tabulated unchoked factor of Eq. (4) for this kappa: psi(r) =
+        sqrt(1 - r) g(r) for r = p_d/p_u and, venting, sqrt(w - 1) G(w) for
+        w = p_u/p_d, g and G piecewise degree-5 polynomials on 64 segments.
+        ``tabulated`` False: the polynomials failed their accuracy check
+        (kappa above about 3) and psi is computed with one power."""
     def __eq__(self, value: object, /) -> bool:
         """Equal when every parameter value is equal."""
     def __ne__(self, value: object, /) -> bool:

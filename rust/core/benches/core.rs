@@ -26,9 +26,9 @@ fn some_input(p: &Params) -> Input {
 
 /// The Fig. 4 scenario of SPEC 5, 1 s long.
 fn fig4_setup(p: Params) -> Setup {
-    let ctrl = SlidingModeController::new(p, [5e3, 5e5], [10.0, 1000.0], Mode::Track).expect("valid gains");
+    let ctrl = SlidingModeController::new(p.clone(), [5e3, 5e5], [10.0, 1000.0], Mode::Track).expect("valid gains");
     Setup {
-        plant: p,
+        plant: p.clone(),
         initial: None,
         ctrl: Inner::Independent(ctrl),
         demand: ForceDemand::Position {
@@ -89,7 +89,7 @@ fn bench_control(c: &mut Criterion) {
     for (name, mode) in
         [("control/smc_step track", Mode::Track), ("control/smc_step max_stiffness", Mode::MaxStiffness)]
     {
-        let mut ctrl = SlidingModeController::new(p, [5e3, 5e5], [10.0, 1000.0], mode).expect("valid");
+        let mut ctrl = SlidingModeController::new(p.clone(), [5e3, 5e5], [10.0, 1000.0], mode).expect("valid");
         c.bench_function(name, |b| {
             b.iter(|| {
                 ctrl.step(black_box(&s), black_box(f_d), black_box(100.0), black_box(k_d), black_box(500.0))

@@ -246,7 +246,7 @@ pub type RefSample = [f64; 4];
 /// model and the measured force, a = (F - B v)/M, so
 ///
 /// `Ḟ_d = M (x_d''' - 2λ (a - ẍ_d) - λ² (v - ẋ_d)) + B a`.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct PositionController {
     model: Params,
     lam: f64,
@@ -292,7 +292,7 @@ mod tests {
     #[test]
     fn exact_solution_when_inside_the_box() {
         let p = Params::default();
-        let mut c = SlidingModeController::new(p, [0.0, 0.0], [1.0, 1.0], Mode::Track).unwrap();
+        let mut c = SlidingModeController::new(p.clone(), [0.0, 0.0], [1.0, 1.0], Mode::Track).unwrap();
         let s = State::new(0.01, 0.05, 3.5e5, 3.2e5);
         let f = force(&p, &s);
         let k = stiffness(&p, &s);
@@ -312,7 +312,7 @@ mod tests {
         let (lo, hi) = flow_bounds(&p, &s);
         let mut g = [0.0; 3];
         for (i, mode) in [Mode::MinStiffness, Mode::Track, Mode::MaxStiffness].into_iter().enumerate() {
-            let mut c = SlidingModeController::new(p, [100.0, 100.0], [1.0, 10.0], mode).unwrap();
+            let mut c = SlidingModeController::new(p.clone(), [100.0, 100.0], [1.0, 10.0], mode).unwrap();
             c.step(&s, force(&p, &s) + 3.0, 10.0, 6e3, 0.0).unwrap();
             let d = *c.last();
             assert!(!d.force_saturated);
@@ -331,7 +331,7 @@ mod tests {
     #[test]
     fn line_missing_box_takes_the_corner() {
         let p = Params::default();
-        let mut c = SlidingModeController::new(p, [1e9, 0.0], [0.0, 0.0], Mode::Track).unwrap();
+        let mut c = SlidingModeController::new(p.clone(), [1e9, 0.0], [0.0, 0.0], Mode::Track).unwrap();
         let s = State::new(0.0, 0.0, 3e5, 3e5);
         // Huge force demand above: fill a, vent b, fully open.
         let a = c.step(&s, 1e3, 0.0, 5e3, 0.0).unwrap();
@@ -351,7 +351,7 @@ mod tests {
 ///
 /// and the law makes `Ḟ = Ḟ_d - k1 sat(s1/φ1)` (s1 = F - F_d), clipped to
 /// ±A_v,max. The stiffness is whatever the pressures settle to.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct FourWayController {
     model: Params,
     k1: f64,

@@ -15,6 +15,7 @@
 
 pub mod control;
 pub mod error;
+pub mod flow_table;
 pub mod model;
 pub mod params;
 pub mod plant;

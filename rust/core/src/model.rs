@@ -101,29 +101,16 @@ pub fn check_initial_state(p: &Params, s: &State) -> Result<()> {
 /// - choked, r = p_d/p_u <= C_r: `C_f A_v p_u sqrt(k/(RT) (2/(k+1))^((k+1)/(k-1)))`
 /// - unchoked: `C_f A_v p_u sqrt(2k/(RT(k-1))) sqrt(r^(2/k) - r^((k+1)/k))`
 ///
-/// One `powf`: q = r^(1/k), then r^(2/k) = q^2 and r^((k+1)/k) = r q.
+/// No transcendental function: the factor sqrt(r^(2/k) - r^((k+1)/k)) is
+/// [`FlowTable::psi`](crate::flow_table::FlowTable::psi), tabulated per k.
 #[inline]
 fn orifice_forward(p: &Params, p_u: f64, p_d: f64, area: f64) -> f64 {
     let r = p_d / p_u;
     if r <= p.c_r {
         p.choked_coef * area * p_u
     } else {
-        p.unchoked_coef * area * p_u * unchoked_root(p.inv_k, r)
+        p.unchoked_coef * area * p_u * p.flow.psi(r)
     }
-}
-
-/// The pressure-ratio factor of the unchoked branch of Eq. (4),
-/// `sqrt(r^(2/k) - r^((k+1)/k))` for r = p_d/p_u in (C_r, 1], dimensionless.
-///
-/// One power: q = r^(1/k) = exp(ln(r)/k), then r^(2/k) = q^2 and
-/// r^((k+1)/k) = r q; the radicand is clipped at 0 against rounding near r = 1.
-// Measured: without forced inlining the RK4 stages stay calls (spills around
-// ln/exp, ~30 % slower closed loop); see BENCHMARKS.md.
-#[allow(clippy::inline_always)]
-#[inline(always)]
-fn unchoked_root(inv_k: f64, r: f64) -> f64 {
-    let q = (r.ln() * inv_k).exp();
-    (q * q - r * q).max(0.0).sqrt()
 }
 
 /// Eq. (4) through the supply port: net mass flow INTO a chamber at `p_c`
@@ -132,14 +119,17 @@ fn unchoked_root(inv_k: f64, r: f64) -> f64 {
 ///
 /// `mass_flow(p, P_s, p_c, 1.0)` but for rounding: below supply
 /// r = p_c (1/P_s) is a multiply. Zero at p_c = P_s (NaN for NaN p_c).
-#[inline]
+// Measured: left to the compiler these stay calls inside the RK4 stages
+// (spills around them, ~25 % slower plant step); see BENCHMARKS.md.
+#[allow(clippy::inline_always)]
+#[inline(always)]
 fn supply_gain(p: &Params, p_c: f64) -> f64 {
     if p_c < p.p_s {
         let r = p_c * p.inv_p_s;
         if r <= p.c_r {
             p.choked_coef * p.p_s
         } else {
-            p.unchoked_coef * p.p_s * unchoked_root(p.inv_k, r)
+            p.unchoked_coef * p.p_s * p.flow.psi(r)
         }
     } else if p_c > p.p_s {
         -orifice_forward(p, p_c, p.p_s, 1.0)
@@ -152,17 +142,21 @@ fn supply_gain(p: &Params, p_c: f64) -> f64 {
 /// (Pa) per m^2 of exhaust opening, kg/(s m^2); negative (venting) when the
 /// chamber is above P_atm.
 ///
-/// `mass_flow(p, P_atm, p_c, 1.0)` but for rounding at the choking edge:
-/// venting, the choked test r = P_atm/p_c <= C_r is made as
-/// p_c >= P_atm/C_r, so a choked vent needs no division. Zero at
+/// `mass_flow(p, P_atm, p_c, 1.0)` but for rounding: venting needs no
+/// division, the choked test r = P_atm/p_c <= C_r is made as
+/// p_c >= P_atm/C_r and the unchoked factor is taken of the inverse ratio
+/// w = p_c/P_atm ([`FlowTable::psi_inverse`](crate::flow_table::FlowTable::psi_inverse)). Zero at
 /// p_c = P_atm (NaN for NaN p_c).
-#[inline]
+// Measured: left to the compiler these stay calls inside the RK4 stages
+// (spills around them, ~25 % slower plant step); see BENCHMARKS.md.
+#[allow(clippy::inline_always)]
+#[inline(always)]
 fn exhaust_gain(p: &Params, p_c: f64) -> f64 {
     if p_c > p.p_atm {
         if p_c >= p.p_choke_exhaust {
             -(p.choked_coef * p_c)
         } else {
-            -(p.unchoked_coef * p_c * unchoked_root(p.inv_k, p.p_atm / p_c))
+            -(p.unchoked_coef * p_c * p.flow.psi_inverse(p_c * p.inv_p_atm))
         }
     } else if p_c < p.p_atm {
         orifice_forward(p, p.p_atm, p_c, 1.0)
@@ -244,7 +238,7 @@ impl PortGains {
 /// Eq. (4) only for the port that is open: bitwise `PortGains::at(..).flow(a_v)`
 /// at half the cost.
 // Measured: without forced inlining the RK4 stages stay calls (spills around
-// ln/exp, ~30 % slower closed loop); see BENCHMARKS.md.
+// the flow evaluation, ~30 % slower closed loop); see BENCHMARKS.md.
 #[allow(clippy::inline_always)]
 #[inline(always)]
 pub fn valve_flow(p: &Params, p_c: f64, a_v: f64) -> f64 {

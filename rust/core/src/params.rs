@@ -5,7 +5,10 @@
 //! bound and the cross-field conditions, then folds the constants the flow
 //! law (4) needs so that a step does no redundant arithmetic.
 
+use std::sync::Arc;
+
 use crate::error::{CoreError, Result};
+use crate::flow_table::FlowTable;
 
 /// The bound a single parameter must satisfy (checked at construction).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -146,8 +149,9 @@ params! {
 
 /// A validated, immutable parameter set with the constants of (4) folded.
 ///
-/// Dereferences to [`ParamValues`], so `p.a_a` reads a field.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Dereferences to [`ParamValues`], so `p.a_a` reads a field. Cloning is
+/// cheap (the flow table is shared).
+#[derive(Debug, Clone, PartialEq)]
 pub struct Params {
     v: ParamValues,
     /// chamber a length at x = 0, x_mid,a = L/2 + l_dead, m (Eq. (9))
@@ -172,9 +176,13 @@ pub struct Params {
     pub inv_m: f64,
     /// 1/P_s, 1/Pa: the supply port's pressure ratio r = P_c/P_s is a multiply
     pub inv_p_s: f64,
+    /// 1/P_atm, 1/Pa: venting, the inverse ratio w = P_c/P_atm is a multiply
+    pub inv_p_atm: f64,
     /// P_atm/C_r, Pa: outflow through the exhaust port is choked for P_c >= P_atm/C_r
     /// (r = P_atm/P_c <= C_r), tested without a division
     pub p_choke_exhaust: f64,
+    /// the unchoked factor of (4), sqrt(r^(2/k) - r^((k+1)/k)), tabulated for this k
+    pub flow: Arc<FlowTable>,
 }
 
 impl core::ops::Deref for Params {
@@ -250,7 +258,9 @@ impl Params {
             nrt_b: nrt / v.a_b,
             inv_m: 1.0 / v.m,
             inv_p_s: 1.0 / v.p_s,
+            inv_p_atm: 1.0 / v.p_atm,
             p_choke_exhaust: v.p_atm / c_r,
+            flow: FlowTable::for_kappa(k),
         }
     }
 

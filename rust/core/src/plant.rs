@@ -83,7 +83,7 @@ impl Wall {
 /// End-stop force opposing +x, N: a stiff damped contact at x = +-L/2
 /// (SPEC 2, `F_stop`), one-sided (it never pulls).
 // Measured: without forced inlining the RK4 stages stay calls (spills around
-// ln/exp, ~30 % slower closed loop); see BENCHMARKS.md.
+// the flow evaluation, ~30 % slower closed loop); see BENCHMARKS.md.
 #[allow(clippy::inline_always)]
 #[inline(always)]
 fn stop_force(p: &Params, x: f64, v: f64) -> f64 {
@@ -100,7 +100,7 @@ fn stop_force(p: &Params, x: f64, v: f64) -> f64 {
 /// Everything but the valve areas that loads the piston, opposing +x, N:
 /// external load, wall, end stops, viscous and smoothed Coulomb friction.
 // Measured: without forced inlining the RK4 stages stay calls (spills around
-// ln/exp, ~30 % slower closed loop); see BENCHMARKS.md.
+// the flow evaluation, ~30 % slower closed loop); see BENCHMARKS.md.
 #[allow(clippy::inline_always)]
 #[inline(always)]
 fn resisting_force(p: &Params, x: f64, v: f64, f_ext: f64, wall: Option<&Wall>) -> f64 {
@@ -139,7 +139,7 @@ struct Rates {
 ///   `Ṗ_a = (n R T/A_a ṁ_a - n v P_a)/l_a`, `Ṗ_b = (n R T/A_b ṁ_b + n v P_b)/l_b`
 ///   (one reciprocal per chamber length; n R T/A folded in [`Params`]).
 // Measured: without forced inlining the RK4 stages stay calls (spills around
-// ln/exp, ~30 % slower closed loop); see BENCHMARKS.md.
+// the flow evaluation, ~30 % slower closed loop); see BENCHMARKS.md.
 #[allow(clippy::inline_always)]
 #[inline(always)]
 fn rates(p: &Params, x: f64, v: f64, p_a: f64, p_b: f64, u: &Input, wall: Option<&Wall>) -> Rates {
@@ -181,7 +181,7 @@ pub fn rk4_step(p: &Params, s: &State, u: &Input, wall: Option<&Wall>, dt: f64) 
 /// [`rk4_step`] on plain fields: y1 = y + (k1 + 2 k2 + 2 k3 + k4) dt/6 with
 /// k2 at y + k1 dt/2, k3 at y + k2 dt/2, k4 at y + k3 dt.
 // Measured: without forced inlining the RK4 stages stay calls (spills around
-// ln/exp, ~30 % slower closed loop); see BENCHMARKS.md.
+// the flow evaluation, ~30 % slower closed loop); see BENCHMARKS.md.
 #[allow(clippy::inline_always)]
 #[inline(always)]
 fn rk4(p: &Params, s: &State, u: &Input, wall: Option<&Wall>, dt: f64) -> (State, [f64; 2]) {
@@ -423,7 +423,7 @@ mod tests {
     #[test]
     fn closed_valves_conserve_air_mass_and_stop_at_stroke() {
         let p = Params::default();
-        let mut plant = Plant::new(p, 1e-4, None).unwrap();
+        let mut plant = Plant::new(p.clone(), 1e-4, None).unwrap();
         // Fill a, vent b: the piston runs to +L/2 and rests on the stop.
         let u = Input { area_a: p.a_v_max, area_b: -p.a_v_max, f_ext: 0.0 };
         let s = plant.step(&u, 20_000).unwrap();
@@ -435,14 +435,14 @@ mod tests {
     #[test]
     fn bad_inputs_are_errors() {
         let p = Params::default();
-        assert!(Plant::new(p, 0.0, None).is_err());
-        assert!(Plant::new(p, 1e-4, Some(State::new(0.06, 0.0, 2e5, 2e5))).is_err());
-        let mut plant = Plant::new(p, 1e-4, None).unwrap();
+        assert!(Plant::new(p.clone(), 0.0, None).is_err());
+        assert!(Plant::new(p.clone(), 1e-4, Some(State::new(0.06, 0.0, 2e5, 2e5))).is_err());
+        let mut plant = Plant::new(p.clone(), 1e-4, None).unwrap();
         assert!(plant.step(&Input { area_a: 1.0, ..Input::default() }, 1).is_err());
         assert!(plant.step(&Input { area_b: f64::NAN, ..Input::default() }, 1).is_err());
         assert!(plant.step(&Input::default(), 0).is_err());
         // A step far too long diverges: an error, and the state stays good.
-        let mut coarse = Plant::new(p, 0.05, None).unwrap();
+        let mut coarse = Plant::new(p.clone(), 0.05, None).unwrap();
         let u = Input { area_a: -p.a_v_max, area_b: p.a_v_max, f_ext: 0.0 };
         assert!(coarse.step(&u, 50).is_err());
         assert!(coarse.state().is_finite());

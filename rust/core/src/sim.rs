@@ -220,7 +220,7 @@ pub const MAX_RECORDED: usize = 20_000_000;
 /// Run one closed loop. See the module doc for the sampling.
 pub fn simulate(setup: &Setup) -> Result<Trace> {
     let n = setup.check()?;
-    let mut plant = Plant::new(setup.plant, setup.dt_control / setup.substeps as f64, setup.initial)?;
+    let mut plant = Plant::new(setup.plant.clone(), setup.dt_control / setup.substeps as f64, setup.initial)?;
     plant.set_wall(setup.wall);
     plant.set_valve_lag(setup.valve_tau)?;
     let mut sensors = setup.sensors.map(|sp| Sensors::new(sp, setup.dt_control)).transpose()?;
@@ -369,9 +369,11 @@ mod tests {
         let mut s0 = State::rest(&p);
         s0.x = initial_x;
         Setup {
-            plant: p,
+            plant: p.clone(),
             initial: Some(s0),
-            ctrl: Inner::Independent(SlidingModeController::new(p, [5e3, 5e5], [10.0, 1e3], Mode::Track).unwrap()),
+            ctrl: Inner::Independent(
+                SlidingModeController::new(p.clone(), [5e3, 5e5], [10.0, 1e3], Mode::Track).unwrap(),
+            ),
             demand: ForceDemand::Position {
                 outer: PositionController::new(p, 20.0).unwrap(),
                 x_ref: Reference::sine(0.04, 0.5, 0.0, 0.0).unwrap(),

@@ -1,6 +1,8 @@
-//! The orifice flow (4) of the core, evaluated with a single `powf`
-//! (q = r^(1/k); r^(2/k) = q², r^((k+1)/k) = r q) and with constants folded
-//! into `Params`, against the straightforward formula of SPEC 2, and the
+//! The orifice flow (4) of the core, evaluated with no `powf` (the unchoked
+//! factor from the per-kappa table of `flow_table.rs`, or with one power
+//! q = r^(1/k) past the kappa range the table verifies for) and with
+//! constants folded into `Params`, against the straightforward formula of
+//! SPEC 2 (three `powf`s), and the
 //! 3-way valve of SPEC 2 (area > 0: from supply, < 0: to exhaust).
 
 use pneuctl_core::model::{mass_flow, valve_flow, PortGains};
@@ -37,7 +39,8 @@ fn rel(a: f64, b: f64) -> f64 {
     }
 }
 
-const KAPPAS: [f64; 3] = [1.3, 1.4, 1.67];
+// 6.0 is past the range the flow table verifies for: the direct formula is used.
+const KAPPAS: [f64; 4] = [1.3, 1.4, 1.67, 6.0];
 const UPSTREAM: [f64; 5] = [1.05e5, 2.0e5, 4.0e5, 6.53e5, 1.2e6];
 const AREAS: [f64; 3] = [1e-7, 1e-5, 12.57e-6];
 
@@ -132,8 +135,9 @@ fn choked_flow_is_independent_of_downstream_and_continuous_at_c_r() {
         assert!(rel(p.c_r, c_r_spec) < 1e-15, "k={kappa}: C_r {}", p.c_r);
         for p_u in UPSTREAM {
             let choked = mass_flow(&p, p_u, 0.5 * c_r_spec * p_u, 1e-5);
-            for r in [1e-9, 0.1, 0.3, c_r_spec * (1.0 - 1e-12)] {
-                assert!(rel(mass_flow(&p, p_u, r * p_u, 1e-5), choked) < 1e-15);
+            for r in [1e-9, 0.2 * c_r_spec, 0.6 * c_r_spec, c_r_spec * (1.0 - 1e-12)] {
+                let f = mass_flow(&p, p_u, r * p_u, 1e-5);
+                assert!(rel(f, choked) < 1e-15, "k={kappa} p_u={p_u} r={r}: {f} vs {choked}");
             }
             // Continuous at C_r: the unchoked branch starts at the choked value.
             let just_above = mass_flow(&p, p_u, c_r_spec * (1.0 + 1e-12) * p_u, 1e-5);

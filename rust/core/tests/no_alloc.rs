@@ -138,7 +138,7 @@ fn plant_derivative_rk4_and_step_do_not_allocate() {
     }
 
     for (n, with_wall) in [(1, false), (100, false), (1, true), (100, true)] {
-        let mut plant = Plant::new(p, 1e-4, None).expect("valid");
+        let mut plant = Plant::new(p.clone(), 1e-4, None).expect("valid");
         if with_wall {
             plant.set_wall(Some(wall));
         }
@@ -158,7 +158,7 @@ fn controllers_do_not_allocate() {
         // Moderate gains (exact / clamped solutions) and huge gains (the
         // force line misses the box: corner), with and without boundary layer.
         for (kappa, phi) in [([5e3, 5e5], [10.0, 1000.0]), ([1e9, 1e9], [0.0, 0.0]), ([0.0, 0.0], [1.0, 1.0])] {
-            let mut c = SlidingModeController::new(p, kappa, phi, mode).expect("valid");
+            let mut c = SlidingModeController::new(p.clone(), kappa, phi, mode).expect("valid");
             for s in states(&p) {
                 for (f_d, df_d, k_d, dk_d) in [
                     (0.0, 0.0, 8000.0, 0.0),
@@ -175,7 +175,7 @@ fn controllers_do_not_allocate() {
         }
     }
 
-    let outer = PositionController::new(p, 20.0).expect("valid");
+    let outer = PositionController::new(p.clone(), 20.0).expect("valid");
     let x_ref = Reference::sine(0.04, 0.5, 0.0, 0.0).expect("valid");
     for s in states(&p) {
         for t in [0.0, 0.37, 1.9] {
@@ -206,7 +206,7 @@ fn references_do_not_allocate() {
 fn setup(duration: f64, demand: ForceDemand, wall: Option<Wall>) -> Setup {
     let p = Params::default();
     Setup {
-        plant: p,
+        plant: p.clone(),
         initial: None,
         ctrl: Inner::Independent(
             SlidingModeController::new(p, [5e3, 5e5], [10.0, 1000.0], Mode::Track).expect("valid"),
@@ -228,7 +228,7 @@ fn setup(duration: f64, demand: ForceDemand, wall: Option<Wall>) -> Setup {
 fn simulate_allocates_independently_of_run_length() {
     let p = Params::default();
     let position = ForceDemand::Position {
-        outer: PositionController::new(p, 20.0).expect("valid"),
+        outer: PositionController::new(p.clone(), 20.0).expect("valid"),
         x_ref: Reference::sine(0.04, 0.5, 0.0, 0.0).expect("valid"),
     };
     let direct = ForceDemand::Direct { f_ref: Reference::sine(20.0, 1.0, 10.0, 0.0).expect("valid") };
@@ -261,7 +261,7 @@ fn simulate_with_sensors_lag_and_contact_laws_allocates_independently_of_run_len
         ContactLaw::new(Reference::constant(50.0).expect("valid"), 1000.0, 0.5, 0.05).expect("valid"),
     );
     let x0 = Reference::Samples(Spline::new(vec![0.0, 1.0], vec![-0.04, 0.01]).expect("valid"));
-    let impedance = ForceDemand::Impedance(ImpedanceLaw::new(p, x0, 5e3, 300.0, 1.0, 50.0).expect("valid"));
+    let impedance = ForceDemand::Impedance(ImpedanceLaw::new(p.clone(), x0, 5e3, 300.0, 1.0, 50.0).expect("valid"));
     let four_way = Inner::FourWay(FourWayController::new(p, 5e3, 10.0).expect("valid"));
     for (name, demand, inner) in [("proposed", contact, None), ("baseline", impedance, Some(four_way))] {
         let make = |duration| {

@@ -29,7 +29,7 @@ impl PyFourWay {
     #[new]
     #[pyo3(signature = (params, k = 5.0e3, phi = 10.0))]
     fn new(params: &PyParams, k: f64, phi: f64) -> PyResult<Self> {
-        Ok(Self { inner: FourWayController::new(params.0, k, phi).py()? })
+        Ok(Self { inner: FourWayController::new(params.0.clone(), k, phi).py()? })
     }
 
     /// Valve areas (u, -u), m^2, for force demand f_d (N) and its rate df_d (N/s).
@@ -141,7 +141,7 @@ impl PyImpedanceLaw {
         f_c: f64,
     ) -> PyResult<Self> {
         let x0 = reference(x0, "x0")?;
-        Ok(Self { inner: ImpedanceLaw::new(params.0, x0, stiffness, damping, force_gain, f_c).py()? })
+        Ok(Self { inner: ImpedanceLaw::new(params.0.clone(), x0, stiffness, damping, force_gain, f_c).py()? })
     }
 
     /// (F_d N, dF_d N/s) at time t for a measured state and load-cell reading f_meas (N).

@@ -52,7 +52,7 @@ impl PySmc {
         let k = k.map(|o| pair(o, "k")).transpose()?.unwrap_or(DEFAULT_K);
         let phi = phi.map(|o| pair(o, "phi")).transpose()?.unwrap_or(DEFAULT_PHI);
         let mode = Mode::parse(mode).py()?;
-        let inner = SlidingModeController::new(params.get().0, k, phi, mode).py()?;
+        let inner = SlidingModeController::new(params.get().0.clone(), k, phi, mode).py()?;
         Ok(Self { inner, params: params.unbind() })
     }
 
@@ -170,7 +170,7 @@ impl PyPosition {
     #[new]
     #[pyo3(signature = (params, lam = 20.0))]
     fn new(params: &PyParams, lam: f64) -> PyResult<Self> {
-        Ok(Self { inner: PositionController::new(params.0, lam).py()? })
+        Ok(Self { inner: PositionController::new(params.0.clone(), lam).py()? })
     }
 
     /// Force demand and its rate.

@@ -1,5 +1,6 @@
 //! `pneuctl.ActuatorParams`: the validated, immutable parameter set.
 
+use numpy::PyArrayMethods;
 use pneuctl_core::params::ParamValues;
 use pneuctl_core::Params;
 use pyo3::basic::CompareOp;
@@ -140,6 +141,41 @@ impl PyParams {
         for f in ParamValues::FIELDS {
             d.set_item(f.name, self.0.values().get(f.name).py()?)?;
         }
+        Ok(d)
+    }
+
+    /// The tabulated unchoked factor of Eq. (4) for this kappa, for
+    /// inspection and for ports of the core's arithmetic.
+    ///
+    /// ``psi(r) = sqrt(r^(2/k) - r^((k+1)/k))`` is evaluated as
+    /// ``sqrt(1 - r) g(r)`` for r = p_d/p_u and, venting, as
+    /// ``sqrt(w - 1) G(w)`` for w = p_u/p_d, with g and G piecewise
+    /// polynomials of degree 5 on 64 equal segments.
+    ///
+    /// Returns:
+    ///     dict: ``tabulated`` (bool: False means the polynomials failed
+    ///     their accuracy check, as for kappa above about 3, and psi is
+    ///     computed with one power), ``verified_error`` (worst relative error
+    ///     of the polynomials found at construction), ``ratio`` and
+    ///     ``inverse`` (each a dict with ``lo``, ``inv_h`` and ``rows``, a
+    ///     (64, 8) float64 array; row j covers [lo + j/inv_h, lo + (j+1)/inv_h]
+    ///     and holds [c, b0, .., b5, 0] with the polynomial sum b_i (z - c)^i).
+    fn flow_table<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let t = &self.0.flow;
+        let segments = |(lo, inv_h, rows): (f64, f64, &[[f64; 8]; pneuctl_core::flow_table::ROWS])| {
+            let d = PyDict::new(py);
+            d.set_item("lo", lo)?;
+            d.set_item("inv_h", inv_h)?;
+            let flat: Vec<f64> = rows.iter().flatten().copied().collect();
+            let array = numpy::PyArray1::from_vec(py, flat).reshape([rows.len(), 8])?;
+            d.set_item("rows", array)?;
+            PyResult::Ok(d)
+        };
+        let d = PyDict::new(py);
+        d.set_item("tabulated", t.is_tabulated())?;
+        d.set_item("verified_error", t.verified_error())?;
+        d.set_item("ratio", segments(t.ratio_segments())?)?;
+        d.set_item("inverse", segments(t.inverse_segments())?)?;
         Ok(d)
     }
 

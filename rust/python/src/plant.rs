@@ -31,7 +31,7 @@ impl PyPlant {
     #[pyo3(signature = (params, dt = 1e-4, state = None))]
     fn new(params: Bound<'_, PyParams>, dt: f64, state: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
         let s0 = state.map(crate::convert::state).transpose()?;
-        let inner = Plant::new(params.get().0, dt, s0).py()?;
+        let inner = Plant::new(params.get().0.clone(), dt, s0).py()?;
         Ok(Self { inner, params: params.unbind() })
     }
 

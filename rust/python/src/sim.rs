@@ -23,7 +23,7 @@ fn inner(controller: &Bound<'_, PyAny>) -> PyResult<Inner> {
         return Ok(Inner::Independent(c.borrow().inner.clone()));
     }
     if let Ok(c) = controller.cast::<PyFourWay>() {
-        return Ok(Inner::FourWay(c.get().inner));
+        return Ok(Inner::FourWay(c.get().inner.clone()));
     }
     Err(type_error("controller must be a SlidingModeController or a FourWayForceController"))
 }
@@ -73,8 +73,8 @@ fn shared(
     let demand = match (x_ref, f_ref, force_law) {
         (Some(x), None, None) => {
             let outer = match position {
-                Some(p) => p.inner,
-                None => PositionController::new(*inner_model(&ctrl), 20.0).py()?,
+                Some(p) => p.inner.clone(),
+                None => PositionController::new(inner_model(&ctrl).clone(), 20.0).py()?,
             };
             ForceDemand::Position { outer, x_ref: x }
         }
@@ -212,7 +212,7 @@ pub fn simulate<'py>(
         valve_time_constant,
         record_every,
     )?;
-    let s = sh.setup(params.0, state.map(crate::convert::state).transpose()?)?;
+    let s = sh.setup(params.0.clone(), state.map(crate::convert::state).transpose()?)?;
     let tr = py.detach(|| core_simulate(&s)).py()?;
     trace_dict(py, tr)
 }
@@ -280,7 +280,7 @@ fn rows<const M: usize>(
 
 fn with_overrides(base: &Params, ov: &[(String, Vec<f64>)], i: usize) -> PyResult<Params> {
     if ov.is_empty() {
-        return Ok(*base);
+        return Ok(base.clone());
     }
     let mut v = *base.values();
     for (k, vals) in ov {
@@ -385,7 +385,7 @@ pub fn simulate_batch<'py>(
             let kappa = k_rows.as_ref().map_or(c.kappa(), |r| r[i]);
             let layer = phi_rows.as_ref().map_or(c.phi(), |r| r[i]);
             s.ctrl = Inner::Independent(
-                pneuctl_core::SlidingModeController::new(m, kappa, layer, c.mode()).py().map_err(run_err(i))?,
+                pneuctl_core::SlidingModeController::new(m.clone(), kappa, layer, c.mode()).py().map_err(run_err(i))?,
             );
             if let (ForceDemand::Position { outer, .. }, true) = (&mut s.demand, sh.default_outer) {
                 *outer = PositionController::new(m, outer.lam()).py()?;
