@@ -31,10 +31,27 @@ def test_batch_is_bitwise_each_run_alone(threads) -> None:
     for i in range(5):
         ci = pc.SlidingModeController(P, k=tuple(gains[i]), phi=c.phi)
         r = pc.simulate(P.replace(mass=masses[i]), ci, state=tuple(st[i]), **KW)
-        for name in ("x", "v", "p_a", "p_b", "f", "k", "area_a", "area_b"):
-            np.testing.assert_array_equal(getattr(b, name)[i], getattr(r, name), err_msg=name)
+        cols = r.arrays()
+        assert len(cols) == 22
+        for name, col in cols.items():  # every column lands in its own place
+            np.testing.assert_array_equal(getattr(b, name)[i], col, err_msg=name)
+            assert getattr(b, name).dtype == col.dtype, name
         assert tuple(b.final_state[i]) == r.final_state
         np.testing.assert_array_equal(b[i].x, r.x)
+
+
+def test_many_runs_thinned_traces_land_in_their_rows() -> None:
+    # More runs than threads and a thinned trace: each run's rows are written
+    # in place by the worker that ran it.
+    c = pc.SlidingModeController(P)
+    st = _states(37)
+    b = pc.simulate_batch(P, c, states=st, threads=2, record_every=7, **KW)
+    assert b.x.shape == (37, 58)  # ceil(400 / 7)
+    for i in (0, 1, 18, 36):
+        r = pc.simulate(P, c, state=tuple(st[i]), record_every=7, **KW)
+        for name, col in r.arrays().items():
+            np.testing.assert_array_equal(getattr(b, name)[i], col, err_msg=f"run {i} {name}")
+        assert tuple(b.final_state[i]) == r.final_state
 
 
 def test_per_run_references_walls_and_model() -> None:

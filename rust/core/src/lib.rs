@@ -32,4 +32,4 @@ pub use params::{ParamValues, Params};
 pub use plant::{Input, Plant, Wall};
 pub use reference::Reference;
 pub use sensors::{SensorSpec, Sensors};
-pub use sim::{simulate, simulate_batch, ForceDemand, Inner, Setup, Trace};
+pub use sim::{simulate, simulate_batch, simulate_batch_into, ForceDemand, Inner, Setup, Trace};

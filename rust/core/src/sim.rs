@@ -332,6 +332,40 @@ fn diverged(setup: &Setup, e: CoreError) -> CoreError {
 /// `threads`: `None` uses rayon's global pool (one thread per core);
 /// `Some(n)` runs on a pool of `n >= 1` threads made for this call.
 pub fn simulate_batch(setups: &[Setup], threads: Option<usize>) -> Result<Vec<Result<Trace>>> {
+    let mut traces: Vec<Option<Trace>> = vec![None; setups.len()];
+    let done = simulate_batch_into(setups, &mut traces, threads, |tr, slot| {
+        *slot = Some(tr);
+        Ok(())
+    })?;
+    Ok(done
+        .into_iter()
+        .zip(traces)
+        .map(|(r, tr)| r.and_then(|()| tr.ok_or_else(|| CoreError::arg("run", 0.0, "a run that completes"))))
+        .collect())
+}
+
+/// [`simulate_batch`], handing each run's trace to `sink` together with that
+/// run's own `sinks[i]`, on the worker thread that ran it.
+///
+/// A caller that wants the traces stacked (the Python bindings: one (N, T)
+/// array per channel) passes each run's rows of the output as its sink, so
+/// the copy happens in parallel, right after the run, while the trace is in
+/// cache, and the trace is freed on the same worker: nothing is left to do
+/// serially after the parallel part. The result for run i is `sink`'s (or the
+/// run's error).
+pub fn simulate_batch_into<S, F>(
+    setups: &[Setup],
+    sinks: &mut [S],
+    threads: Option<usize>,
+    sink: F,
+) -> Result<Vec<Result<()>>>
+where
+    S: Send,
+    F: Fn(Trace, &mut S) -> Result<()> + Sync,
+{
+    if sinks.len() != setups.len() {
+        return Err(CoreError::arg("sinks", sinks.len() as f64, format!("one per setup ({})", setups.len())));
+    }
     let mut kept = 0usize;
     for s in setups {
         kept = kept.saturating_add(s.recorded(s.check()?));
@@ -346,7 +380,7 @@ pub fn simulate_batch(setups: &[Setup], threads: Option<usize>) -> Result<Vec<Re
             ),
         ));
     }
-    let run = || setups.par_iter().map(simulate).collect();
+    let mut run = || setups.par_iter().zip(sinks.par_iter_mut()).map(|(s, out)| sink(simulate(s)?, out)).collect();
     match threads {
         None => Ok(run()),
         Some(0) => Err(CoreError::arg("threads", 0.0, "an integer >= 1")),

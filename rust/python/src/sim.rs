@@ -5,9 +5,7 @@ use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pneuctl_core::control::PositionController;
 use pneuctl_core::plant::Wall;
 use pneuctl_core::sensors::SensorSpec;
-use pneuctl_core::sim::{
-    simulate as core_simulate, simulate_batch as simulate_batch_core, ForceDemand, Inner, Setup, Trace,
-};
+use pneuctl_core::sim::{simulate as core_simulate, simulate_batch_into, ForceDemand, Inner, Setup, Trace};
 use pneuctl_core::{Mode, Params, Reference};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -146,11 +144,12 @@ impl Shared {
     }
 }
 
+/// The trace's columns, passed to `$put` as `f64 columns; bool columns`.
 macro_rules! trace_columns {
     ($put:ident) => {
         $put!(
             t, x, v, p_a, p_b, x_d, f, f_d, k, k_d, k_min, k_max, area_a, area_b, mdot_a, mdot_b, f_env, x_meas,
-            v_meas, f_meas, saturated, infeasible
+            v_meas, f_meas; saturated, infeasible
         )
     };
 }
@@ -160,7 +159,10 @@ fn trace_dict<'py>(py: Python<'py>, tr: Trace) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     let fs = tr.final_state;
     macro_rules! put {
-        ($($f:ident),*) => { $( d.set_item(stringify!($f), PyArray1::from_vec(py, tr.$f))?; )* };
+        ($($f:ident),*; $($b:ident),*) => {
+            $( d.set_item(stringify!($f), PyArray1::from_vec(py, tr.$f))?; )*
+            $( d.set_item(stringify!($b), PyArray1::from_vec(py, tr.$b))?; )*
+        };
     }
     trace_columns!(put);
     d.set_item("final_state", (fs.x, fs.v, fs.p_a, fs.p_b))?;
@@ -412,27 +414,137 @@ pub fn simulate_batch<'py>(
         }
         setups.push(s);
     }
-    let results = py.detach(|| simulate_batch_core(&setups, threads)).py()?;
-    let mut traces = Vec::with_capacity(count);
+    let t_len = match setups.first() {
+        Some(s) => s.recorded(s.check().py()?),
+        None => 0,
+    };
+    let mut out = Stacked::zeros(setups.len(), t_len);
+    let mut rows = out.rows();
+    let results = py.detach(|| simulate_batch_into(&setups, &mut rows, threads, RunRows::fill)).py()?;
+    drop(rows);
     for (i, r) in results.into_iter().enumerate() {
-        traces.push(r.map_err(|e| input_error(format!("run {i}: {e}")))?);
+        r.map_err(|e| input_error(format!("run {i}: {e}")))?;
     }
-    stack(py, &traces)
+    out.into_dict(py)
 }
 
-/// Stack equal-length traces into (N, T) arrays and (N, 4) final states.
-fn stack<'py>(py: Python<'py>, traces: &[Trace]) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    let (n, t) = (traces.len(), traces.first().map_or(0, Trace::len));
-    macro_rules! put {
-        ($($f:ident),*) => { $(
-            let mut flat = Vec::with_capacity(n * t);
-            for tr in traces { flat.extend_from_slice(&tr.$f); }
-            d.set_item(stringify!($f), PyArray1::from_vec(py, flat).reshape([n, t])?)?;
-        )* };
+macro_rules! f64_names {
+    ($($f:ident),*; $($b:ident),*) => { [$(stringify!($f)),*] };
+}
+macro_rules! bool_names {
+    ($($f:ident),*; $($b:ident),*) => { [$(stringify!($b)),*] };
+}
+/// Names of the f64 and the bool trace columns, in `trace_columns!` order.
+const F64_COLUMNS: &[&str] = &trace_columns!(f64_names);
+const BOOL_COLUMNS: &[&str] = &trace_columns!(bool_names);
+
+/// The batch's output: one flat (N x T) buffer per trace column and the
+/// (N x 4) final states, filled in place by the runs (in parallel) and then
+/// handed to numpy without a copy.
+struct Stacked {
+    n: usize,
+    t: usize,
+    f64s: Vec<Vec<f64>>,
+    bools: Vec<Vec<bool>>,
+    finals: Vec<f64>,
+}
+
+/// One run's rows of [`Stacked`].
+struct RunRows<'a> {
+    f64s: Vec<&'a mut [f64]>,
+    bools: Vec<&'a mut [bool]>,
+    fin: &'a mut [f64],
+}
+
+impl Stacked {
+    /// Zeroed buffers (the allocator maps zero pages lazily: the pages are
+    /// first touched by the worker that fills them).
+    fn zeros(n: usize, t: usize) -> Self {
+        Self {
+            n,
+            t,
+            f64s: F64_COLUMNS.iter().map(|_| vec![0.0; n * t]).collect(),
+            bools: BOOL_COLUMNS.iter().map(|_| vec![false; n * t]).collect(),
+            finals: vec![0.0; n * 4],
+        }
     }
-    trace_columns!(put);
-    let fs: Vec<f64> = traces.iter().flat_map(|tr| tr.final_state.to_array()).collect();
-    d.set_item("final_state", PyArray1::from_vec(py, fs).reshape([n, 4])?)?;
-    Ok(d)
+
+    /// Each run's disjoint rows, in run order.
+    fn rows(&mut self) -> Vec<RunRows<'_>> {
+        fn split<'a, T>(
+            rows: &mut [RunRows<'a>],
+            col: &'a mut [T],
+            t: usize,
+            pick: for<'r> fn(&'r mut RunRows<'a>) -> &'r mut Vec<&'a mut [T]>,
+        ) {
+            if t == 0 {
+                for r in rows.iter_mut() {
+                    pick(r).push(&mut []);
+                }
+            } else {
+                for (r, c) in rows.iter_mut().zip(col.chunks_mut(t)) {
+                    pick(r).push(c);
+                }
+            }
+        }
+        let t = self.t;
+        let mut rows: Vec<RunRows<'_>> = self
+            .finals
+            .chunks_mut(4)
+            .map(|fin| RunRows {
+                f64s: Vec::with_capacity(F64_COLUMNS.len()),
+                bools: Vec::with_capacity(BOOL_COLUMNS.len()),
+                fin,
+            })
+            .collect();
+        for col in &mut self.f64s {
+            split(&mut rows, col, t, |r| &mut r.f64s);
+        }
+        for col in &mut self.bools {
+            split(&mut rows, col, t, |r| &mut r.bools);
+        }
+        rows
+    }
+
+    /// The dict `simulate_batch` returns: (N, T) arrays and (N, 4) final states.
+    fn into_dict(self, py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+        let d = PyDict::new(py);
+        let shape = [self.n, self.t];
+        for (name, col) in F64_COLUMNS.iter().zip(self.f64s) {
+            d.set_item(name, PyArray1::from_vec(py, col).reshape(shape)?)?;
+        }
+        for (name, col) in BOOL_COLUMNS.iter().zip(self.bools) {
+            d.set_item(name, PyArray1::from_vec(py, col).reshape(shape)?)?;
+        }
+        d.set_item("final_state", PyArray1::from_vec(py, self.finals).reshape([self.n, 4])?)?;
+        Ok(d)
+    }
+}
+
+impl RunRows<'_> {
+    /// Copy one run's trace into its rows (on the worker that ran it).
+    fn fill(tr: Trace, rows: &mut Self) -> pneuctl_core::Result<()> {
+        fn copy<T: Copy>(dst: &mut [&mut [T]], src: &[&[T]]) -> pneuctl_core::Result<()> {
+            for (d, s) in dst.iter_mut().zip(src) {
+                if d.len() != s.len() {
+                    return Err(pneuctl_core::CoreError::arg(
+                        "duration",
+                        s.len() as f64,
+                        format!("the same number of samples in every run ({})", d.len()),
+                    ));
+                }
+                d.copy_from_slice(s);
+            }
+            Ok(())
+        }
+        macro_rules! fill {
+            ($($f:ident),*; $($b:ident),*) => {
+                copy(&mut rows.f64s, &[$(&tr.$f[..]),*])?;
+                copy(&mut rows.bools, &[$(&tr.$b[..]),*])?;
+            };
+        }
+        trace_columns!(fill);
+        rows.fin.copy_from_slice(&tr.final_state.to_array());
+        Ok(())
+    }
 }
