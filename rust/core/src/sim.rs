@@ -437,6 +437,25 @@ mod tests {
     }
 
     #[test]
+    fn batch_into_hands_each_run_its_own_sink() {
+        let setups: Vec<Setup> = (0..7).map(|i| fig4(-0.03 + 0.01 * f64::from(i))).collect();
+        let mut finals = vec![[0.0; 4]; setups.len()];
+        let done = simulate_batch_into(&setups, &mut finals, Some(2), |tr, out| {
+            *out = tr.final_state.to_array();
+            Ok(())
+        })
+        .unwrap();
+        assert!(done.iter().all(Result::is_ok));
+        for (s, f) in setups.iter().zip(&finals) {
+            assert_eq!(simulate(s).unwrap().final_state.to_array(), *f);
+        }
+        // A sink's error is that run's result; a sink count that does not match is refused.
+        let failed = simulate_batch_into(&setups, &mut finals, None, |_, _| Err(CoreError::arg("sink", 1.0, "ok")));
+        assert!(failed.unwrap().iter().all(Result::is_err));
+        assert!(simulate_batch_into(&setups, &mut finals[..3], None, |_, _| Ok(())).is_err());
+    }
+
+    #[test]
     fn record_every_keeps_a_subset_and_the_same_final_state() {
         let full = simulate(&fig4(0.0)).unwrap();
         let mut s = fig4(0.0);
