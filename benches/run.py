@@ -594,7 +594,7 @@ def render_md(x: dict) -> str:
       + (" **The second core was busy with other jobs, so the scaling verdict is unreliable.**"
          if x["busy"] else "") + " Amdahl fit with two ideal threads (t₂ = S + P/2): serial part "
       f"S ≈ {x['serial_fit']:.3f} s of {t1:.3f} s. The batch materialises every trace "
-      f"(≈{x['out_mb']:.0f} MB of (N, T) arrays here), stacked serially after the parallel part. "
+      f"(≈{x['out_mb']:.0f} MB of (N, T) arrays here), each run writing its rows in place on its worker. "
       "The batch's per-step cost is not comparable to the single run's: its instances start off the "
       f"reference (x₀ in ±0.03 m) and spend their {x['Tb']} s in the initial transient.\n")
     w("## Per-call latency from Python (median)\n")
@@ -657,11 +657,11 @@ def render_md(x: dict) -> str:
     if miss.get("simulate_batch on 2 threads >= 1.9x one thread"):
         t1 = batches["simulate_batch threads=1"]["best_s"]
         w(f"- **batch scaling** (×{x['scaling']:.2f}, {(1 - x['scaling'] / 1.9) * 100:.0f} % short of ×1.9; "
-          f"machine ceiling ×{x['ceil_before']:.2f} / ×{x['ceil_after']:.2f}): the Amdahl fit puts a serial part of "
+          f"machine ceiling ×{x['ceil_before']:.2f} / ×{x['ceil_after']:.2f}): the Amdahl fit puts "
           f"S ≈ {x['serial_fit']:.3f} s ({x['serial_fit'] / t1:.0%} of the 1-thread time) outside the parallel "
-          f"loop — materialising ≈{x['out_mb']:.0f} MB of (N, T) trace arrays after the runs — and the faster the "
-          "per-instance loop gets, the larger that fixed serial share becomes. It lives in the bindings "
-          "(`rust/python`), not in the core.")
+          "part. The runs write their rows of the (N, T) outputs in place on their workers (no serial "
+          "stacking), so what is serial is building the N setups with the GIL held and handing the buffers "
+          "to numpy; a ceiling below ×1.9 measured the same run means the second core was not all ours.")
     w("\n## numba JIT compile time (excluded from the timings above)\n")
     w(f"Total {x['jit_total']:.2f} s wall for all jitted peers; " +
       ", ".join(f"`{k}` {v:.2f} s" for k, v in x["jit"].items()) + ".\n")
