@@ -402,11 +402,11 @@ class Reference:
     ) -> Reference:
         """Staircase: initial until times[0] (s), then values[i]; C3 smoothstep transitions of rise s."""
     @staticmethod
-    def samples(t: NDArray[np.float64], y: NDArray[np.float64]) -> Reference:
-        """Natural cubic spline through contiguous 1-D float64 samples (t s, y), held outside them."""
+    def samples(t: Sequence[float] | NDArray[np.float64], y: Sequence[float] | NDArray[np.float64]) -> Reference:
+        """Natural cubic spline through 1-D samples (t s, y), sequences or arrays, held outside them."""
     @staticmethod
-    def linear(t: NDArray[np.float64], y: NDArray[np.float64]) -> Reference:
-        """Piecewise-linear interpolation of contiguous 1-D float64 samples (t s, y), held outside them."""
+    def linear(t: Sequence[float] | NDArray[np.float64], y: Sequence[float] | NDArray[np.float64]) -> Reference:
+        """Piecewise-linear interpolation of 1-D samples (t s, y), sequences or arrays, held outside them."""
     def __call__(self, t: float) -> tuple[float, float, float, float]:
         """(r, dr/dt, d2r/dt2, d3r/dt3) at time t, s."""
     def sample(self, t: NDArray[np.float64]) -> NDArray[np.float64]:

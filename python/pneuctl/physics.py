@@ -36,10 +36,22 @@ def mass_flow(p_up: Any, p_down: Any, area: Any, params: ActuatorParams) -> Any:
         float, or an array of the broadcast shape.
     """
     if _is_scalar(p_up, p_down, area):
-        return _core.mass_flow(float(p_up), float(p_down), float(area), params)
-    u, d, a = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64) for v in (p_up, p_down, area)))
+        return _core.mass_flow(p_up, p_down, area, params)
+    named = ((p_up, "p_up"), (p_down, "p_down"), (area, "area"))
+    u, d, a = np.broadcast_arrays(*(_real_array(v, name) for v, name in named))
     flat = [np.ascontiguousarray(v).ravel() for v in (u, d, a)]
     return _core.mass_flow_array(flat[0], flat[1], flat[2], params).reshape(u.shape)
+
+
+def _real_array(v: Any, name: str) -> np.ndarray:
+    """``v`` as float64, if it holds integers or floats (not strings, objects or bools)."""
+    try:
+        arr = np.asarray(v)
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or arr.dtype.kind not in "iuf":
+        raise PneuctlTypeError(f"argument '{name}': expected real numbers (a float or an array of them)")
+    return arr.astype(np.float64, copy=False)
 
 
 def _states(state: Any) -> np.ndarray | None:

@@ -238,6 +238,17 @@ def _floats(a: Any, name: str, cols: int | None) -> Any:
     return arr
 
 
+def _overrides(d: Any, name: str) -> dict[str, Any] | None:
+    """Per-run parameter overrides {name: (N,) values} as float64 arrays; a
+    non-dict raises PneuctlTypeError naming the argument."""
+    if d is None:
+        return None
+    if not isinstance(d, dict):
+        raise _core.PneuctlTypeError(
+            f"argument '{name}': expected a dict of parameter name -> (N,) values, got {type(d).__name__}")
+    return {key: _floats(v, f"{name}[{key!r}]", None) for key, v in d.items()}
+
+
 def simulate_batch(
     params: ActuatorParams,
     controller: SlidingModeController | FourWayForceController,
@@ -288,8 +299,8 @@ def simulate_batch(
     """
     states, k, phi, walls = (_floats(a, name, cols) for a, name, cols in
                              ((states, "states", 4), (k, "k", 2), (phi, "phi", 2), (walls, "walls", 3)))
-    plant = None if plant is None else {key: _floats(v, f"plant[{key!r}]", None) for key, v in plant.items()}
-    model = None if model is None else {key: _floats(v, f"model[{key!r}]", None) for key, v in model.items()}
+    plant = _overrides(plant, "plant")
+    model = _overrides(model, "model")
     d: dict[str, Any] = dict(_core.simulate_batch(params, controller, duration=duration, k_ref=k_ref, x_ref=x_ref,
                              f_ref=f_ref,
                              force_law=force_law, position=position, dt_control=dt_control, substeps=substeps,

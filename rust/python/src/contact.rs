@@ -6,6 +6,7 @@ use pneuctl_core::sensors::SensorSpec;
 use pyo3::prelude::*;
 
 use crate::control::reference;
+use crate::convert::{arg_class, arg_real};
 use crate::errors::IntoPyResult;
 use crate::params::PyParams;
 
@@ -28,13 +29,23 @@ pub struct PyFourWay {
 impl PyFourWay {
     #[new]
     #[pyo3(signature = (params, k = 5.0e3, phi = 10.0))]
-    fn new(params: &PyParams, k: f64, phi: f64) -> PyResult<Self> {
+    fn new(
+        #[pyo3(from_py_with = arg_class::<PyParams>)] params: Bound<'_, PyParams>,
+        #[pyo3(from_py_with = arg_real)] k: f64,
+        #[pyo3(from_py_with = arg_real)] phi: f64,
+    ) -> PyResult<Self> {
+        let params = params.get();
         Ok(Self { inner: FourWayController::new(params.0.clone(), k, phi).py()? })
     }
 
     /// Valve areas (u, -u), m^2, for force demand f_d (N) and its rate df_d (N/s).
     #[pyo3(signature = (state, f_d, df_d = 0.0))]
-    fn step(&self, state: &Bound<'_, PyAny>, f_d: f64, df_d: f64) -> PyResult<(f64, f64)> {
+    fn step(
+        &self,
+        state: &Bound<'_, PyAny>,
+        #[pyo3(from_py_with = arg_real)] f_d: f64,
+        #[pyo3(from_py_with = arg_real)] df_d: f64,
+    ) -> PyResult<(f64, f64)> {
         let s = crate::convert::state(state)?;
         pneuctl_core::model::check_state(self.inner.model(), &s).py()?;
         pneuctl_core::error::finite("f_d", f_d).py()?;
@@ -81,7 +92,12 @@ pub struct PyContactLaw {
 impl PyContactLaw {
     #[new]
     #[pyo3(signature = (f_c, damping, release = 0.0, hold = 0.05))]
-    fn new(f_c: &Bound<'_, PyAny>, damping: f64, release: f64, hold: f64) -> PyResult<Self> {
+    fn new(
+        f_c: &Bound<'_, PyAny>,
+        #[pyo3(from_py_with = arg_real)] damping: f64,
+        #[pyo3(from_py_with = arg_real)] release: f64,
+        #[pyo3(from_py_with = arg_real)] hold: f64,
+    ) -> PyResult<Self> {
         Ok(Self { inner: ContactLaw::new(reference(f_c, "f_c")?, damping, release, hold).py()? })
     }
 
@@ -133,19 +149,25 @@ impl PyImpedanceLaw {
     #[new]
     #[pyo3(signature = (params, x0, stiffness, damping, force_gain, f_c))]
     fn new(
-        params: &PyParams,
+        #[pyo3(from_py_with = arg_class::<PyParams>)] params: Bound<'_, PyParams>,
         x0: &Bound<'_, PyAny>,
-        stiffness: f64,
-        damping: f64,
-        force_gain: f64,
-        f_c: f64,
+        #[pyo3(from_py_with = arg_real)] stiffness: f64,
+        #[pyo3(from_py_with = arg_real)] damping: f64,
+        #[pyo3(from_py_with = arg_real)] force_gain: f64,
+        #[pyo3(from_py_with = arg_real)] f_c: f64,
     ) -> PyResult<Self> {
+        let params = params.get();
         let x0 = reference(x0, "x0")?;
         Ok(Self { inner: ImpedanceLaw::new(params.0.clone(), x0, stiffness, damping, force_gain, f_c).py()? })
     }
 
     /// (F_d N, dF_d N/s) at time t for a measured state and load-cell reading f_meas (N).
-    fn demand(&self, t: f64, state: &Bound<'_, PyAny>, f_meas: f64) -> PyResult<(f64, f64)> {
+    fn demand(
+        &self,
+        #[pyo3(from_py_with = arg_real)] t: f64,
+        state: &Bound<'_, PyAny>,
+        #[pyo3(from_py_with = arg_real)] f_meas: f64,
+    ) -> PyResult<(f64, f64)> {
         Ok(self.inner.demand(t, &crate::convert::state(state)?, f_meas))
     }
 
@@ -185,12 +207,12 @@ impl PySensors {
     #[pyo3(signature = (pressure_noise = 0.0, pressure_resolution = 0.0, encoder_resolution = 1e-6,
                         velocity_cutoff = 200.0, force_noise = 0.0, force_resolution = 0.0, delay = false, seed = 0))]
     fn new(
-        pressure_noise: f64,
-        pressure_resolution: f64,
-        encoder_resolution: f64,
-        velocity_cutoff: f64,
-        force_noise: f64,
-        force_resolution: f64,
+        #[pyo3(from_py_with = arg_real)] pressure_noise: f64,
+        #[pyo3(from_py_with = arg_real)] pressure_resolution: f64,
+        #[pyo3(from_py_with = arg_real)] encoder_resolution: f64,
+        #[pyo3(from_py_with = arg_real)] velocity_cutoff: f64,
+        #[pyo3(from_py_with = arg_real)] force_noise: f64,
+        #[pyo3(from_py_with = arg_real)] force_resolution: f64,
         delay: bool,
         seed: u64,
     ) -> PyResult<Self> {

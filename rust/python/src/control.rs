@@ -5,6 +5,7 @@ use pneuctl_core::control::{Mode, PositionController, SlidingModeController};
 use pneuctl_core::reference::{Reference, Spline};
 use pyo3::prelude::*;
 
+use crate::convert::{arg_class, arg_real, arg_reals, arg_str};
 use crate::convert::{pair, real};
 use crate::errors::{type_error, IntoPyResult};
 use crate::params::PyParams;
@@ -42,16 +43,19 @@ pub struct PySmc {
 #[pymethods]
 impl PySmc {
     #[new]
-    #[pyo3(signature = (params, k = None, phi = None, mode = "track"))]
+    // The default is spelled for Python in text_signature: PyO3 renders only
+    // literal defaults, and `mode` is converted by `arg_str` into a String.
+    #[pyo3(signature = (params, k = None, phi = None, mode = "track".to_owned()),
+           text_signature = "(params, k=None, phi=None, mode='track')")]
     fn new(
-        params: Bound<'_, PyParams>,
+        #[pyo3(from_py_with = arg_class::<PyParams>)] params: Bound<'_, PyParams>,
         k: Option<&Bound<'_, PyAny>>,
         phi: Option<&Bound<'_, PyAny>>,
-        mode: &str,
+        #[pyo3(from_py_with = arg_str)] mode: String,
     ) -> PyResult<Self> {
         let k = k.map(|o| pair(o, "k")).transpose()?.unwrap_or(DEFAULT_K);
         let phi = phi.map(|o| pair(o, "phi")).transpose()?.unwrap_or(DEFAULT_PHI);
-        let mode = Mode::parse(mode).py()?;
+        let mode = Mode::parse(&mode).py()?;
         let inner = SlidingModeController::new(params.get().0.clone(), k, phi, mode).py()?;
         Ok(Self { inner, params: params.unbind() })
     }
@@ -68,7 +72,14 @@ impl PySmc {
     /// Returns:
     ///     tuple[float, float]: signed valve areas (area_a, area_b), m^2.
     #[pyo3(signature = (state, f_d, df_d = 0.0, k_d = 0.0, dk_d = 0.0))]
-    fn step(&mut self, state: &Bound<'_, PyAny>, f_d: f64, df_d: f64, k_d: f64, dk_d: f64) -> PyResult<(f64, f64)> {
+    fn step(
+        &mut self,
+        state: &Bound<'_, PyAny>,
+        #[pyo3(from_py_with = arg_real)] f_d: f64,
+        #[pyo3(from_py_with = arg_real)] df_d: f64,
+        #[pyo3(from_py_with = arg_real)] k_d: f64,
+        #[pyo3(from_py_with = arg_real)] dk_d: f64,
+    ) -> PyResult<(f64, f64)> {
         let s = crate::convert::state(state)?;
         let a = self.inner.step(&s, f_d, df_d, k_d, dk_d).py()?;
         Ok((a[0], a[1]))
@@ -169,7 +180,11 @@ pub struct PyPosition {
 impl PyPosition {
     #[new]
     #[pyo3(signature = (params, lam = 20.0))]
-    fn new(params: &PyParams, lam: f64) -> PyResult<Self> {
+    fn new(
+        #[pyo3(from_py_with = arg_class::<PyParams>)] params: Bound<'_, PyParams>,
+        #[pyo3(from_py_with = arg_real)] lam: f64,
+    ) -> PyResult<Self> {
+        let params = params.get();
         Ok(Self { inner: PositionController::new(params.0.clone(), lam).py()? })
     }
 
@@ -183,7 +198,14 @@ impl PyPosition {
     /// Returns:
     ///     tuple[float, float]: (F_d N, dF_d N/s).
     #[pyo3(signature = (state, x_d, dx_d = 0.0, ddx_d = 0.0, dddx_d = 0.0))]
-    fn step(&self, state: &Bound<'_, PyAny>, x_d: f64, dx_d: f64, ddx_d: f64, dddx_d: f64) -> PyResult<(f64, f64)> {
+    fn step(
+        &self,
+        state: &Bound<'_, PyAny>,
+        #[pyo3(from_py_with = arg_real)] x_d: f64,
+        #[pyo3(from_py_with = arg_real)] dx_d: f64,
+        #[pyo3(from_py_with = arg_real)] ddx_d: f64,
+        #[pyo3(from_py_with = arg_real)] dddx_d: f64,
+    ) -> PyResult<(f64, f64)> {
         let s = crate::convert::state(state)?;
         pneuctl_core::model::check_state(self.inner.model(), &s).py()?;
         for (n, v) in [("x_d", x_d), ("dx_d", dx_d), ("ddx_d", ddx_d), ("dddx_d", dddx_d)] {
@@ -216,14 +238,19 @@ pub struct PyReference {
 impl PyReference {
     /// r(t) = value.
     #[staticmethod]
-    fn constant(value: f64) -> PyResult<Self> {
+    fn constant(#[pyo3(from_py_with = arg_real)] value: f64) -> PyResult<Self> {
         Ok(Self { inner: Reference::constant(value).py()?, desc: format!("Reference.constant({value})") })
     }
 
     /// r(t) = offset + amplitude sin(2π freq t + phase); freq in Hz, phase in rad.
     #[staticmethod]
     #[pyo3(signature = (amplitude, freq, offset = 0.0, phase = 0.0))]
-    fn sine(amplitude: f64, freq: f64, offset: f64, phase: f64) -> PyResult<Self> {
+    fn sine(
+        #[pyo3(from_py_with = arg_real)] amplitude: f64,
+        #[pyo3(from_py_with = arg_real)] freq: f64,
+        #[pyo3(from_py_with = arg_real)] offset: f64,
+        #[pyo3(from_py_with = arg_real)] phase: f64,
+    ) -> PyResult<Self> {
         Ok(Self {
             inner: Reference::sine(amplitude, freq, offset, phase).py()?,
             desc: format!("Reference.sine(amplitude={amplitude}, freq={freq}, offset={offset}, phase={phase})"),
@@ -234,15 +261,22 @@ impl PyReference {
     /// each transition is a C³ septic smoothstep lasting ``rise`` seconds.
     #[staticmethod]
     #[pyo3(signature = (times, values, initial = 0.0, rise = 0.05))]
-    fn steps(times: Vec<f64>, values: Vec<f64>, initial: f64, rise: f64) -> PyResult<Self> {
+    fn steps(
+        #[pyo3(from_py_with = arg_reals)] times: Vec<f64>,
+        #[pyo3(from_py_with = arg_reals)] values: Vec<f64>,
+        #[pyo3(from_py_with = arg_real)] initial: f64,
+        #[pyo3(from_py_with = arg_real)] rise: f64,
+    ) -> PyResult<Self> {
         let desc = format!("Reference.steps(times={times:?}, values={values:?}, initial={initial}, rise={rise})");
         Ok(Self { inner: Reference::steps(initial, times, values, rise).py()?, desc })
     }
 
     /// Natural cubic spline through sampled (t, y), held outside the samples.
     #[staticmethod]
-    fn samples(t: PyReadonlyArray1<'_, f64>, y: PyReadonlyArray1<'_, f64>) -> PyResult<Self> {
-        let (t, y) = (t.as_slice()?.to_vec(), y.as_slice()?.to_vec());
+    fn samples(
+        #[pyo3(from_py_with = arg_reals)] t: Vec<f64>,
+        #[pyo3(from_py_with = arg_reals)] y: Vec<f64>,
+    ) -> PyResult<Self> {
         let desc = format!("Reference.samples(<{} samples>)", t.len());
         Ok(Self { inner: Reference::Samples(Spline::new(t, y).py()?), desc })
     }
@@ -250,14 +284,16 @@ impl PyReference {
     /// Piecewise-linear interpolation of sampled (t, y), held outside the
     /// samples: a ramp, e.g. a virtual point moving at a set speed.
     #[staticmethod]
-    fn linear(t: PyReadonlyArray1<'_, f64>, y: PyReadonlyArray1<'_, f64>) -> PyResult<Self> {
-        let (t, y) = (t.as_slice()?.to_vec(), y.as_slice()?.to_vec());
+    fn linear(
+        #[pyo3(from_py_with = arg_reals)] t: Vec<f64>,
+        #[pyo3(from_py_with = arg_reals)] y: Vec<f64>,
+    ) -> PyResult<Self> {
         let desc = format!("Reference.linear(<{} samples>)", t.len());
         Ok(Self { inner: Reference::linear(t, y).py()?, desc })
     }
 
     /// (r, dr/dt, d²r/dt², d³r/dt³) at time t (s).
-    fn __call__(&self, t: f64) -> PyResult<(f64, f64, f64, f64)> {
+    fn __call__(&self, #[pyo3(from_py_with = arg_real)] t: f64) -> PyResult<(f64, f64, f64, f64)> {
         pneuctl_core::error::finite("t", t).py()?;
         let r = self.inner.eval(t);
         Ok((r[0], r[1], r[2], r[3]))

@@ -2,7 +2,7 @@
 
 use pneuctl_core::State;
 use pyo3::prelude::*;
-use pyo3::types::{PyFloat, PyTuple};
+use pyo3::types::{PyDict, PyFloat, PyString, PyTuple};
 
 use crate::errors::type_error;
 
@@ -11,10 +11,107 @@ pub fn real(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<f64> {
     if let Ok(f) = obj.cast::<PyFloat>() {
         return Ok(f.value());
     }
-    obj.extract::<f64>().map_err(|_| {
-        let ty = obj.get_type().name().map_or_else(|_| "?".to_string(), |n| n.to_string());
-        type_error(format!("{name} must be a real number, got {ty}"))
-    })
+    obj.extract::<f64>().map_err(|_| type_error(format!("{name} must be a real number, got {}", type_name(obj))))
+}
+
+/// `#[pyo3(from_py_with = arg_real)]`: a real-number argument (float, int,
+/// numpy scalar, anything with `__float__`) or the project's
+/// `PneuctlTypeError`. PyO3 names the argument: it adds the note
+/// "while processing '<argument>'", which `PneuctlTypeError` folds into its
+/// message (`errors::ADD_NOTE`).
+#[inline]
+pub fn arg_real(obj: &Bound<'_, PyAny>) -> PyResult<f64> {
+    // `extract` is PyFloat_AsDouble (floats, ints, `__float__`), as PyO3 does for
+    // an f64 argument; only the error is ours.
+    obj.extract::<f64>()
+        .map_err(|_| type_error(format!("expected a real number (float or int), got {}", type_name(obj))))
+}
+
+/// `#[pyo3(from_py_with = arg_opt_real)]`: [`arg_real`] or None.
+pub fn arg_opt_real(obj: &Bound<'_, PyAny>) -> PyResult<Option<f64>> {
+    if obj.is_none() {
+        Ok(None)
+    } else {
+        arg_real(obj).map(Some)
+    }
+}
+
+/// `#[pyo3(from_py_with = arg_reals)]`: a sequence or 1-D array of real
+/// numbers, or `PneuctlTypeError`.
+pub fn arg_reals(obj: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
+    if obj.is_instance_of::<PyString>() {
+        return Err(type_error("expected a sequence of real numbers, got str"));
+    }
+    obj.extract::<Vec<f64>>()
+        .map_err(|_| type_error(format!("expected a sequence of real numbers, got {}", type_name(obj))))
+}
+
+/// `#[pyo3(from_py_with = arg_int)]`: an integer argument (int, numpy
+/// integer, anything with `__index__`; not a float) or `PneuctlTypeError`.
+pub fn arg_int(obj: &Bound<'_, PyAny>) -> PyResult<i64> {
+    obj.extract::<i64>().map_err(|_| type_error(format!("expected an integer, got {}", type_name(obj))))
+}
+
+/// `#[pyo3(from_py_with = arg_opt_int)]`: [`arg_int`] or None.
+pub fn arg_opt_int(obj: &Bound<'_, PyAny>) -> PyResult<Option<i64>> {
+    if obj.is_none() {
+        Ok(None)
+    } else {
+        arg_int(obj).map(Some)
+    }
+}
+
+/// `#[pyo3(from_py_with = arg_class::<T>)]`: an instance of the pneuctl class
+/// `T`, or `PneuctlTypeError`.
+pub fn arg_class<'py, T: pyo3::PyClass>(obj: &Bound<'py, PyAny>) -> PyResult<Bound<'py, T>> {
+    obj.cast::<T>().cloned().map_err(|_| type_error(format!("expected {}, got {}", T::NAME, type_name(obj))))
+}
+
+/// `#[pyo3(from_py_with = arg_opt_class::<T>)]`: an instance of `T`, None,
+/// or `PneuctlTypeError`.
+pub fn arg_opt_class<'py, T: pyo3::PyClass>(obj: &Bound<'py, PyAny>) -> PyResult<Option<PyRef<'py, T>>> {
+    if obj.is_none() {
+        return Ok(None);
+    }
+    let b = arg_class::<T>(obj)?;
+    b.try_borrow().map(Some).map_err(|e| type_error(format!("{} is in use elsewhere: {e}", T::NAME)))
+}
+
+/// `#[pyo3(from_py_with = arg_opt_triple)]`: three real numbers (a tuple,
+/// list or length-3 array), None, or `PneuctlTypeError`.
+pub fn arg_opt_triple(obj: &Bound<'_, PyAny>) -> PyResult<Option<(f64, f64, f64)>> {
+    if obj.is_none() {
+        return Ok(None);
+    }
+    let v = arg_reals(obj)
+        .map_err(|_| type_error(format!("expected three real numbers (a tuple), got {}", type_name(obj))))?;
+    match v[..] {
+        [a, b, c] => Ok(Some((a, b, c))),
+        _ => Err(type_error(format!("expected three real numbers (a tuple), got {} of them", v.len()))),
+    }
+}
+
+/// `#[pyo3(from_py_with = arg_opt_dict)]`: a dict, None, or `PneuctlTypeError`.
+pub fn arg_opt_dict<'py>(obj: &Bound<'py, PyAny>) -> PyResult<Option<Bound<'py, PyDict>>> {
+    if obj.is_none() {
+        return Ok(None);
+    }
+    obj.cast::<PyDict>()
+        .map(|d| Some(d.clone()))
+        .map_err(|_| type_error(format!("expected a dict of parameter name -> values, got {}", type_name(obj))))
+}
+
+/// `#[pyo3(from_py_with = arg_str)]`: a string, or `PneuctlTypeError`.
+pub fn arg_str(obj: &Bound<'_, PyAny>) -> PyResult<String> {
+    obj.cast::<PyString>()
+        .map_err(|_| type_error(format!("expected a string, got {}", type_name(obj))))?
+        .to_str()
+        .map(str::to_owned)
+}
+
+/// The Python type name of `obj`, for messages.
+pub fn type_name(obj: &Bound<'_, PyAny>) -> String {
+    obj.get_type().name().map_or_else(|_| "?".to_string(), |n| n.to_string())
 }
 
 /// A state `(x, v, p_a, p_b)` from a tuple (fast path), sequence or 1-D array.

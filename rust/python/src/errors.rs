@@ -19,8 +19,28 @@ static INPUT: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 static INFEASIBLE: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 static TYPE: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 
+/// `PneuctlTypeError.add_note`. When an argument fails to convert, PyO3 adds
+/// the note "while processing '<argument>'" to the error (for ours: raised
+/// by the `convert::arg_*` converters); this folds it into the message, so
+/// `str(error)` names the argument, as every other pneuctl error does.
+const ADD_NOTE: &std::ffi::CStr = cr#"
+_PREFIX = "while processing '"
+
+
+def add_note(self, note, /):
+    if (isinstance(note, str) and note.startswith(_PREFIX) and note.endswith("'")
+            and len(self.args) == 1 and isinstance(self.args[0], str)):
+        self.args = (f"argument '{note[len(_PREFIX):-1]}': {self.args[0]}",)
+    else:
+        BaseException.add_note(self, note)
+"#;
+
 fn make<'py>(py: Python<'py>, name: &str, bases: &Bound<'py, PyTuple>, doc: &str) -> PyResult<Bound<'py, PyType>> {
     let ns = PyDict::new(py);
+    if name == "PneuctlTypeError" {
+        let code = PyModule::from_code(py, ADD_NOTE, c"pneuctl/_errors.py", c"pneuctl._errors")?;
+        ns.set_item("add_note", code.getattr("add_note")?)?;
+    }
     ns.set_item("__doc__", doc)?;
     ns.set_item("__module__", "pneuctl")?;
     let ty = py.get_type::<PyType>().call1((name, bases, ns))?;

@@ -8,6 +8,7 @@ use pneuctl_core::plant::{derivative as core_derivative, Input};
 use pyo3::prelude::*;
 
 use crate::convert::state;
+use crate::convert::{arg_class, arg_real};
 use crate::errors::{input_error, type_error, IntoPyResult};
 use crate::params::PyParams;
 
@@ -42,7 +43,13 @@ fn check_area(name: &str, v: f64) -> PyResult<f64> {
 ///     area (float): orifice area, m^2 (>= 0).
 ///     params (ActuatorParams): gas and valve constants (C_f, k, R, T).
 #[pyfunction]
-pub fn mass_flow(p_up: f64, p_down: f64, area: f64, params: &PyParams) -> PyResult<f64> {
+pub fn mass_flow(
+    #[pyo3(from_py_with = arg_real)] p_up: f64,
+    #[pyo3(from_py_with = arg_real)] p_down: f64,
+    #[pyo3(from_py_with = arg_real)] area: f64,
+    #[pyo3(from_py_with = arg_class::<PyParams>)] params: Bound<'_, PyParams>,
+) -> PyResult<f64> {
+    let params = params.get();
     let p = &params.0;
     Ok(model::mass_flow(p, check_pressure("p_up", p_up)?, check_pressure("p_down", p_down)?, check_area("area", area)?))
 }
@@ -54,8 +61,9 @@ pub fn mass_flow_array<'py>(
     p_up: PyReadonlyArray1<'py, f64>,
     p_down: PyReadonlyArray1<'py, f64>,
     area: PyReadonlyArray1<'py, f64>,
-    params: &PyParams,
+    #[pyo3(from_py_with = arg_class::<PyParams>)] params: Bound<'_, PyParams>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let params = params.get();
     let (u, d, a) = (p_up.as_slice()?, p_down.as_slice()?, area.as_slice()?);
     if u.len() != d.len() || u.len() != a.len() {
         return Err(type_error("p_up, p_down and area must have the same length"));
@@ -80,7 +88,12 @@ pub fn mass_flow_array<'py>(
 ///         valve_area_max]; > 0 connects to supply, < 0 to exhaust.
 ///     params (ActuatorParams): the actuator.
 #[pyfunction]
-pub fn valve_flow(p_chamber: f64, area_signed: f64, params: &PyParams) -> PyResult<f64> {
+pub fn valve_flow(
+    #[pyo3(from_py_with = arg_real)] p_chamber: f64,
+    #[pyo3(from_py_with = arg_real)] area_signed: f64,
+    #[pyo3(from_py_with = arg_class::<PyParams>)] params: Bound<'_, PyParams>,
+) -> PyResult<f64> {
+    let params = params.get();
     let p = &params.0;
     check_pressure("p_chamber", p_chamber)?;
     if !(area_signed.is_finite() && area_signed.abs() <= p.a_v_max) {
@@ -94,13 +107,21 @@ pub fn valve_flow(p_chamber: f64, area_signed: f64, params: &PyParams) -> PyResu
 
 /// Eq. (1): F = p_a A_a - p_b A_b - p_atm A_r, N, of one state.
 #[pyfunction]
-pub fn force(state: &Bound<'_, PyAny>, params: &PyParams) -> PyResult<f64> {
+pub fn force(
+    state: &Bound<'_, PyAny>,
+    #[pyo3(from_py_with = arg_class::<PyParams>)] params: Bound<'_, PyParams>,
+) -> PyResult<f64> {
+    let params = params.get();
     Ok(model::force(&params.0, &checked_state(state, params)?))
 }
 
 /// Eq. (18), general n: K = n (p_a A_a / l_a + p_b A_b / l_b), N/m, of one state.
 #[pyfunction]
-pub fn stiffness(state: &Bound<'_, PyAny>, params: &PyParams) -> PyResult<f64> {
+pub fn stiffness(
+    state: &Bound<'_, PyAny>,
+    #[pyo3(from_py_with = arg_class::<PyParams>)] params: Bound<'_, PyParams>,
+) -> PyResult<f64> {
+    let params = params.get();
     Ok(model::stiffness(&params.0, &checked_state(state, params)?))
 }
 
@@ -128,8 +149,9 @@ fn map_states<'py>(
 pub fn force_array<'py>(
     py: Python<'py>,
     states: PyReadonlyArray2<'py, f64>,
-    params: &PyParams,
+    #[pyo3(from_py_with = arg_class::<PyParams>)] params: Bound<'_, PyParams>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let params = params.get();
     map_states(py, &states, params, model::force)
 }
 
@@ -138,8 +160,9 @@ pub fn force_array<'py>(
 pub fn stiffness_array<'py>(
     py: Python<'py>,
     states: PyReadonlyArray2<'py, f64>,
-    params: &PyParams,
+    #[pyo3(from_py_with = arg_class::<PyParams>)] params: Bound<'_, PyParams>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let params = params.get();
     map_states(py, &states, params, model::stiffness)
 }
 
@@ -152,8 +175,9 @@ pub fn stiffness_array<'py>(
 pub fn control_matrices<'py>(
     py: Python<'py>,
     state: &Bound<'py, PyAny>,
-    params: &PyParams,
+    #[pyo3(from_py_with = arg_class::<PyParams>)] params: Bound<'_, PyParams>,
 ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>)> {
+    let params = params.get();
     let s = checked_state(state, params)?;
     let (t, b) = model::control_matrices(&params.0, &s);
     let t = PyArray1::from_slice(py, &[t[0], t[1]]);
@@ -169,7 +193,11 @@ pub fn control_matrices<'py>(
 ///     tuple[tuple[float, float], tuple[float, float]]:
 ///     ((mdot_a_min, mdot_a_max), (mdot_b_min, mdot_b_max)), kg/s.
 #[pyfunction]
-pub fn flow_bounds(state: &Bound<'_, PyAny>, params: &PyParams) -> PyResult<((f64, f64), (f64, f64))> {
+pub fn flow_bounds(
+    state: &Bound<'_, PyAny>,
+    #[pyo3(from_py_with = arg_class::<PyParams>)] params: Bound<'_, PyParams>,
+) -> PyResult<((f64, f64), (f64, f64))> {
+    let params = params.get();
     let s = checked_state(state, params)?;
     let (lo, hi) = model::flow_bounds(&params.0, &s);
     Ok(((lo[0], hi[0]), (lo[1], hi[1])))
@@ -185,7 +213,12 @@ pub fn flow_bounds(state: &Bound<'_, PyAny>, params: &PyParams) -> PyResult<((f6
 ///     InfeasibleError: f itself is out of reach.
 ///     InputError: x outside the cylinder or non-finite arguments.
 #[pyfunction]
-pub fn stiffness_band(x: f64, f: f64, params: &PyParams) -> PyResult<(f64, f64)> {
+pub fn stiffness_band(
+    #[pyo3(from_py_with = arg_real)] x: f64,
+    #[pyo3(from_py_with = arg_real)] f: f64,
+    #[pyo3(from_py_with = arg_class::<PyParams>)] params: Bound<'_, PyParams>,
+) -> PyResult<(f64, f64)> {
+    let params = params.get();
     let p = &params.0;
     model::check_state(p, &pneuctl_core::State::new(x, 0.0, p.p_atm, p.p_atm)).py()?;
     if !f.is_finite() {
@@ -196,14 +229,20 @@ pub fn stiffness_band(x: f64, f: f64, params: &PyParams) -> PyResult<(f64, f64)>
 
 /// Range of force reachable with both pressures in [p_atm, p_supply], N.
 #[pyfunction]
-pub fn force_range(params: &PyParams) -> (f64, f64) {
+pub fn force_range(#[pyo3(from_py_with = arg_class::<PyParams>)] params: Bound<'_, PyParams>) -> (f64, f64) {
+    let params = params.get();
     model::force_range(&params.0)
 }
 
 /// Valve inversion: the signed area (m^2) that yields net inflow mdot
 /// (kg/s) into a chamber at p_chamber (Pa), clipped to ±valve_area_max.
 #[pyfunction]
-pub fn valve_area_for(p_chamber: f64, mdot: f64, params: &PyParams) -> PyResult<f64> {
+pub fn valve_area_for(
+    #[pyo3(from_py_with = arg_real)] p_chamber: f64,
+    #[pyo3(from_py_with = arg_real)] mdot: f64,
+    #[pyo3(from_py_with = arg_class::<PyParams>)] params: Bound<'_, PyParams>,
+) -> PyResult<f64> {
+    let params = params.get();
     let p = &params.0;
     check_pressure("p_chamber", p_chamber)?;
     if !mdot.is_finite() {
@@ -218,11 +257,12 @@ pub fn valve_area_for(p_chamber: f64, mdot: f64, params: &PyParams) -> PyResult<
 #[pyo3(signature = (state, area_a, area_b, params, f_ext = 0.0))]
 pub fn derivative(
     state: &Bound<'_, PyAny>,
-    area_a: f64,
-    area_b: f64,
-    params: &PyParams,
-    f_ext: f64,
+    #[pyo3(from_py_with = arg_real)] area_a: f64,
+    #[pyo3(from_py_with = arg_real)] area_b: f64,
+    #[pyo3(from_py_with = arg_class::<PyParams>)] params: Bound<'_, PyParams>,
+    #[pyo3(from_py_with = arg_real)] f_ext: f64,
 ) -> PyResult<(f64, f64, f64, f64)> {
+    let params = params.get();
     let s = checked_state(state, params)?;
     let u = Input { area_a, area_b, f_ext };
     u.check(&params.0).py()?;
@@ -235,7 +275,13 @@ pub fn derivative(
 /// negative, zero out of contact; the damping ramps in over the first 10 nm
 /// of penetration so the force is continuous at x_wall.
 #[pyfunction]
-pub fn wall_force(x: f64, v: f64, x_wall: f64, k_env: f64, b_env: f64) -> PyResult<f64> {
+pub fn wall_force(
+    #[pyo3(from_py_with = arg_real)] x: f64,
+    #[pyo3(from_py_with = arg_real)] v: f64,
+    #[pyo3(from_py_with = arg_real)] x_wall: f64,
+    #[pyo3(from_py_with = arg_real)] k_env: f64,
+    #[pyo3(from_py_with = arg_real)] b_env: f64,
+) -> PyResult<f64> {
     let w = pneuctl_core::Wall::new(x_wall, k_env, b_env).py()?;
     pneuctl_core::error::finite("x", x).py()?;
     pneuctl_core::error::finite("v", v).py()?;

@@ -4,6 +4,7 @@ use pneuctl_core::plant::{Input, Plant, Wall};
 use pyo3::prelude::*;
 
 use crate::convert::state_tuple;
+use crate::convert::{arg_class, arg_int, arg_opt_real, arg_opt_triple, arg_real};
 use crate::errors::IntoPyResult;
 use crate::params::PyParams;
 
@@ -29,7 +30,11 @@ pub struct PyPlant {
 impl PyPlant {
     #[new]
     #[pyo3(signature = (params, dt = 1e-4, state = None))]
-    fn new(params: Bound<'_, PyParams>, dt: f64, state: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
+    fn new(
+        #[pyo3(from_py_with = arg_class::<PyParams>)] params: Bound<'_, PyParams>,
+        #[pyo3(from_py_with = arg_real)] dt: f64,
+        state: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
         let s0 = state.map(crate::convert::state).transpose()?;
         let inner = Plant::new(params.get().0.clone(), dt, s0).py()?;
         Ok(Self { inner, params: params.unbind() })
@@ -51,7 +56,13 @@ impl PyPlant {
     ///     InputError: an area out of range or non-finite, n < 1, or the
     ///         integration diverged (dt too long); the plant keeps its last good state.
     #[pyo3(signature = (area_a, area_b, f_ext = 0.0, n = 1))]
-    fn step(&mut self, area_a: f64, area_b: f64, f_ext: f64, n: i64) -> PyResult<(f64, f64, f64, f64)> {
+    fn step(
+        &mut self,
+        #[pyo3(from_py_with = arg_real)] area_a: f64,
+        #[pyo3(from_py_with = arg_real)] area_b: f64,
+        #[pyo3(from_py_with = arg_real)] f_ext: f64,
+        #[pyo3(from_py_with = arg_int)] n: i64,
+    ) -> PyResult<(f64, f64, f64, f64)> {
         let n = crate::convert::count(n, "n")?;
         let s = self.inner.step(&Input { area_a, area_b, f_ext }, n).py()?;
         Ok(state_tuple(&s))
@@ -105,7 +116,7 @@ impl PyPlant {
     /// Put a unilateral wall at x_wall pushing back with
     /// k_env (x - x_wall) + b_env v for x > x_wall (never pulling); None removes it.
     #[setter(wall)]
-    fn set_wall(&mut self, wall: Option<(f64, f64, f64)>) -> PyResult<()> {
+    fn set_wall(&mut self, #[pyo3(from_py_with = arg_opt_triple)] wall: Option<(f64, f64, f64)>) -> PyResult<()> {
         let w = wall.map(|(x_w, k, b)| Wall::new(x_w, k, b)).transpose().py()?;
         self.inner.set_wall(w);
         Ok(())
@@ -119,7 +130,7 @@ impl PyPlant {
     }
 
     #[setter(valve_time_constant)]
-    fn set_valve_tau(&mut self, tau: Option<f64>) -> PyResult<()> {
+    fn set_valve_tau(&mut self, #[pyo3(from_py_with = arg_opt_real)] tau: Option<f64>) -> PyResult<()> {
         self.inner.set_valve_lag(tau).py()
     }
 

@@ -12,6 +12,9 @@ use pyo3::types::PyDict;
 
 use crate::contact::{PyContactLaw, PyFourWay, PyImpedanceLaw, PySensors};
 use crate::control::{reference, PyPosition, PySmc};
+use crate::convert::{
+    arg_class, arg_int, arg_opt_class, arg_opt_dict, arg_opt_int, arg_opt_real, arg_opt_triple, arg_real,
+};
 use crate::errors::{input_error, type_error, IntoPyResult};
 use crate::params::PyParams;
 
@@ -181,23 +184,24 @@ fn conv<'py>(o: Option<&Bound<'py, PyAny>>, name: &str) -> PyResult<Option<Refer
 #[allow(clippy::too_many_arguments)]
 pub fn simulate<'py>(
     py: Python<'py>,
-    params: &PyParams,
+    #[pyo3(from_py_with = arg_class::<PyParams>)] params: Bound<'_, PyParams>,
     controller: &Bound<'py, PyAny>,
-    duration: f64,
+    #[pyo3(from_py_with = arg_real)] duration: f64,
     k_ref: Option<&Bound<'py, PyAny>>,
     x_ref: Option<&Bound<'py, PyAny>>,
     f_ref: Option<&Bound<'py, PyAny>>,
     force_law: Option<&Bound<'py, PyAny>>,
-    position: Option<PyRef<'py, PyPosition>>,
-    dt_control: f64,
-    substeps: i64,
+    #[pyo3(from_py_with = arg_opt_class::<PyPosition>)] position: Option<PyRef<'py, PyPosition>>,
+    #[pyo3(from_py_with = arg_real)] dt_control: f64,
+    #[pyo3(from_py_with = arg_int)] substeps: i64,
     state: Option<&Bound<'py, PyAny>>,
     f_ext: Option<&Bound<'py, PyAny>>,
-    wall: Option<(f64, f64, f64)>,
-    sensors: Option<PyRef<'py, PySensors>>,
-    valve_time_constant: Option<f64>,
-    record_every: i64,
+    #[pyo3(from_py_with = arg_opt_triple)] wall: Option<(f64, f64, f64)>,
+    #[pyo3(from_py_with = arg_opt_class::<PySensors>)] sensors: Option<PyRef<'py, PySensors>>,
+    #[pyo3(from_py_with = arg_opt_real)] valve_time_constant: Option<f64>,
+    #[pyo3(from_py_with = arg_int)] record_every: i64,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let params = params.get();
     let sh = shared(
         controller,
         duration,
@@ -301,30 +305,31 @@ fn with_overrides(base: &Params, ov: &[(String, Vec<f64>)], i: usize) -> PyResul
 #[allow(clippy::too_many_arguments, clippy::too_many_lines)]
 pub fn simulate_batch<'py>(
     py: Python<'py>,
-    params: &PyParams,
+    #[pyo3(from_py_with = arg_class::<PyParams>)] params: Bound<'_, PyParams>,
     controller: &Bound<'py, PyAny>,
-    duration: f64,
+    #[pyo3(from_py_with = arg_real)] duration: f64,
     k_ref: Option<&Bound<'py, PyAny>>,
     x_ref: Option<&Bound<'py, PyAny>>,
     f_ref: Option<&Bound<'py, PyAny>>,
     force_law: Option<&Bound<'py, PyAny>>,
-    position: Option<PyRef<'py, PyPosition>>,
-    dt_control: f64,
-    substeps: i64,
+    #[pyo3(from_py_with = arg_opt_class::<PyPosition>)] position: Option<PyRef<'py, PyPosition>>,
+    #[pyo3(from_py_with = arg_real)] dt_control: f64,
+    #[pyo3(from_py_with = arg_int)] substeps: i64,
     states: Option<&Bound<'py, PyAny>>,
-    plant: Option<&Bound<'py, PyDict>>,
-    model: Option<&Bound<'py, PyDict>>,
+    #[pyo3(from_py_with = arg_opt_dict)] plant: Option<Bound<'py, PyDict>>,
+    #[pyo3(from_py_with = arg_opt_dict)] model: Option<Bound<'py, PyDict>>,
     k: Option<&Bound<'py, PyAny>>,
     phi: Option<&Bound<'py, PyAny>>,
     f_ext: Option<&Bound<'py, PyAny>>,
-    wall: Option<(f64, f64, f64)>,
+    #[pyo3(from_py_with = arg_opt_triple)] wall: Option<(f64, f64, f64)>,
     walls: Option<&Bound<'py, PyAny>>,
-    sensors: Option<PyRef<'py, PySensors>>,
-    valve_time_constant: Option<f64>,
-    record_every: i64,
-    n: Option<i64>,
-    threads: Option<i64>,
+    #[pyo3(from_py_with = arg_opt_class::<PySensors>)] sensors: Option<PyRef<'py, PySensors>>,
+    #[pyo3(from_py_with = arg_opt_real)] valve_time_constant: Option<f64>,
+    #[pyo3(from_py_with = arg_int)] record_every: i64,
+    #[pyo3(from_py_with = arg_opt_int)] n: Option<i64>,
+    #[pyo3(from_py_with = arg_opt_int)] threads: Option<i64>,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let params = params.get();
     let n = n.map(|m| crate::convert::count(m, "n")).transpose()?;
     let threads = threads.map(|m| crate::convert::count(m, "threads")).transpose()?;
     let mut size: Size = n.map(|m| (m, "n"));
@@ -335,8 +340,8 @@ pub fn simulate_batch<'py>(
     let k_rows = rows::<2>(k, "k", &mut size)?;
     let phi_rows = rows::<2>(phi, "phi", &mut size)?;
     let wall_rows = rows::<3>(walls, "walls", &mut size)?;
-    let plant_ov = overrides(plant, "plant", &mut size)?;
-    let model_ov = overrides(model, "model", &mut size)?;
+    let plant_ov = overrides(plant.as_ref(), "plant", &mut size)?;
+    let model_ov = overrides(model.as_ref(), "model", &mut size)?;
     let Some((count, _)) = size else {
         return Err(input_error(
             "give the batch size: n, or per-run arrays (states, plant, model, k, phi, walls) or lists of references",

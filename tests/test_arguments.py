@@ -1,0 +1,133 @@
+"""Every public callable, given an argument of the wrong type, raises the
+project's PneuctlTypeError (a TypeError) whose message names the argument;
+numbers of any numeric type (int, numpy scalars) are accepted."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pytest
+
+import pneuctl as pc
+
+P = pc.ActuatorParams()
+S = pc.Plant(P).state
+CTRL = pc.SlidingModeController(P)
+X = pc.Reference.sine(0.04, 0.5)
+SIM = {"duration": 0.01, "x_ref": X, "k_ref": 8000.0}
+
+# (label, argument name, call with the argument replaced by `bad`)
+CASES: list[tuple[str, str, Callable[[Any], object]]] = [
+    ("mass_flow", "p_up", lambda b: pc.mass_flow(b, 1e5, 1e-6, P)),
+    ("mass_flow", "area", lambda b: pc.mass_flow(np.full(3, 2e5), 1e5, b, P)),
+    ("valve_flow", "p_chamber", lambda b: pc.valve_flow(b, 1e-6, P)),
+    ("valve_flow", "params", lambda b: pc.valve_flow(3e5, 1e-6, b)),
+    ("valve_area_for", "mdot", lambda b: pc.valve_area_for(3e5, b, P)),
+    ("stiffness_band", "x", lambda b: pc.stiffness_band(b, 0.0, P)),
+    ("wall_force", "x", lambda b: pc.wall_force(b, 0.0, 0.0, 1e5, 10.0)),
+    ("force_range", "params", lambda b: pc.force_range(b)),
+    ("derivative", "area_a", lambda b: pc.derivative(S, b, 0.0, P)),
+    ("derivative", "f_ext", lambda b: pc.derivative(S, 0.0, 0.0, P, f_ext=b)),
+    ("Plant", "params", lambda b: pc.Plant(b)),
+    ("Plant", "dt", lambda b: pc.Plant(P, dt=b)),
+    ("Plant.step", "area_b", lambda b: pc.Plant(P).step(0.0, b)),
+    ("Plant.step", "n", lambda b: pc.Plant(P).step(0.0, 0.0, 0.0, b)),
+    ("SlidingModeController", "params", lambda b: pc.SlidingModeController(b)),
+    ("SlidingModeController.step", "f_d", lambda b: CTRL.step(S, b)),
+    ("SlidingModeController.step", "dk_d", lambda b: CTRL.step(S, 0.0, dk_d=b)),
+    ("PositionController", "lam", lambda b: pc.PositionController(P, lam=b)),
+    ("PositionController.step", "x_d", lambda b: pc.PositionController(P).step(S, b)),
+    ("Reference.constant", "value", lambda b: pc.Reference.constant(b)),
+    ("Reference.sine", "amplitude", lambda b: pc.Reference.sine(b, 0.5)),
+    ("Reference.steps", "times", lambda b: pc.Reference.steps(b, [1.0])),
+    ("Reference.__call__", "t", lambda b: X(b)),
+    ("FourWayForceController", "k", lambda b: pc.FourWayForceController(P, k=b)),
+    ("FourWayForceController.step", "f_d", lambda b: pc.FourWayForceController(P).step(S, b)),
+    ("ContactForceLaw", "damping", lambda b: pc.ContactForceLaw(50.0, b)),
+    ("ImpedanceLaw", "x0", lambda b: pc.ImpedanceLaw(P, b, 1e3, 10.0, 1.0, 50.0)),
+    ("Sensors", "pressure_noise", lambda b: pc.Sensors(pressure_noise=b)),
+    ("simulate", "params", lambda b: pc.simulate(b, CTRL, **SIM)),
+    ("simulate", "duration", lambda b: pc.simulate(P, CTRL, **{**SIM, "duration": b})),
+    ("simulate", "dt_control", lambda b: pc.simulate(P, CTRL, dt_control=b, **SIM)),
+    ("simulate", "substeps", lambda b: pc.simulate(P, CTRL, substeps=b, **SIM)),
+    ("simulate", "valve_time_constant", lambda b: pc.simulate(P, CTRL, valve_time_constant=b, **SIM)),
+    ("simulate", "position", lambda b: pc.simulate(P, CTRL, position=b, **SIM)),
+    ("simulate", "sensors", lambda b: pc.simulate(P, CTRL, sensors=b, **SIM)),
+    ("simulate", "wall", lambda b: pc.simulate(P, CTRL, wall=b, **SIM)),
+    ("simulate_batch", "plant", lambda b: pc.simulate_batch(P, CTRL, n=2, plant=b, **SIM)),
+    ("simulate_batch", "model", lambda b: pc.simulate_batch(P, CTRL, n=2, model=b, **SIM)),
+    ("SlidingModeController", "mode", lambda b: pc.SlidingModeController(P, mode=b)),
+    ("Reference.samples", "t", lambda b: pc.Reference.samples(b, [0.0, 1.0])),
+    ("Reference.linear", "y", lambda b: pc.Reference.linear([0.0, 1.0], b)),
+    ("Plant.wall", "wall", lambda b: setattr(pc.Plant(P), "wall", b)),
+    ("simulate_batch", "duration", lambda b: pc.simulate_batch(P, CTRL, n=2, **{**SIM, "duration": b})),
+    ("simulate_batch", "threads", lambda b: pc.simulate_batch(P, CTRL, n=2, threads=b, **SIM)),
+    ("simulate_batch", "record_every", lambda b: pc.simulate_batch(P, CTRL, n=2, record_every=b, **SIM)),
+]
+
+BAD = {"str": "1.0", "array": np.ones(3), "dict": {"a": 1}}
+# arguments for which an array is a valid value (broadcast, or a list of times)
+TAKES_ARRAYS = {("mass_flow", "p_up"), ("mass_flow", "area"), ("Reference.steps", "times"),
+                ("Reference.samples", "t"), ("Reference.linear", "y"), ("simulate", "wall"), ("Plant.wall", "wall")}
+# arguments for which the dict {"a": 1} has the right type (the error is then a bad key)
+TAKES_DICTS = {("simulate_batch", "plant"), ("simulate_batch", "model")}
+
+@pytest.mark.parametrize("bad", BAD.values(), ids=BAD.keys())
+@pytest.mark.parametrize(("label", "arg", "call"), CASES, ids=[f"{c[0]}:{c[1]}" for c in CASES])
+def test_a_wrong_type_is_a_pneuctl_type_error_naming_the_argument(label, arg, call, bad) -> None:
+    if isinstance(bad, np.ndarray) and (label, arg) in TAKES_ARRAYS:
+        pytest.skip("an array is a valid value here")
+    if isinstance(bad, str) and (label, arg) == ("SlidingModeController", "mode"):
+        pytest.skip("a string is the right type here (an unknown one is an InputError)")
+    if isinstance(bad, dict) and (label, arg) in TAKES_DICTS:
+        pytest.skip("a dict is the right type here")
+    with pytest.raises(pc.PneuctlTypeError) as info:
+        call(bad)
+    assert isinstance(info.value, TypeError) and isinstance(info.value, pc.PneuctlError)
+    assert arg in str(info.value), (label, str(info.value))
+
+
+NOT_NUMBERS = {("valve_flow", "params"), ("force_range", "params"), ("Plant", "params"),
+               ("SlidingModeController", "params"), ("simulate", "params"), ("simulate", "position"),
+               ("simulate", "sensors"), ("simulate", "wall"), ("simulate_batch", "plant"),
+               ("simulate_batch", "model"), ("SlidingModeController", "mode"), ("Reference.steps", "times"),
+               ("Reference.samples", "t"), ("Reference.linear", "y"), ("Plant.wall", "wall")}
+
+
+@pytest.mark.parametrize(("label", "arg", "call"), [c for c in CASES if c[:2] in NOT_NUMBERS],
+                         ids=[f"{c[0]}:{c[1]}" for c in CASES if c[:2] in NOT_NUMBERS])
+def test_a_number_where_an_object_belongs_is_a_pneuctl_type_error(label, arg, call) -> None:
+    with pytest.raises(pc.PneuctlTypeError, match=arg):
+        call(7)
+
+
+def test_the_message_says_what_was_expected() -> None:
+    with pytest.raises(pc.PneuctlTypeError, match=r"^argument 'f_ext': expected a real number .*got str$"):
+        pc.Plant(P).step(0.0, 0.0, "0")
+    with pytest.raises(pc.PneuctlTypeError, match=r"^argument 'n': expected an integer, got float$"):
+        pc.Plant(P).step(0.0, 0.0, 0.0, 2.0)
+    with pytest.raises(pc.PneuctlTypeError, match=r"^argument 'params': expected ActuatorParams, got dict$"):
+        pc.Plant({"mass": 1.0})
+
+
+def test_numbers_of_any_numeric_type_are_accepted() -> None:
+    ref = pc.Plant(P).step(1e-6, -1e-6, 0.0, 2)
+    for a, f, n in [(np.float64(1e-6), 0, np.int64(2)), (np.float32(1e-6), np.float64(0.0), 2)]:
+        got = pc.Plant(P).step(a, -1e-6, f, n)
+        np.testing.assert_allclose(got, ref, rtol=1e-6)
+    assert pc.Reference.steps(np.array([0.5]), (1,))(1.0)[0] == 1.0
+    assert pc.wall_force(0, 0, 0, 1, 0) == 0.0
+    # sampled references take sequences as well as arrays
+    assert pc.Reference.linear([0, 1], (0.0, 2.0))(0.5)[0] == pc.Reference.linear(np.array([0.0, 1.0]),
+                                                                                  np.array([0.0, 2.0]))(0.5)[0]
+    assert pc.Reference.samples([0.0, 1.0, 2.0], [0, 1, 0])(1.0)[0] == 1.0
+
+
+def test_bound_errors_keep_their_type_and_message() -> None:
+    # A value of the right type but out of bounds is still an InputError naming it.
+    with pytest.raises(pc.InputError, match="area_a"):
+        pc.Plant(P).step(1.0, 0.0)
+    with pytest.raises(pc.InputError, match="n"):
+        pc.Plant(P).step(0.0, 0.0, 0.0, 0)
