@@ -59,14 +59,15 @@ FULL = {
     "T_ceiling": 10.0,  # s simulated per numba loop in the 2-thread machine-ceiling check
     "rounds_fast": 15,  # best-of-k rounds for the ms-scale loops
     "rounds_slow": 3,   # for the pure Python and solve_ivp loops
-    "rounds_batch": 3,  # for the batch runs (numpy, simulate_batch threads=1/2/None)
+    "rounds_batch": 3,  # for the numpy batch
+    "rounds_scaling": 7,  # for simulate_batch threads=1 / threads=2 (interleaved: the scaling target)
     "call_number": 20_000,
     "call_repeat": 15,
     "quiet_wait": 240,  # s to wait, at most, for the second core to be free before the batch
 }
 SMOKE = {
     "T_loop": 0.05, "T_pure": 0.05, "T_ivp": 0.05, "N": 64, "T_batch": 0.05, "T_ceiling": 0.5,
-    "rounds_fast": 3, "rounds_slow": 1, "rounds_batch": 1, "call_number": 2_000, "call_repeat": 3,
+    "rounds_fast": 3, "rounds_slow": 1, "rounds_batch": 1, "rounds_scaling": 1, "call_number": 2_000, "call_repeat": 3,
     "quiet_wait": 0,
 }
 
@@ -398,11 +399,14 @@ def main(argv=None) -> int:
         time.sleep(15.0)
     print(f"  2-thread ceiling before the batch: x{ceil_before:.2f} (waited {waited:.0f} s)", flush=True)
     nsteps = cfg["N"] * peers.n_ticks(Tb)
+    # The scaling pair gets more rounds than numpy: a shared machine's second
+    # core comes and goes, and best-of-k over interleaved rounds is what
+    # separates the code's scaling from the neighbours' load.
     tb = interleaved({
         "simulate_batch threads=1": lambda: batch(Tb, S, 1),
         "simulate_batch threads=2": lambda: batch(Tb, S, 2),
-        "numpy batch": lambda: peers.NumpyBatch(c).run(S, Tb),
-    }, cfg["rounds_batch"])
+    }, cfg["rounds_scaling"])
+    tb.update(interleaved({"numpy batch": lambda: peers.NumpyBatch(c).run(S, Tb)}, cfg["rounds_batch"]))
     tb.update(interleaved({"simulate_batch threads=None": lambda: batch(Tb, S, None)}, 1))
     batches = {k: {"best_s": min(v), "ns_per_step": min(v) / nsteps * 1e9, "rounds": len(v)} for k, v in tb.items()}
     for k, v in batches.items():
@@ -540,7 +544,8 @@ def render_md(x: dict) -> str:
       f"{cfg['T_pure']} s and solve_ivp {cfg['T_ivp']} s ({cfg['rounds_slow']} rounds);")
     w(f"- batch: N = {cfg['N']:,} instances, initial x evenly spaced in ±0.03 m (else at rest), "
       f"{cfg['T_batch']} s each ({peers.n_ticks(cfg['T_batch'])} control steps, "
-      f"{cfg['N'] * peers.n_ticks(cfg['T_batch']):,} instance-steps), {cfg['rounds_batch']} rounds;")
+      f"{cfg['N'] * peers.n_ticks(cfg['T_batch']):,} instance-steps), {cfg['rounds_scaling']} interleaved rounds "
+      f"of threads=1 / threads=2, {cfg['rounds_batch']} of numpy;")
     w(f"- per-call latency: `timeit`, {cfg['call_number']:,} calls × {cfg['call_repeat']} repeats, median; "
       "the plant at rest with both valves closed (a stationary state: every call does the same work), "
       "the controller at the rest state with F_d = 1 N, K_d = 8000 N/m.\n")
