@@ -108,8 +108,9 @@ def constants(p) -> dict:
     k = c["k"]
     rt = c["r"] * c["t"]
     c["rt"] = rt
-    c["c_r"] = (2.0 / (k + 1.0)) ** (k / (k - 1.0))
-    c["choked_coef"] = c["c_f"] * math.sqrt(k / rt * (2.0 / (k + 1.0)) ** ((k + 1.0) / (k - 1.0)))
+    # flow_table.rs: critical_ratio, choked_power (2/(k+1) = 1/(1 + (k-1)/2), via log1p)
+    c["c_r"] = math.exp(-(k / (k - 1.0)) * math.log1p((k - 1.0) * 0.5))
+    c["choked_coef"] = c["c_f"] * math.sqrt(k / rt * math.exp(-((k + 1.0) / (k - 1.0)) * math.log1p((k - 1.0) * 0.5)))
     c["unchoked_coef"] = c["c_f"] * math.sqrt(2.0 * k / (rt * (k - 1.0)))
     x_mid = 0.5 * c["l"] + c["l_dead"]
     c["x_mid_a"] = x_mid

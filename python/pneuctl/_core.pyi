@@ -109,8 +109,9 @@ class _FieldInfo(TypedDict):
 
 @type_check_only
 class _Segments(TypedDict):
-    """Piecewise polynomials on [lo, lo + 64/inv_h]: row j of ``rows`` (64, 8)
-    is [c, b0, .., b5, 0], the polynomial sum b_i (z - c)^i."""
+    """Piecewise polynomials on [lo, lo + 64/inv_h]: row j of ``rows`` (65, 8)
+    is centred on c = lo + j/inv_h, serves z with round((z - lo) inv_h) = j, and
+    holds [c, b0, .., b5, 0], the polynomial sum b_i (z - c)^i."""
 
     lo: float
     inv_h: float
@@ -249,7 +250,7 @@ class ActuatorParams:
     def flow_table(self) -> _FlowTable:
         """The tabulated unchoked factor of Eq. (4) for this kappa: psi(r) =
         sqrt(1 - r) g(r) for r = p_d/p_u and, venting, sqrt(w - 1) G(w) for
-        w = p_u/p_d, g and G piecewise degree-5 polynomials on 64 segments.
+        w = p_u/p_d, g and G piecewise degree-5 polynomials on a 65-point grid.
         ``tabulated`` False: the polynomials failed their accuracy check
         (kappa above about 3) and psi is computed with one power."""
     def __eq__(self, value: object, /) -> bool:

@@ -28,10 +28,11 @@
 //! near r = 1 where the formula as written loses accuracy by cancellation.
 //! Each table is verified when it is built against that accurate formula at
 //! points between the nodes; if the worst relative error exceeds
-//! [`VERIFY_TOLERANCE`] (this happens only for k above about 4, far outside
+//! [`VERIFY_TOLERANCE`] (this happens for k above about 2.86, far outside
 //! air's 1.4, where C_r approaches the branch point) the table is not used
-//! and `psi` is evaluated as `sqrt(q^2 - r q)`, q = exp(ln(r)/k). For
-//! k in (1, 3] the verified error is about 1e-15 (tested).
+//! and `psi` is evaluated as `sqrt(q^2 - r q)`, q = exp(ln(r)/k). The
+//! verified error is below 1e-14 for k in (1, 1.67] (3.8e-15 at 1.4) and
+//! below 1e-13 up to k = 2 (tested).
 //!
 //! Tables are shared: one per distinct k is built and cached (a few are kept),
 //! so sweeping other parameters builds no table.
@@ -118,6 +119,8 @@ pub struct FlowTable {
     ratio: Segments,
     /// G(w) = g(1/w)/sqrt(w) on [1, 1/C_r], w = p_u/p_d
     inverse: Segments,
+    /// the ratio of specific heats the table is for
+    k: f64,
     /// 1/k, for the fallback
     inv_k: f64,
     /// the polynomials passed verification and are used
@@ -129,7 +132,7 @@ pub struct FlowTable {
 impl core::fmt::Debug for FlowTable {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.debug_struct("FlowTable")
-            .field("kappa", &(1.0 / self.inv_k))
+            .field("kappa", &self.k)
             .field("segments", &SEGMENTS)
             .field("degree", &DEGREE)
             .field("tabulated", &self.tabulated)
@@ -169,6 +172,21 @@ fn big_g_accurate(k: f64, w: f64) -> f64 {
     (g_squared(k, -w_minus_1.ln_1p(), w_minus_1 / w) / w).sqrt()
 }
 
+/// The critical pressure ratio C_r = (2/(k+1))^(k/(k-1)) of Eq. (4),
+/// dimensionless, as `exp(-(k/(k-1)) ln_1p((k-1)/2))` (2/(k+1) =
+/// 1/(1 + (k-1)/2)): accurate for k close to 1, where `2/(k+1)` rounds toward
+/// 1 and the power as written drifts (to C_r = 1 at k = 1 + 1 ulp, instead of
+/// the limit e^(-1/2)).
+pub fn critical_ratio(k: f64) -> f64 {
+    (-(k / (k - 1.0)) * ((k - 1.0) * 0.5).ln_1p()).exp()
+}
+
+/// `(2/(k+1))^((k+1)/(k-1))` of the choked flow of Eq. (4), computed as
+/// [`critical_ratio`] is.
+pub fn choked_power(k: f64) -> f64 {
+    (-((k + 1.0) / (k - 1.0)) * ((k - 1.0) * 0.5).ln_1p()).exp()
+}
+
 /// The factor as written, with one power: sqrt(q^2 - r q), q = r^(1/k).
 #[inline]
 fn psi_direct(inv_k: f64, r: f64) -> f64 {
@@ -183,11 +201,11 @@ impl FlowTable {
         /// Tables kept: enough for a sweep that alternates a few k values.
         const KEEP: usize = 8;
         static CACHE: Mutex<Vec<Arc<FlowTable>>> = Mutex::new(Vec::new());
-        let inv_k = 1.0 / k;
         // A poisoned lock only means another thread panicked while holding it;
         // the cache is a plain list and stays usable.
         let mut cache = CACHE.lock().unwrap_or_else(PoisonError::into_inner);
-        if let Some(t) = cache.iter().find(|t| t.inv_k.to_bits() == inv_k.to_bits()) {
+        // Keyed on k itself (distinct k may share the bits of 1/k).
+        if let Some(t) = cache.iter().find(|t| t.k.to_bits() == k.to_bits()) {
             return Arc::clone(t);
         }
         let table = Arc::new(Self::build(k));
@@ -200,13 +218,13 @@ impl FlowTable {
 
     /// Fit and verify the table for `k` (no cache).
     pub fn build(k: f64) -> Self {
-        let c_r = (2.0 / (k + 1.0)).powf(k / (k - 1.0));
+        let c_r = critical_ratio(k);
         let g = |r: f64| g_accurate(k, r);
         let big_g = |w: f64| big_g_accurate(k, w);
         let ratio = Segments::fit(g, c_r, 1.0);
         let inverse = Segments::fit(big_g, 1.0, 1.0 / c_r);
         let verified_error = ratio.worst_error(g).max(inverse.worst_error(big_g));
-        Self { ratio, inverse, inv_k: 1.0 / k, tabulated: verified_error <= VERIFY_TOLERANCE, verified_error }
+        Self { ratio, inverse, k, inv_k: 1.0 / k, tabulated: verified_error <= VERIFY_TOLERANCE, verified_error }
     }
 
     /// `psi(r) = sqrt(r^(2/k) - r^((k+1)/k))` of Eq. (4) for r = p_d/p_u in

@@ -8,7 +8,7 @@
 use std::sync::Arc;
 
 use crate::error::{CoreError, Result};
-use crate::flow_table::FlowTable;
+use crate::flow_table::{choked_power, critical_ratio, FlowTable};
 
 /// The bound a single parameter must satisfy (checked at construction).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -240,8 +240,8 @@ impl Params {
     fn fold(v: ParamValues) -> Self {
         let k = v.k;
         let rt = v.r * v.t;
-        let c_r = (2.0 / (k + 1.0)).powf(k / (k - 1.0));
-        let choked_coef = v.c_f * (k / rt * (2.0 / (k + 1.0)).powf((k + 1.0) / (k - 1.0))).sqrt();
+        let c_r = critical_ratio(k);
+        let choked_coef = v.c_f * (k / rt * choked_power(k)).sqrt();
         let unchoked_coef = v.c_f * (2.0 * k / (rt * (k - 1.0))).sqrt();
         let x_mid = 0.5 * v.l + v.l_dead;
         let nrt = v.n * rt;
@@ -295,6 +295,25 @@ mod tests {
             v.set(f.name, f.default * 1.01 + 1e-9).unwrap();
         }
         assert!(v.get("nope").is_err());
+    }
+
+    #[test]
+    fn critical_ratio_is_accurate_for_kappa_next_to_one() {
+        // The power as written gave C_r = 1 at k = 1 + 1 ulp (2/(k+1) rounds
+        // to 1), so flow at equal pressures came out choked, not zero.
+        let limit = (-0.5_f64).exp();
+        for ulps in [1_u64, 5, 1000] {
+            let k = f64::from_bits(1.0_f64.to_bits() + ulps);
+            let p = Params::with(&[("kappa", k)]).unwrap();
+            assert!((p.c_r - limit).abs() < 1e-6, "k = 1 + {ulps} ulp: C_r = {}", p.c_r);
+            assert_eq!(crate::model::mass_flow(&p, 2e5, 2e5, 1e-5), 0.0);
+        }
+        // and agrees with the power as written where that is accurate
+        for k in [1.1, 1.3, 1.4, 1.67, 3.0] {
+            let p = Params::with(&[("kappa", k)]).unwrap();
+            let spec = (2.0 / (k + 1.0)).powf(k / (k - 1.0));
+            assert!((p.c_r - spec).abs() <= 4.0 * f64::EPSILON * spec, "k = {k}: {} vs {spec}", p.c_r);
+        }
     }
 
     #[test]

@@ -150,7 +150,7 @@ impl PyParams {
     /// ``psi(r) = sqrt(r^(2/k) - r^((k+1)/k))`` is evaluated as
     /// ``sqrt(1 - r) g(r)`` for r = p_d/p_u and, venting, as
     /// ``sqrt(w - 1) G(w)`` for w = p_u/p_d, with g and G piecewise
-    /// polynomials of degree 5 on 64 equal segments.
+    /// polynomials of degree 5 around the 65 points of an equal grid.
     ///
     /// Returns:
     ///     dict: ``tabulated`` (bool: False means the polynomials failed
@@ -158,7 +158,8 @@ impl PyParams {
     ///     computed with one power), ``verified_error`` (worst relative error
     ///     of the polynomials found at construction), ``ratio`` and
     ///     ``inverse`` (each a dict with ``lo``, ``inv_h`` and ``rows``, a
-    ///     (64, 8) float64 array; row j covers [lo + j/inv_h, lo + (j+1)/inv_h]
+    ///     (65, 8) float64 array; row j is centred on c = lo + j/inv_h, covers
+    ///     [c - h/2, c + h/2] (h = 1/inv_h; z goes to row round((z - lo) inv_h))
     ///     and holds [c, b0, .., b5, 0] with the polynomial sum b_i (z - c)^i).
     fn flow_table<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let t = &self.0.flow;
