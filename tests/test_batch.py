@@ -87,9 +87,13 @@ def test_integer_arrays_are_accepted() -> None:
         ({"walls": np.zeros((2, 2))}, pc.PneuctlTypeError, "walls"),
         ({"plant": {"mass": np.ones((2, 2))}}, pc.PneuctlTypeError, "mass"),
         ({"plant": {"mass": np.ones(2)}, "states": _states(3)}, pc.InputError, "same length"),
-        ({"plant": {"mass": np.array([10.0, -1.0])}}, pc.InputError, "run 1"),
+        # a bad per-run parameter is the ParameterError it is, tagged with its run
+        ({"plant": {"mass": np.array([10.0, -1.0])}}, pc.ParameterError, "^run 1: parameter mass"),
+        ({"model": {"mass": np.array([10.0, -1.0])}}, pc.ParameterError, "^run 1: parameter mass"),
+        ({"states": np.zeros((0, 4))}, pc.InputError, "states gives 0 runs"),
+        ({"plant": "heavy"}, pc.PneuctlTypeError, "plant"),
         ({"plant": {"nonsense": np.ones(2)}}, pc.ParameterError, "nonsense"),
-        ({"states": np.array([[0.09, 0.0, 2e5, 2e5]])}, pc.InputError, "run 0"),
+        ({"states": np.array([[0.09, 0.0, 2e5, 2e5]])}, pc.InputError, "^run 0: argument state.x"),
         ({"n": 0}, pc.InputError, "n"),
         ({"n": 2, "threads": 0}, pc.InputError, "threads"),
         ({}, pc.InputError, "batch size"),
@@ -98,6 +102,26 @@ def test_integer_arrays_are_accepted() -> None:
 def test_bad_batch_arguments_raise(kwargs, err, word) -> None:
     with pytest.raises(err, match=word):
         pc.simulate_batch(P, pc.SlidingModeController(P), **KW, **kwargs)
+
+
+def test_shared_arguments_are_not_blamed_on_a_run() -> None:
+    c = pc.SlidingModeController(P)
+    for kwargs, word in [({"valve_time_constant": -1.0}, "valve_time_constant"),
+                         ({"duration": 0.0, "x_ref": X, "k_ref": K}, "duration")]:
+        with pytest.raises(pc.InputError, match=f"^argument {word}") as info:
+            pc.simulate_batch(P, c, n=3, **{**KW, **kwargs})
+        assert "run" not in str(info.value)
+
+
+@pytest.mark.parametrize(("kwargs", "word"), [
+    # 10,000 runs x 2e6 samples: refused before the (N, T) outputs are allocated
+    ({"duration": 2000.0, "n": 10_000}, "record_every"),
+    ({"n": 10**9, "record_every": 0}, "at most 1000000"),
+    ({"n": 2**62, "record_every": 0}, "at most 1000000"),
+])
+def test_a_batch_too_large_is_refused_before_allocating(kwargs, word) -> None:
+    with pytest.raises(pc.InputError, match=word):
+        pc.simulate_batch(P, pc.SlidingModeController(P), **{**KW, **kwargs})
 
 
 def test_results_have_short_reprs() -> None:

@@ -326,6 +326,29 @@ fn diverged(setup: &Setup, e: CoreError) -> CoreError {
     }
 }
 
+/// Most runs one batch call takes (each run's setup is ~1.4 kB, its result
+/// more): past that, split the sweep.
+pub const MAX_RUNS: usize = 1_000_000;
+
+/// Refuse a batch of `runs` runs keeping `kept` trace samples in all (runs
+/// recorded with `record_every`), before anything is allocated for it.
+pub fn check_batch_size(runs: usize, kept: usize, record_every: usize) -> Result<()> {
+    if runs > MAX_RUNS {
+        return Err(CoreError::arg("n", runs as f64, format!("at most {MAX_RUNS} runs per call: split the sweep")));
+    }
+    if kept > MAX_RECORDED {
+        return Err(CoreError::arg(
+            "record_every",
+            record_every as f64,
+            format!(
+                "large enough that the batch keeps at most {MAX_RECORDED} samples in all (it would keep {kept}): \
+                 thin the traces, or use 0 to keep only the final states"
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Run independent closed loops in parallel (rayon), each exactly as
 /// [`simulate`] would run it alone (bitwise: the runs share nothing).
 ///
@@ -370,16 +393,7 @@ where
     for s in setups {
         kept = kept.saturating_add(s.recorded(s.check()?));
     }
-    if kept > MAX_RECORDED {
-        return Err(CoreError::arg(
-            "record_every",
-            setups.first().map_or(1.0, |s| s.record_every as f64),
-            format!(
-                "large enough that the batch keeps at most {MAX_RECORDED} samples in all (it would keep {kept}): \
-                 thin the traces, or use 0 to keep only the final states"
-            ),
-        ));
-    }
+    check_batch_size(setups.len(), kept, setups.first().map_or(1, |s| s.record_every))?;
     let mut run = || setups.par_iter().zip(sinks.par_iter_mut()).map(|(s, out)| sink(simulate(s)?, out)).collect();
     match threads {
         None => Ok(run()),

@@ -5,7 +5,9 @@ use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pneuctl_core::control::PositionController;
 use pneuctl_core::plant::Wall;
 use pneuctl_core::sensors::SensorSpec;
-use pneuctl_core::sim::{simulate as core_simulate, simulate_batch_into, ForceDemand, Inner, Setup, Trace};
+use pneuctl_core::sim::{
+    check_batch_size, simulate as core_simulate, simulate_batch_into, ForceDemand, Inner, Setup, Trace, MAX_RUNS,
+};
 use pneuctl_core::{Mode, Params, Reference};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -120,6 +122,14 @@ fn shared(
 }
 
 impl Shared {
+    /// Check the arguments every run shares (timing, valve lag, trace
+    /// thinning) once, before any run is built, so that an error there is
+    /// not blamed on a run; the trace samples each run keeps.
+    fn recorded(&self) -> PyResult<usize> {
+        let probe = self.setup(Params::default(), None)?;
+        Ok(probe.recorded(probe.check().py()?))
+    }
+
     fn setup(&self, plant: Params, initial: Option<pneuctl_core::State>) -> PyResult<Setup> {
         let s = Setup {
             plant,
@@ -292,7 +302,7 @@ fn with_overrides(base: &Params, ov: &[(String, Vec<f64>)], i: usize) -> PyResul
     for (k, vals) in ov {
         v.set(k, vals[i]).py()?;
     }
-    Params::new(v).map_err(|e| input_error(format!("run {i}: {e}")))
+    Params::new(v).py().map_err(in_run(i))
 }
 
 /// Run N independent closed loops in parallel (rayon, GIL released); see
@@ -342,13 +352,18 @@ pub fn simulate_batch<'py>(
     let wall_rows = rows::<3>(walls, "walls", &mut size)?;
     let plant_ov = overrides(plant.as_ref(), "plant", &mut size)?;
     let model_ov = overrides(model.as_ref(), "model", &mut size)?;
-    let Some((count, _)) = size else {
+    let Some((count, size_from)) = size else {
         return Err(input_error(
             "give the batch size: n, or per-run arrays (states, plant, model, k, phi, walls) or lists of references",
         ));
     };
     if count == 0 {
-        return Err(input_error("argument n = 0 is invalid: a batch needs at least 1 run"));
+        return Err(input_error(format!("argument {size_from} gives 0 runs: a batch needs at least 1 run")));
+    }
+    if count > MAX_RUNS {
+        return Err(input_error(format!(
+            "argument {size_from} gives {count} runs: at most {MAX_RUNS} per call, split the sweep"
+        )));
     }
     if wall.is_some() && wall_rows.is_some() {
         return Err(input_error("give wall (shared) or walls (per run), not both"));
@@ -374,6 +389,9 @@ pub fn simulate_batch<'py>(
         valve_time_constant,
         record_every,
     )?;
+    // Refuse an output too large to allocate before building anything.
+    let t_len = sh.recorded()?;
+    check_batch_size(count, count.saturating_mul(t_len), sh.record_every).py()?;
     let per_run_ctrl = !model_ov.is_empty() || k_rows.is_some() || phi_rows.is_some();
     let smc = match &sh.ctrl {
         Inner::Independent(c) => Some(c.clone()),
@@ -383,7 +401,7 @@ pub fn simulate_batch<'py>(
         Inner::FourWay(_) => None,
     };
     let mut setups = Vec::with_capacity(count);
-    let run_err = |i: usize| move |e: PyErr| input_error(format!("run {i}: {e}"));
+    let run_err = in_run;
     for i in 0..count {
         let initial = s_rows.as_ref().map(|r| pneuctl_core::State::new(r[i][0], r[i][1], r[i][2], r[i][3]));
         let mut s = sh.setup(with_overrides(&params.0, &plant_ov, i)?, initial).map_err(run_err(i))?;
@@ -419,18 +437,25 @@ pub fn simulate_batch<'py>(
         }
         setups.push(s);
     }
-    let t_len = match setups.first() {
-        Some(s) => s.recorded(s.check().py()?),
-        None => 0,
-    };
     let mut out = Stacked::zeros(setups.len(), t_len);
     let mut rows = out.rows();
     let results = py.detach(|| simulate_batch_into(&setups, &mut rows, threads, RunRows::fill)).py()?;
     drop(rows);
     for (i, r) in results.into_iter().enumerate() {
-        r.map_err(|e| input_error(format!("run {i}: {e}")))?;
+        r.py().map_err(in_run(i))?;
     }
     out.into_dict(py)
+}
+
+/// An error of run `i`: the same exception class, its message prefixed
+/// with the run.
+fn in_run(i: usize) -> impl Fn(PyErr) -> PyErr {
+    move |e| {
+        Python::attach(|py| {
+            let msg = e.value(py).str().map_or_else(|_| String::new(), |m| m.to_string());
+            PyErr::from_type(e.get_type(py), format!("run {i}: {msg}"))
+        })
+    }
 }
 
 macro_rules! f64_names {
