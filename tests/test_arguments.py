@@ -125,6 +125,30 @@ def test_numbers_of_any_numeric_type_are_accepted() -> None:
     assert pc.Reference.samples([0.0, 1.0, 2.0], [0, 1, 0])(1.0)[0] == 1.0
 
 
+def test_bools_bytes_and_huge_ints_are_not_numbers() -> None:
+    with pytest.raises(pc.PneuctlTypeError, match=r"argument 'p_up': .*got bool"):
+        pc.mass_flow(True, 2e5, 1e-5, P)
+    with pytest.raises(pc.PneuctlTypeError, match=r"argument 'n': .*got bool"):
+        pc.Plant(P).step(0.0, 0.0, 0.0, True)
+    with pytest.raises(pc.PneuctlTypeError, match=r"argument 'wall': .*got bytes"):
+        pc.Plant(P).wall = b"\x01\x02\x03"
+    # an int too large for a float64 / int64 is a value out of range, named
+    with pytest.raises(pc.InputError, match=r"argument 'p_up': .*in range"):
+        pc.mass_flow(10**400, 2e5, 1e-5, P)
+    with pytest.raises(pc.InputError, match=r"argument 'record_every': .*in range"):
+        pc.simulate(P, CTRL, record_every=2**63, **SIM)
+
+
+def test_an_objects_own_conversion_error_is_not_hidden() -> None:
+    # What a user's __float__ raises (or an interrupt) goes on unchanged.
+    class Broken:
+        def __float__(self) -> float:
+            raise ZeroDivisionError("my sensor read failed")
+
+    with pytest.raises(ZeroDivisionError, match="my sensor read failed"):
+        pc.valve_flow(Broken(), 1e-6, P)
+
+
 def test_bound_errors_keep_their_type_and_message() -> None:
     # A value of the right type but out of bounds is still an InputError naming it.
     with pytest.raises(pc.InputError, match="area_a"):

@@ -1,10 +1,11 @@
 //! Argument extraction with the project's own errors.
 
 use pneuctl_core::State;
+use pyo3::exceptions::{PyOverflowError, PyTypeError};
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyFloat, PyString, PyTuple};
+use pyo3::types::{PyBool, PyByteArray, PyBytes, PyDict, PyFloat, PyString, PyTuple};
 
-use crate::errors::type_error;
+use crate::errors::{input_error, type_error};
 
 /// A real number named `name`, or a `PneuctlTypeError` saying what it got.
 pub fn real(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<f64> {
@@ -17,14 +18,34 @@ pub fn real(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<f64> {
 /// `#[pyo3(from_py_with = arg_real)]`: a real-number argument (float, int,
 /// numpy scalar, anything with `__float__`) or the project's
 /// `PneuctlTypeError`. PyO3 names the argument: it adds the note
-/// "while processing '<argument>'", which `PneuctlTypeError` folds into its
+/// "while processing '<argument>'", which `PneuctlError` folds into its
 /// message (`errors::ADD_NOTE`).
 #[inline]
 pub fn arg_real(obj: &Bound<'_, PyAny>) -> PyResult<f64> {
-    // `extract` is PyFloat_AsDouble (floats, ints, `__float__`), as PyO3 does for
-    // an f64 argument; only the error is ours.
-    obj.extract::<f64>()
-        .map_err(|_| type_error(format!("expected a real number (float or int), got {}", type_name(obj))))
+    const WHAT: &str = "a real number (float or int)";
+    if let Ok(f) = obj.cast_exact::<PyFloat>() {
+        return Ok(f.value());
+    }
+    if obj.is_instance_of::<PyBool>() {
+        return Err(type_error(format!("expected {WHAT}, got bool")));
+    }
+    // PyFloat_AsDouble (ints, `__float__`), as PyO3 does for an f64 argument.
+    obj.extract::<f64>().map_err(|e| not_a(obj, e, WHAT))
+}
+
+/// The error of an argument that did not convert to `what`: a `TypeError`
+/// becomes `PneuctlTypeError`, an `OverflowError` (an int too large)
+/// `InputError`; anything else (raised by the object's own `__float__` or
+/// `__index__`, or an interrupt) goes on unchanged.
+fn not_a(obj: &Bound<'_, PyAny>, e: PyErr, what: &str) -> PyErr {
+    let py = obj.py();
+    if e.is_instance_of::<PyTypeError>(py) {
+        type_error(format!("expected {what}, got {}", type_name(obj)))
+    } else if e.is_instance_of::<PyOverflowError>(py) {
+        input_error(format!("expected {what} in range, got {} ({})", type_name(obj), e.value(py)))
+    } else {
+        e
+    }
 }
 
 /// `#[pyo3(from_py_with = arg_opt_real)]`: [`arg_real`] or None.
@@ -39,17 +60,21 @@ pub fn arg_opt_real(obj: &Bound<'_, PyAny>) -> PyResult<Option<f64>> {
 /// `#[pyo3(from_py_with = arg_reals)]`: a sequence or 1-D array of real
 /// numbers, or `PneuctlTypeError`.
 pub fn arg_reals(obj: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
-    if obj.is_instance_of::<PyString>() {
-        return Err(type_error("expected a sequence of real numbers, got str"));
+    const WHAT: &str = "a sequence of real numbers";
+    if obj.is_instance_of::<PyString>() || obj.is_instance_of::<PyBytes>() || obj.is_instance_of::<PyByteArray>() {
+        return Err(type_error(format!("expected {WHAT}, got {}", type_name(obj))));
     }
-    obj.extract::<Vec<f64>>()
-        .map_err(|_| type_error(format!("expected a sequence of real numbers, got {}", type_name(obj))))
+    obj.extract::<Vec<f64>>().map_err(|e| not_a(obj, e, WHAT))
 }
 
 /// `#[pyo3(from_py_with = arg_int)]`: an integer argument (int, numpy
 /// integer, anything with `__index__`; not a float) or `PneuctlTypeError`.
 pub fn arg_int(obj: &Bound<'_, PyAny>) -> PyResult<i64> {
-    obj.extract::<i64>().map_err(|_| type_error(format!("expected an integer, got {}", type_name(obj))))
+    const WHAT: &str = "an integer";
+    if obj.is_instance_of::<PyBool>() {
+        return Err(type_error(format!("expected {WHAT}, got bool")));
+    }
+    obj.extract::<i64>().map_err(|e| not_a(obj, e, WHAT))
 }
 
 /// `#[pyo3(from_py_with = arg_opt_int)]`: [`arg_int`] or None.

@@ -19,10 +19,11 @@ static INPUT: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 static INFEASIBLE: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 static TYPE: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 
-/// `PneuctlTypeError.add_note`. When an argument fails to convert, PyO3 adds
-/// the note "while processing '<argument>'" to the error (for ours: raised
-/// by the `convert::arg_*` converters); this folds it into the message, so
-/// `str(error)` names the argument, as every other pneuctl error does.
+/// `PneuctlError.add_note` (inherited by every pneuctl error). When an
+/// argument fails to convert, PyO3 adds the note "while processing
+/// '<argument>'" to the error (for ours: raised by the `convert::arg_*`
+/// converters); this folds it into the message, so `str(error)` names the
+/// argument, as every other pneuctl error does.
 const ADD_NOTE: &std::ffi::CStr = cr#"
 _PREFIX = "while processing '"
 
@@ -37,7 +38,7 @@ def add_note(self, note, /):
 
 fn make<'py>(py: Python<'py>, name: &str, bases: &Bound<'py, PyTuple>, doc: &str) -> PyResult<Bound<'py, PyType>> {
     let ns = PyDict::new(py);
-    if name == "PneuctlTypeError" {
+    if name == "PneuctlError" {
         let code = PyModule::from_code(py, ADD_NOTE, c"pneuctl/_errors.py", c"pneuctl._errors")?;
         ns.set_item("add_note", code.getattr("add_note")?)?;
     }
