@@ -4,7 +4,7 @@ Every peer but 4b replicates, operation for operation, what the Rust core does i
 ``rust/core/src/{params,flow_table,model,plant,control,reference,sim}.rs`` so
 that it reaches the same final state (to rounding; most are bitwise identical):
 
-* the folded constants of ``Params::fold`` (C_r, choked/unchoked prefactors, 1/k, x_mid,
+* the folded constants of ``Params::fold`` (C_r, choked/unchoked prefactors, x_mid,
   n R T / A_a, n R T / A_b, 1/M, 1/P_s, 1/P_atm, P_atm / C_r);
 * the unchoked factor of the orifice law (4), either as pneuctl computes it now
   (``build(c, jit, table)``: ``flow_table.rs``, sqrt(1 - r) g(r) and, venting,

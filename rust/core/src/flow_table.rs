@@ -56,7 +56,7 @@ pub const DEGREE: usize = 5;
 pub const VERIFY_TOLERANCE: f64 = 1e-13;
 
 /// One segment: its centre c and the coefficients b_0..b_5 of the local
-/// polynomial `sum b_i (z - c)^i`, padded to one 64-byte cache line.
+/// polynomial `sum b_i (z - c)^i`, padded to 64 bytes (one cache line's size).
 type Row = [f64; 8];
 
 /// A function of one variable z on [lo, lo + SEGMENTS h], piecewise
@@ -137,7 +137,7 @@ impl core::fmt::Debug for FlowTable {
             .field("degree", &DEGREE)
             .field("tabulated", &self.tabulated)
             .field("verified_error", &self.verified_error)
-            // the 2 x 64 rows of coefficients would bury the rest
+            // the 2 x 65 rows of coefficients would bury the rest
             .finish_non_exhaustive()
     }
 }

@@ -164,8 +164,6 @@ pub struct Params {
     pub choked_coef: f64,
     /// unchoked flow prefactor C_f sqrt(2k/(RT(k-1))), kg/(s m^2 Pa)
     pub unchoked_coef: f64,
-    /// 1/k
-    pub inv_k: f64,
     /// R T, J/kg
     pub rt: f64,
     /// n R T / A_a, J/(kg m^2): Eq. (3) for chamber a, with V_a = A_a l_a
@@ -252,7 +250,6 @@ impl Params {
             c_r,
             choked_coef,
             unchoked_coef,
-            inv_k: 1.0 / k,
             rt,
             nrt_a: nrt / v.a_a,
             nrt_b: nrt / v.a_b,

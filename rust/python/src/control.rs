@@ -5,8 +5,7 @@ use pneuctl_core::control::{Mode, PositionController, SlidingModeController};
 use pneuctl_core::reference::{Reference, Spline};
 use pyo3::prelude::*;
 
-use crate::convert::{arg_class, arg_real, arg_reals, arg_str};
-use crate::convert::{pair, real};
+use crate::convert::{arg_class, arg_real, arg_reals, arg_str, pair, real, type_name};
 use crate::errors::{type_error, IntoPyResult};
 use crate::params::PyParams;
 
@@ -322,6 +321,12 @@ pub fn reference(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Reference> {
     if let Ok(r) = obj.cast::<PyReference>() {
         return Ok(r.get().inner.clone());
     }
-    let v = real(obj, name).map_err(|_| type_error(format!("{name} must be a pneuctl.Reference or a real number")))?;
+    let v = real(obj, name).map_err(|e| {
+        if e.is_instance_of::<pyo3::exceptions::PyTypeError>(obj.py()) {
+            type_error(format!("{name} must be a pneuctl.Reference or a real number, got {}", type_name(obj)))
+        } else {
+            e
+        }
+    })?;
     Reference::constant(v).py()
 }

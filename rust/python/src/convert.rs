@@ -7,42 +7,47 @@ use pyo3::types::{PyBool, PyByteArray, PyBytes, PyDict, PyFloat, PyString, PyTup
 
 use crate::errors::{input_error, type_error};
 
-/// A real number named `name`, or a `PneuctlTypeError` saying what it got.
+/// A real number named `name` (a field of a tuple, a keyword of a dict):
+/// [`arg_real`], with `name` in the message.
 pub fn real(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<f64> {
-    if let Ok(f) = obj.cast::<PyFloat>() {
-        return Ok(f.value());
-    }
-    obj.extract::<f64>().map_err(|_| type_error(format!("{name} must be a real number, got {}", type_name(obj))))
+    to_real(obj, Some(name))
 }
 
 /// `#[pyo3(from_py_with = arg_real)]`: a real-number argument (float, int,
-/// numpy scalar, anything with `__float__`) or the project's
+/// numpy scalar, anything with `__float__`; not a bool) or the project's
 /// `PneuctlTypeError`. PyO3 names the argument: it adds the note
 /// "while processing '<argument>'", which `PneuctlError` folds into its
 /// message (`errors::ADD_NOTE`).
 #[inline]
 pub fn arg_real(obj: &Bound<'_, PyAny>) -> PyResult<f64> {
+    to_real(obj, None)
+}
+
+#[inline]
+fn to_real(obj: &Bound<'_, PyAny>, name: Option<&str>) -> PyResult<f64> {
     const WHAT: &str = "a real number (float or int)";
     if let Ok(f) = obj.cast_exact::<PyFloat>() {
         return Ok(f.value());
     }
     if obj.is_instance_of::<PyBool>() {
-        return Err(type_error(format!("expected {WHAT}, got bool")));
+        return Err(not_a(obj, PyTypeError::new_err("bool"), WHAT, name));
     }
     // PyFloat_AsDouble (ints, `__float__`), as PyO3 does for an f64 argument.
-    obj.extract::<f64>().map_err(|e| not_a(obj, e, WHAT))
+    obj.extract::<f64>().map_err(|e| not_a(obj, e, WHAT, name))
 }
 
-/// The error of an argument that did not convert to `what`: a `TypeError`
-/// becomes `PneuctlTypeError`, an `OverflowError` (an int too large)
-/// `InputError`; anything else (raised by the object's own `__float__` or
-/// `__index__`, or an interrupt) goes on unchanged.
-fn not_a(obj: &Bound<'_, PyAny>, e: PyErr, what: &str) -> PyErr {
+/// The error of an argument (`name`, when PyO3 does not name it) that did
+/// not convert to `what`: a `TypeError` becomes `PneuctlTypeError`, an
+/// `OverflowError` (an int too large) `InputError`; anything else (raised
+/// by the object's own `__float__` or `__index__`, or an interrupt) goes on
+/// unchanged.
+fn not_a(obj: &Bound<'_, PyAny>, e: PyErr, what: &str, name: Option<&str>) -> PyErr {
     let py = obj.py();
+    let label = name.map_or_else(String::new, |n| format!("argument '{n}': "));
     if e.is_instance_of::<PyTypeError>(py) {
-        type_error(format!("expected {what}, got {}", type_name(obj)))
+        type_error(format!("{label}expected {what}, got {}", type_name(obj)))
     } else if e.is_instance_of::<PyOverflowError>(py) {
-        input_error(format!("expected {what} in range, got {} ({})", type_name(obj), e.value(py)))
+        input_error(format!("{label}expected {what} in range, got {} ({})", type_name(obj), e.value(py)))
     } else {
         e
     }
@@ -62,9 +67,9 @@ pub fn arg_opt_real(obj: &Bound<'_, PyAny>) -> PyResult<Option<f64>> {
 pub fn arg_reals(obj: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
     const WHAT: &str = "a sequence of real numbers";
     if obj.is_instance_of::<PyString>() || obj.is_instance_of::<PyBytes>() || obj.is_instance_of::<PyByteArray>() {
-        return Err(type_error(format!("expected {WHAT}, got {}", type_name(obj))));
+        return Err(not_a(obj, PyTypeError::new_err("text"), WHAT, None));
     }
-    obj.extract::<Vec<f64>>().map_err(|e| not_a(obj, e, WHAT))
+    obj.extract::<Vec<f64>>().map_err(|e| not_a(obj, e, WHAT, None))
 }
 
 /// `#[pyo3(from_py_with = arg_int)]`: an integer argument (int, numpy
@@ -72,9 +77,9 @@ pub fn arg_reals(obj: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
 pub fn arg_int(obj: &Bound<'_, PyAny>) -> PyResult<i64> {
     const WHAT: &str = "an integer";
     if obj.is_instance_of::<PyBool>() {
-        return Err(type_error(format!("expected {WHAT}, got bool")));
+        return Err(not_a(obj, PyTypeError::new_err("bool"), WHAT, None));
     }
-    obj.extract::<i64>().map_err(|e| not_a(obj, e, WHAT))
+    obj.extract::<i64>().map_err(|e| not_a(obj, e, WHAT, None))
 }
 
 /// `#[pyo3(from_py_with = arg_opt_int)]`: [`arg_int`] or None.
