@@ -38,13 +38,15 @@ def mass_flow(p_up: Any, p_down: Any, area: Any, params: ActuatorParams) -> Any:
     if _is_scalar(p_up, p_down, area):
         return _core.mass_flow(p_up, p_down, area, params)
     named = ((p_up, "p_up"), (p_down, "p_down"), (area, "area"))
-    u, d, a = np.broadcast_arrays(*(_real_array(v, name) for v, name in named))
+    u, d, a = np.broadcast_arrays(*(real_array(v, name) for v, name in named))
     flat = [np.ascontiguousarray(v).ravel() for v in (u, d, a)]
     return _core.mass_flow_array(flat[0], flat[1], flat[2], params).reshape(u.shape)
 
 
-def _real_array(v: Any, name: str) -> np.ndarray:
-    """``v`` as float64, if it holds integers or floats (not strings, objects or bools)."""
+def real_array(v: Any, name: str) -> np.ndarray:
+    """``v`` as a float64 array, if it holds integers or floats (not strings,
+    objects or bools); else PneuctlTypeError naming the argument. The one
+    conversion of array arguments in the package."""
     try:
         arr = np.asarray(v)
     except (TypeError, ValueError):
@@ -59,10 +61,7 @@ def _states(state: Any) -> np.ndarray | None:
     None (one state: the core checks it and raises the project's errors)."""
     if isinstance(state, (tuple, str, bytes, dict)) or np.ndim(state) != 2:
         return None
-    try:
-        arr = np.asarray(state, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise PneuctlTypeError("states must be an (N, 4) array of real numbers (x, v, p_a, p_b)") from None
+    arr = real_array(state, "state")
     if arr.shape[1] != 4:
         raise PneuctlTypeError(f"states must have shape (N, 4) (x, v, p_a, p_b), got {arr.shape}")
     return np.ascontiguousarray(arr)

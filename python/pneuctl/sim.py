@@ -20,6 +20,7 @@ from ._core import (
     Sensors,
     SlidingModeController,
 )
+from .physics import real_array
 
 __all__ = ["BatchResult", "SimResult", "simulate", "simulate_batch"]
 
@@ -228,10 +229,7 @@ def _floats(a: Any, name: str, cols: int | None) -> Any:
     PneuctlTypeError naming the argument."""
     if a is None:
         return None
-    try:
-        arr = np.ascontiguousarray(a, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise _core.PneuctlTypeError(f"{name} must be an array of real numbers") from None
+    arr = np.ascontiguousarray(real_array(a, name))
     want = "(N,)" if cols is None else f"(N, {cols})"
     if (cols is None and arr.ndim != 1) or (cols is not None and (arr.ndim != 2 or arr.shape[1] != cols)):
         raise _core.PneuctlTypeError(f"{name} must be shaped {want}, got {arr.shape}")

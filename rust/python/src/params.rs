@@ -154,7 +154,7 @@ impl PyParams {
     ///
     /// Returns:
     ///     dict: ``tabulated`` (bool: False means the polynomials failed
-    ///     their accuracy check, as for kappa above about 3, and psi is
+    ///     their accuracy check, as for kappa above about 2.86, and psi is
     ///     computed with one power), ``verified_error`` (worst relative error
     ///     of the polynomials found at construction), ``ratio`` and
     ///     ``inverse`` (each a dict with ``lo``, ``inv_h`` and ``rows``, a
