@@ -3,6 +3,11 @@ arguments are validated with clear errors."""
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+import textwrap
+
 import numpy as np
 import pytest
 
@@ -268,3 +273,47 @@ def test_fidelity_runs_beside_lane_runs_on_every_path() -> None:
             else:
                 np.testing.assert_array_equal(b.k_true[i], b.k[i])
                 assert np.all(b.t_a[i] == P.temperature) and np.all(b.z[i] == 0.0)
+
+
+def test_integer_seed_arrays_keep_every_bit() -> None:
+    """Seeds above 2**53 in a uint64 array are the seeds given (a float64
+    intake would round their low bits away, and the runs' noise with them)."""
+    big = [2**63 + 12345, 2**53 + 1, 7]
+    kw = {"duration": 0.02, "x_ref": 0.0, "k_ref": 6000.0, "sensors": pc.Sensors(pressure_noise=300.0)}
+    c = pc.SlidingModeController(P)
+    from_list = pc.simulate_batch(P, c, seeds=big, **kw)
+    from_array = pc.simulate_batch(P, c, seeds=np.array(big, dtype=np.uint64), **kw)
+    np.testing.assert_array_equal(from_array.p_a, from_list.p_a)
+    alone = pc.simulate(P, c, duration=0.02, x_ref=0.0, k_ref=6000.0, sensors=pc.Sensors(pressure_noise=300.0,
+                                                                                           seed=big[0]))
+    np.testing.assert_array_equal(from_array.p_a[0], alone.p_a)
+    # 2**53 + 1 and 2**53 differ: the low bit reached the generator.
+    near = pc.simulate_batch(P, c, seeds=np.array([2**53], dtype=np.uint64), **kw)
+    assert not np.array_equal(near.p_a[0], from_array.p_a[1])
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="fork")
+def test_a_forked_child_runs_batches_after_the_parent_used_the_pool() -> None:
+    """rayon's global pool has no threads in a forked child; the child gets a
+    pool of its own instead of waiting forever (multiprocessing "fork",
+    pre-fork servers, Dask nannies)."""
+    script = textwrap.dedent("""
+        import os, sys
+        import numpy as np
+        import pneuctl as pc
+        P = pc.ActuatorParams()
+        c = pc.SlidingModeController(P)
+        # 64 runs one by one (the scalar path): enough parallel work that rayon hands it to its workers
+        states = np.column_stack([np.linspace(-0.02, 0.02, 64), np.zeros(64), np.full(64, 3.5e5), np.full(64, 3.4e5)])
+        kw = dict(duration=0.05, x_ref=0.0, k_ref=6000.0, states=states, simd="scalar")
+        want = pc.simulate_batch(P, c, **kw).final_state      # the parent uses the global pool
+        pid = os.fork()
+        if pid == 0:
+            got = pc.simulate_batch(P, c, **kw).final_state   # the child: its own pool
+            again = pc.simulate_batch(P, c, **kw).final_state
+            os._exit(0 if (got == want).all() and (again == want).all() else 3)
+        _, status = os.waitpid(pid, 0)
+        print("CHILD", os.waitstatus_to_exitcode(status))
+    """)
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60, check=False)
+    assert r.stdout.split() == ["CHILD", "0"], (r.stdout, r.stderr)

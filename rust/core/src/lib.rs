@@ -22,6 +22,7 @@ pub mod lanes;
 pub mod model;
 pub mod params;
 pub mod plant;
+pub mod pool;
 pub mod reference;
 pub mod sensors;
 pub mod sim;

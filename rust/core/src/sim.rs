@@ -210,7 +210,7 @@ pub const MAX_SUBSTEPS: usize = 100_000;
 /// Most controller samples in one run.
 pub const MAX_SAMPLES: f64 = 1e9;
 /// Most worker threads a batch may ask for.
-pub const MAX_THREADS: usize = 1024;
+pub use crate::pool::MAX_THREADS;
 
 impl Setup {
     /// Check the run's own arguments (the parts were checked when built):

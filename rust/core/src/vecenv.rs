@@ -910,13 +910,18 @@ impl VecEnv {
                 .map(slot);
             self.envs.iter_mut().zip(actions.chunks(2).zip(slots)).try_for_each(one)
         } else {
-            let slots = obs
-                .par_chunks_mut(d)
-                .zip(final_obs.par_chunks_mut(d))
-                .zip(reward.par_iter_mut())
-                .zip(terminated.par_iter_mut().zip(truncated.par_iter_mut()).zip(flags.par_iter_mut()))
-                .map(slot);
-            self.envs.par_iter_mut().zip(actions.par_chunks(2).zip(slots)).with_min_len(CHUNK).try_for_each(one)
+            let envs = &mut self.envs;
+            // rayon's pool, or this process's own after a fork (see crate::pool)
+            crate::pool::install(None, move || {
+                let slots = obs
+                    .par_chunks_mut(d)
+                    .zip(final_obs.par_chunks_mut(d))
+                    .zip(reward.par_iter_mut())
+                    .zip(terminated.par_iter_mut().zip(truncated.par_iter_mut()).zip(flags.par_iter_mut()))
+                    .map(slot);
+                envs.par_iter_mut().zip(actions.par_chunks(2).zip(slots)).with_min_len(CHUNK).try_for_each(one)
+            })
+            .and_then(|r| r)
         };
         if r.is_err() {
             self.broken = true;

@@ -1,6 +1,8 @@
 //! `pneuctl.Plant`: the RK4 plant, stepped from Python.
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Mutex;
+use std::time::Duration;
 
 use pneuctl_core::plant::{FullState, Input, Plant, POLL_STEPS};
 use pneuctl_core::State;
@@ -72,6 +74,38 @@ pub fn signals_ok(slot: &Mutex<Option<PyErr>>) -> bool {
             }
             false
         }
+    })
+}
+
+/// Run `work` on a scoped worker thread while the calling thread (the GIL
+/// released) checks for Ctrl-C every 20 ms; a signal clears `go`, which the
+/// work reads between slices, and its Python error is kept in `slot`.
+/// Returns the work's result (`None` if it panicked). The caller wakes the
+/// moment the work ends: the worker raises a flag before it unparks the
+/// caller, so a wake-up is never missed for the 20 ms of a park.
+pub fn watched<R: Send>(go: &AtomicBool, slot: &Mutex<Option<PyErr>>, work: impl FnOnce() -> R + Send) -> Option<R> {
+    /// Raises `done` and wakes the caller when the work ends, by return or by panic.
+    struct Done<'a>(&'a AtomicBool, std::thread::Thread);
+    impl Drop for Done<'_> {
+        fn drop(&mut self) {
+            self.0.store(true, Ordering::Release);
+            self.1.unpark();
+        }
+    }
+    let done = AtomicBool::new(false);
+    std::thread::scope(|sc| {
+        let guard = Done(&done, std::thread::current());
+        let worker = sc.spawn(move || {
+            let _guard = guard;
+            work()
+        });
+        while !done.load(Ordering::Acquire) {
+            std::thread::park_timeout(Duration::from_millis(20));
+            if !done.load(Ordering::Acquire) && go.load(Ordering::Relaxed) && !signals_ok(slot) {
+                go.store(false, Ordering::Relaxed);
+            }
+        }
+        worker.join().ok()
     })
 }
 

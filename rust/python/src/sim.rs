@@ -8,9 +8,8 @@
 //! Result arrays are built only after the loop, never with an exception
 //! pending.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::sync::Mutex;
-use std::time::Duration;
 
 use numpy::{PyArray1, PyArrayMethods, PyUntypedArrayMethods};
 use pneuctl_core::control::PositionController;
@@ -33,7 +32,7 @@ use crate::convert::{
 use crate::errors::{input_error, type_error, IntoPyResult};
 use crate::fidelity::PyFidelity;
 use crate::params::PyParams;
-use crate::plant::{interrupted, signals_ok};
+use crate::plant::{interrupted, signals_ok, watched};
 
 /// The inner controller given from Python (a snapshot of it: the run works
 /// on its own copy).
@@ -692,6 +691,13 @@ pub fn simulate_batch<'py>(
         }
     };
     if let Some(o) = seeds {
+        // An integer array as Python ints: through the float intake a seed
+        // above 2**53 would lose its low bits (and the run its noise).
+        let listed = match o.getattr("dtype").and_then(|d| d.getattr("kind")).map(|k| k.to_string()) {
+            Ok(kind) if kind == "i" || kind == "u" => Some(o.call_method0("tolist")?),
+            _ => None,
+        };
+        let o = listed.as_ref().unwrap_or(o);
         let items = sequence(o).map_or_else(
             || {
                 let a = crate::convert::real_array(o, Some("seeds"))?;
@@ -751,24 +757,8 @@ pub fn simulate_batch<'py>(
     let go = AtomicBool::new(true);
     let slot = Mutex::new(None);
     let results = py.detach(|| {
-        std::thread::scope(|sc| {
-            let caller = std::thread::current();
-            let (setups, rows, go) = (&setups, &mut rows, &go);
-            let worker = sc.spawn(move || {
-                let r = simulate_batch_record(setups, rows, threads, go, path);
-                caller.unpark();
-                r
-            });
-            while !worker.is_finished() {
-                std::thread::park_timeout(Duration::from_millis(20));
-                if go.load(Ordering::Relaxed) && !worker.is_finished() && !signals_ok(&slot) {
-                    go.store(false, Ordering::Relaxed);
-                }
-            }
-            worker.join().unwrap_or_else(|_| {
-                Err(pneuctl_core::CoreError::arg("threads", 0.0, "worker threads that do not panic"))
-            })
-        })
+        watched(&go, &slot, || simulate_batch_record(&setups, &mut rows, threads, &go, path))
+            .unwrap_or_else(|| Err(pneuctl_core::CoreError::arg("threads", 0.0, "worker threads that do not panic")))
     });
     drop(rows);
     let results = results.map_err(|e| interrupted(e, &slot))?;

@@ -3,9 +3,8 @@
 //! environments. A step releases the GIL; a long one (many environments,
 //! many substeps) runs on a worker thread while this one polls for Ctrl-C.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::sync::Mutex;
-use std::time::Duration;
 
 use numpy::{PyArray1, PyArrayMethods, PyUntypedArrayMethods};
 use pneuctl_core::plant::POLL_STEPS;
@@ -24,7 +23,7 @@ use crate::convert::{
 };
 use crate::errors::{input_error, type_error, IntoPyResult};
 use crate::params::PyParams;
-use crate::plant::{interrupted, signals_ok};
+use crate::plant::{interrupted, watched};
 
 /// RK4 steps above which a step runs on a worker thread, polling Ctrl-C.
 const POLL_WORK: usize = 8 * POLL_STEPS;
@@ -154,24 +153,8 @@ fn run_step(py: Python<'_>, v: &mut VecEnv, actions: &[f64], o: &mut StepBuffers
     }
     let slot = Mutex::new(None);
     let r = py.detach(|| {
-        std::thread::scope(|sc| {
-            let caller = std::thread::current();
-            let go = &go;
-            let worker = sc.spawn(move || {
-                let r = v.step(actions, o.out(), go);
-                caller.unpark();
-                r
-            });
-            while !worker.is_finished() {
-                std::thread::park_timeout(Duration::from_millis(20));
-                if go.load(Ordering::Relaxed) && !worker.is_finished() && !signals_ok(&slot) {
-                    go.store(false, Ordering::Relaxed);
-                }
-            }
-            worker
-                .join()
-                .unwrap_or_else(|_| Err(pneuctl_core::CoreError::arg("step", 0.0, "a worker that does not panic")))
-        })
+        watched(&go, &slot, || v.step(actions, o.out(), &go))
+            .unwrap_or_else(|| Err(pneuctl_core::CoreError::arg("step", 0.0, "a worker that does not panic")))
     });
     r.map_err(|e| interrupted(e, &slot))
 }

@@ -29,7 +29,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use rayon::prelude::*;
 
 use crate::error::{CoreError, Result};
-use crate::sim::{Record, Setup, MAX_THREADS};
+use crate::sim::{Record, Setup};
 #[cfg(target_arch = "x86_64")]
 use isa::Isa;
 
@@ -174,21 +174,9 @@ pub(crate) fn batch<R: Record + Send>(
         }
         alone(setups, ns, recs, &go_on, par)
     };
-    let threads = match workers {
-        Workers::Here => return Ok(work()),
-        Workers::Pool(threads) => threads,
-    };
-    match threads {
-        None => Ok(work()),
-        Some(n) if n == 0 || n > MAX_THREADS => {
-            Err(CoreError::arg("threads", n as f64, format!("an integer within [1, {MAX_THREADS}]")))
-        }
-        Some(n) => {
-            let pool = rayon::ThreadPoolBuilder::new().num_threads(n).build().map_err(|e| {
-                CoreError::arg("threads", n as f64, format!("a thread count the system can start ({e})"))
-            })?;
-            Ok(pool.install(work))
-        }
+    match workers {
+        Workers::Here => Ok(work()),
+        Workers::Pool(threads) => crate::pool::install(threads, work),
     }
 }
 
