@@ -86,3 +86,29 @@ def test_sigint_during_the_first_simulate_of_a_process_is_a_clean_interrupt() ->
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert "PanicException" not in out.stderr and "capsule" not in out.stderr
     assert out.stdout.strip().splitlines()[-1].startswith("INTERRUPTED")
+
+
+@pytest.mark.skipif(os.name != "posix", reason="signals")
+def test_an_interrupt_inside_an_exec_still_exits_130_under_python_m(tmp_path) -> None:
+    """CPython marks a KeyboardInterrupt that passed through an exec of a
+    string as unhandled (dataclasses build methods that way), and under
+    ``python -m`` it then killed itself with SIGINT (-2) after the command
+    had printed "interrupted": the study's SIGINT test failed that way when
+    the signal landed in an import. Here the interrupt is raised inside an
+    exec on purpose, from a command the CLI runs."""
+    code = textwrap.dedent("""
+        import sys
+        def boom(*a, **k):
+            exec("raise KeyboardInterrupt")
+        import pneuctl.contact
+        pneuctl.contact.write_study = boom
+        sys.argv = ["pneuctl", "contact", "--quick", "--quiet", "--out", sys.argv[1]]
+        import runpy
+        runpy.run_module("pneuctl.cli", run_name="__main__")
+    """)
+    (tmp_path / "runner.py").write_text(code)
+    # the runner as a module: python -m is where the exit code was lost
+    p = subprocess.run([sys.executable, "-m", "runner", str(tmp_path)], cwd=tmp_path, capture_output=True, text=True,
+                       timeout=60)
+    assert "pneuctl: interrupted" in p.stderr, p.stderr
+    assert p.returncode == 130, (p.returncode, p.stderr)

@@ -129,6 +129,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         print("pneuctl: interrupted", file=sys.stderr)
+        # CPython (3.11, 3.12) marks a KeyboardInterrupt "unhandled" when it
+        # passes through an exec of a string (dataclasses and namedtuple make
+        # their methods that way), even when it is caught later; under
+        # ``python -m`` the interpreter then kills itself with SIGINT at exit
+        # instead of returning this code. An exec that finishes clears the mark.
+        exec("")
         return 130
 
 
