@@ -11,6 +11,16 @@
 //! bounds its constructor checks): bytes from another type, another
 //! version or a corrupted file are an error ([`CoreError::BadSnapshot`]),
 //! never a crash or an invalid object.
+//!
+//! Versions. `postcard` is not self-describing: a type whose fields change
+//! cannot read its older bytes, so the version goes up and each type says
+//! from which version on its layout is the present one ([`Snapshot::SINCE`]);
+//! a type whose layout did not change keeps reading the older bytes.
+//!
+//! - 2: the fidelity options and the full plant (`Fidelity`, `FidelityPlant`);
+//! - 3: tubes may be segmented lines (`Tube::segments`, the lines' state in
+//!   `FidelityPlant`): `Fidelity`, `FidelityPlant` and `Setup` (which holds
+//!   a `Fidelity`) read version 3 only; every other type reads 2 and 3.
 
 use serde::de::DeserializeOwned;
 use serde::Serialize;
@@ -24,14 +34,18 @@ use crate::reference::Reference;
 use crate::sensors::{SensorSpec, Sensors};
 use crate::sim::Setup;
 
-/// The version of the byte format written by [`save`]; [`load`] reads only this one.
-pub const FORMAT_VERSION: u32 = 2;
+/// The version of the byte format written by [`save`]; [`load`] reads it
+/// and, for a type whose layout has not changed since, older ones down to
+/// [`Snapshot::SINCE`].
+pub const FORMAT_VERSION: u32 = 3;
 const MAGIC: &[u8; 4] = b"PNEU";
 
 /// A type that can be saved whole and restored.
 pub trait Snapshot: Serialize + DeserializeOwned {
     /// The name written into (and checked in) the bytes.
     const NAME: &'static str;
+    /// The oldest format version whose bytes of this type have its present layout.
+    const SINCE: u32 = 2;
     /// Invariants beyond those checked while deserializing.
     fn validate(&self) -> Result<()> {
         Ok(())
@@ -54,9 +68,17 @@ pub fn load<T: Snapshot>(bytes: &[u8]) -> Result<T> {
     let rest = bytes.strip_prefix(MAGIC).ok_or_else(|| bad::<T>("not a pneuctl snapshot (no PNEU header)"))?;
     let (version, rest) = rest.split_at_checked(4).ok_or_else(|| bad::<T>("truncated header"))?;
     let version = u32::from_le_bytes(version.try_into().map_err(|_| bad::<T>("truncated header"))?);
-    if version != FORMAT_VERSION {
+    if version > FORMAT_VERSION {
         return Err(bad::<T>(&format!(
-            "saved in format version {version}; this pneuctl reads version {FORMAT_VERSION}"
+            "saved in format version {version}, by a newer pneuctl; this one reads up to version {FORMAT_VERSION}"
+        )));
+    }
+    if version < T::SINCE {
+        return Err(bad::<T>(&format!(
+            "saved in format version {version}; this pneuctl reads a {} from version {} on (its layout changed \
+             then, see the versions in pneuctl_core::snapshot): build it again from its options",
+            T::NAME,
+            T::SINCE
         )));
     }
     let (&len, rest) = rest.split_first().ok_or_else(|| bad::<T>("truncated header"))?;
@@ -92,10 +114,11 @@ fn bad<T: Snapshot>(why: &str) -> CoreError {
 }
 
 macro_rules! snapshot {
-    ($($t:ty => $name:literal $(, $check:expr)?;)*) => {
+    ($($t:ty => $name:literal $(since $since:literal)? $(, $check:expr)?;)*) => {
         $(
             impl Snapshot for $t {
                 const NAME: &'static str = $name;
+                $(const SINCE: u32 = $since;)?
                 $(
                     fn validate(&self) -> Result<()> {
                         let check: fn(&Self) -> Result<()> = $check;
@@ -119,9 +142,9 @@ snapshot! {
     SensorSpec => "SensorSpec", SensorSpec::check;
     Sensors => "RunningSensors";
     Wall => "Wall";
-    Setup => "Setup", |s: &Setup| s.validate();
-    Fidelity => "Fidelity", Fidelity::validate;
-    FidelityPlant => "FidelityPlant";
+    Setup => "Setup" since 3, |s: &Setup| s.validate();
+    Fidelity => "Fidelity" since 3, Fidelity::validate;
+    FidelityPlant => "FidelityPlant" since 3;
 }
 
 #[cfg(test)]
@@ -137,9 +160,20 @@ mod tests {
         assert_eq!(load::<Params>(&bytes).unwrap(), p);
         // Another type, another version, truncated, trailing bytes, garbage.
         assert!(matches!(load::<Plant>(&bytes), Err(CoreError::BadSnapshot { what: "Plant", .. })));
+        let mut v9 = bytes.clone();
+        v9[4] = 9;
+        assert!(load::<Params>(&v9).unwrap_err().to_string().contains("format version 9, by a newer pneuctl"));
+        // version 2: the same layout for Params (it loads), not for Fidelity (refused, saying why)
         let mut v2 = bytes.clone();
-        v2[4] = 3;
-        assert!(load::<Params>(&v2).unwrap_err().to_string().contains("format version 3"));
+        v2[4] = 2;
+        assert_eq!(load::<Params>(&v2).unwrap(), p);
+        let mut f2 = save(&Fidelity::default()).unwrap();
+        f2[4] = 2;
+        let e = load::<Fidelity>(&f2).unwrap_err().to_string();
+        assert!(e.contains("format version 2") && e.contains("from version 3 on"), "{e}");
+        let mut v1 = bytes.clone();
+        v1[4] = 1;
+        assert!(load::<Params>(&v1).is_err());
         assert!(load::<Params>(&bytes[..bytes.len() - 3]).is_err());
         let mut long = bytes.clone();
         long.push(0);

@@ -6,11 +6,12 @@
 
 use pneuctl_core::fidelity::extended::{self, chamber_masses, chamber_volumes, internal_energies, rk4_step};
 use pneuctl_core::fidelity::iso6358::{Iso6358, RHO0_ANR, T0_ANR};
+use pneuctl_core::fidelity::line::{self, Line, LineState};
 use pneuctl_core::fidelity::thermal::{self, Process};
-use pneuctl_core::fidelity::tube::{DelayLine, Tube};
+use pneuctl_core::fidelity::tube::{solve_node, DelayLine, Tube, MAX_SEGMENTS};
 use pneuctl_core::fidelity::valve::{port_gains, Deadband, FlowLaw, Leakage, Valve};
 use pneuctl_core::fidelity::{ExtState, Fidelity, FidelityPlant, Friction, HeatTransfer, LuGre, Stribeck};
-use pneuctl_core::model::{mass_flow, stiffness, PortGains, State};
+use pneuctl_core::model::{mass_flow, stiffness, valve_flow, PortGains, State};
 use pneuctl_core::plant::{derivative, Input, Plant, Wall};
 use pneuctl_core::{snapshot, Params};
 
@@ -247,6 +248,11 @@ fn isothermal_limit_is_eq3_with_n_1() {
 /// Chamber masses + air in transit - initial - valve inflow, relative; and
 /// U1 - U0 - (H - W + Q), relative to the larger of |ΔU| and the flows.
 fn balances(plant: &FidelityPlant, s0: &ExtState) -> ([f64; 2], [f64; 2]) {
+    balances_from(plant, s0, [0.0; 2])
+}
+
+/// [`balances`] from a start with `transit0` (kg) in the tubes (a segmented line's air).
+fn balances_from(plant: &FidelityPlant, s0: &ExtState, transit0: [f64; 2]) -> ([f64; 2], [f64; 2]) {
     let p = plant.params();
     let f = plant.fidelity();
     let s = plant.state();
@@ -254,7 +260,7 @@ fn balances(plant: &FidelityPlant, s0: &ExtState) -> ([f64; 2], [f64; 2]) {
     let (m0a, m0b) = chamber_masses(p, f, s0);
     let (m1a, m1b) = chamber_masses(p, f, &s);
     let transit = plant.mass_in_transit();
-    let mass = |m0: f64, m1: f64, j: usize| rel(m1 + transit[j] - m0, tot.valve[j]);
+    let mass = |m0: f64, m1: f64, j: usize| rel(m1 + transit[j] - m0 - transit0[j], tot.valve[j]);
     let (u0a, u0b) = internal_energies(p, f, s0);
     let (u1a, u1b) = internal_energies(p, f, &s);
     let energy = |u0: f64, u1: f64, j: usize| {
@@ -520,6 +526,376 @@ fn tube_resistance_throttles_and_conserves_mass() {
     assert!(mass[0] < 1e-9 && mass[1] < 1e-9);
 }
 
+// ------------------------------------------------------- segmented lines
+
+/// A tube of length `len` and bore `d` (m) as a line of `n` segments.
+fn line_tube(len: f64, d: f64, n: usize) -> Tube {
+    Tube::new(len, d).and_then(|t| t.segmented(n)).unwrap()
+}
+
+#[test]
+fn segmented_line_conserves_mass_and_the_chambers_energy() {
+    // Piecewise-constant valve commands, the piston moving, both lines
+    // sloshing: chamber air + line air changes by exactly the valves' flows.
+    let p = Params::default();
+    let s0 = ExtState::from_state(&p, &State::new(-0.01, 0.0, 2.5e5, 3.5e5));
+    for heat in [None, Some(HeatTransfer::new(&p))] {
+        let fid = Fidelity { tube: Some(line_tube(0.5, 4e-3, 8)), heat, ..Fidelity::default() };
+        let mut plant = FidelityPlant::new(p.clone(), fid, 2e-5, Some(s0)).unwrap();
+        // a soft wall keeps the piston off the hard end stop (the chambers' RK4 error grows there)
+        plant.set_wall(Some(Wall::new(0.035, 1e5, 200.0).unwrap()));
+        let transit0 = plant.mass_in_transit();
+        let (mut worst_m, mut worst_e) = (0.0_f64, 0.0_f64);
+        for i in 1..=200 {
+            let a = 1.2e-5 * (f64::from(i) * 0.09).sin();
+            plant.step(&Input { area_a: a, area_b: -a, f_ext: 5.0 }, 25).unwrap();
+            let (m, e) = balances_from(&plant, &s0, transit0);
+            worst_m = worst_m.max(m[0]).max(m[1]);
+            worst_e = worst_e.max(e[0]).max(e[1]);
+        }
+        let (l, ls) = plant.line().unwrap();
+        // Without the energy equation (n = 1) the two states of a node agree: m_i = p_i V_i/(R T).
+        let eos = (0..l.n).map(|i| rel(ls.m[0][i], ls.p[0][i] * l.v_seg * Line::share(i) / p.rt)).fold(0.0, f64::max);
+        let moved = plant.totals().valve;
+        let other = if heat.is_some() {
+            format!("chamber energy balance {worst_e:.1e}")
+        } else {
+            format!("|m_i - p_i V_i/(R T)| {eos:.1e}")
+        };
+        println!(
+            "segmented line (8 x 62.5 mm, energy equation {}): {:.2e} / {:.2e} kg through the valves in 0.1 s, \
+             x {:.4} m; worst mass balance {worst_m:.1e}, {other}",
+            heat.is_some(),
+            moved[0],
+            moved[1],
+            plant.state().x
+        );
+        assert!(moved[0].abs() > 1e-5 && moved[1].abs() > 1e-5, "air must move");
+        assert!(worst_m < 1e-9, "{worst_m}");
+        if heat.is_some() {
+            assert!(worst_e < 1e-9, "{worst_e}");
+        } else {
+            assert!(eos < 1e-12, "{eos}");
+        }
+    }
+}
+
+#[test]
+fn segmented_line_in_steady_flow_is_the_lumped_law() {
+    // The lumped model's node: valve (Eq. (4)) in series with the 2 m x 2 mm
+    // friction law, into chamber a at P_c. The line's steady state at that
+    // flow has its valve-end pressure at the node's p_m, and is a fixed
+    // point of the line's equations.
+    let p = Params::default();
+    let tube = Tube::new(2.0, 2e-3).unwrap();
+    let (p_c, area) = (2.0e5, 0.5 * p.a_v_max);
+    let p_m = solve_node(|pm| valve_flow(&p, pm, area), &tube, p_c, p.rt, p.p_atm, p.p_s);
+    let q = tube.flow(p_m, p_c, p.rt);
+    for n in [2, 8, 32] {
+        let fid = Fidelity { tube: Some(tube.segmented(n).unwrap()), ..Fidelity::default() };
+        let l = Line::new(&p, &fid).unwrap();
+        let seg = Tube { length: tube.length / n as f64, ..tube };
+        let s = ExtState::from_state(&p, &State::new(0.0, 0.0, p_c, 3e5));
+        let mut ls = LineState::rest(&l, &p, &s);
+        // from the chamber back to the valve: p_i^2 = p_(i+1)^2 + delta(q) over each face
+        let mut down = p_c;
+        for i in (0..n).rev() {
+            let up = seg.law(p.rt).upstream(q, down);
+            ls.p[0][i] = up;
+            ls.m[0][i] = up * l.v_seg * Line::share(i) / p.rt;
+            ls.q[0][i] = q;
+            down = up;
+        }
+        let u = Input { area_a: area, area_b: 0.0, f_ext: 0.0 };
+        let (_, d, flux) = line::derivative(&p, &fid, &l, &s, &ls, &u, None, 0.0, 0.0);
+        let worst_q = (0..n).map(|i| d.q[0][i].abs() / (l.v_seg / l.dx / l.dx * p_c)).fold(0.0, f64::max);
+        let worst_m = (0..n).map(|i| d.m[0][i].abs() / q).fold(0.0, f64::max);
+        println!(
+            "steady 2 m x 2 mm, N {n}: q {q:.4e} kg/s, lumped p_m {p_m:.2} Pa, line p_1 {:.2} Pa; \
+             worst face rate {worst_q:.1e}, worst node imbalance {worst_m:.1e}",
+            ls.p[0][0]
+        );
+        assert!(p_m - p_c > 1e4, "a real friction drop: {}", p_m - p_c);
+        assert!(rel(ls.p[0][0], p_m) < 1e-12);
+        assert!(rel(flux.valve[0], q) < 1e-9 && rel(flux.mdot[0], q) < 1e-12);
+        assert!(worst_q < 1e-12 && worst_m < 1e-9, "{worst_q} {worst_m}");
+    }
+    // And the plant gets there: a large, heavy actuator (5.7 l chambers), valve held open.
+    let big = Params::with(&[("dead_length", 10.0), ("mass", 1.0e6)]).unwrap();
+    let fid = Fidelity { tube: Some(tube.segmented(8).unwrap()), ..Fidelity::default() };
+    let s0 = ExtState::from_state(&big, &State::new(0.0, 0.0, p_c, p_c));
+    let mut plant = FidelityPlant::new(big.clone(), fid, 5e-5, Some(s0)).unwrap();
+    plant.step(&Input { area_a: area, area_b: 0.0, f_ext: 0.0 }, 8000).unwrap();
+    let (_, ls) = plant.line().unwrap();
+    let pc_now = plant.state().p_a;
+    let pm_now = solve_node(|pm| valve_flow(&big, pm, area), &tube, pc_now, big.rt, big.p_atm, big.p_s);
+    let q_now = tube.flow(pm_now, pc_now, big.rt);
+    println!(
+        "plant after 0.4 s: P_c {pc_now:.0} Pa, line p_1 {:.1} vs lumped p_m {pm_now:.1} Pa, chamber inflow {:.5e} vs {q_now:.5e} kg/s",
+        ls.p[0][0], ls.q[0][7]
+    );
+    assert!(rel(ls.p[0][0] - pc_now, pm_now - pc_now) < 5e-3);
+    assert!(rel(ls.q[0][7], q_now) < 5e-3);
+}
+
+/// Fill chamber a through its line from rest, valve a wide open, for
+/// `t_end` s at step `dt` with the valve node's horizon `tau_dt` dt (0:
+/// the explicit valve): (chamber a pressure, valve-end pressure) every 0.1 ms.
+fn fill(p: &Params, fid: &Fidelity, dt: f64, tau_dt: f64, t_end: f64) -> Vec<(f64, f64)> {
+    let l = Line::new(p, fid).unwrap();
+    let mut s = ExtState::rest(p);
+    let mut ls = LineState::rest(&l, p, &s);
+    let u = Input { area_a: p.a_v_max, area_b: 0.0, f_ext: 0.0 };
+    let every = (1e-4 / dt).round() as usize;
+    let mut out = vec![];
+    for i in 0..(t_end / dt).round() as usize {
+        (s, ls, _) = line::rk4_step(p, fid, &l, &s, &ls, &u, None, i as f64 * dt, dt, tau_dt * dt);
+        assert!(ls.is_valid(l.n) && s.is_finite(), "dt {dt} tau {tau_dt}: diverged at step {i}");
+        if (i + 1) % every == 0 {
+            out.push((s.p_a, ls.p[0][0]));
+        }
+    }
+    out
+}
+
+#[test]
+fn the_valve_node_keeps_the_valve_end_right_where_an_explicit_valve_is_not() {
+    // A valve open onto a line's small first volume, near its source's
+    // pressure, is stiffer than any step (the flow laws' slope is infinite
+    // at pressure ratio 1). Explicit RK4 then sits at a false equilibrium
+    // below the supply pressure; the valve node (backward Euler over dt/2)
+    // follows a reference run at a 50 times shorter step.
+    let p = Params::default();
+    for heat in [None, Some(HeatTransfer::new(&p))] {
+        let fid = Fidelity { tube: Some(line_tube(0.3, 4e-3, 8)), heat, ..Fidelity::default() };
+        let reference = fill(&p, &fid, 1e-6, 0.0, 0.1);
+        let err = |run: &[(f64, f64)]| {
+            // after the first 20 ms (the fill itself), the largest differences
+            let pairs = run.iter().zip(&reference).skip(200);
+            pairs.fold((0.0_f64, 0.0_f64), |(a, b), (r, q)| (a.max((r.0 - q.0).abs()), b.max((r.1 - q.1).abs())))
+        };
+        for dt in [5e-5, 1e-4] {
+            let (node_c, node_v) = err(&fill(&p, &fid, dt, line::VALVE_NODE_TAU, 0.1));
+            let (expl_c, expl_v) = err(&fill(&p, &fid, dt, 0.0, 0.1));
+            println!(
+                "fill through 0.3 m x 4 mm, N 8, energy equation {}, dt {dt}: |P_a - ref| / |p_1 - ref| \
+                 {node_c:.0} / {node_v:.0} Pa with the valve node, {expl_c:.0} / {expl_v:.0} Pa explicit",
+                heat.is_some()
+            );
+            assert!(node_c < 1e3 && node_v < 1e3, "{node_c} {node_v}");
+            assert!(expl_v > 5.0 * node_v && expl_v > 5e3, "{expl_v} vs {node_v}");
+        }
+    }
+}
+
+/// A shut line, rung by a 1 ms valve pulse, stepped with RK4 at `dt` for
+/// `steps` steps (the plant's check bypassed): the largest |face flow| over
+/// the last 100 steps over that of the first 100 after the pulse, or
+/// infinity when the line left the valid states.
+fn ringing_growth(p: &Params, fid: &Fidelity, dt: f64, steps: usize) -> f64 {
+    let l = Line::new(p, fid).unwrap();
+    let mut s = ExtState::rest(p);
+    let mut ls = LineState::rest(&l, p, &s);
+    let pulse = (1e-3 / dt).round() as usize;
+    let (mut first, mut last) = (0.0_f64, 0.0_f64);
+    for i in 0..pulse + steps {
+        let u = Input { area_a: if i < pulse { p.a_v_max } else { 0.0 }, area_b: 0.0, f_ext: 0.0 };
+        let (s1, ls1, _) = line::rk4_step(p, fid, &l, &s, &ls, &u, None, 0.0, dt, 0.5 * dt);
+        if !(ls1.is_valid(l.n) && s1.is_finite()) {
+            return f64::INFINITY;
+        }
+        (s, ls) = (s1, ls1);
+        let q = (0..l.n).map(|k| ls.q[0][k].abs()).fold(0.0, f64::max);
+        if i >= pulse && i < pulse + 100 {
+            first = first.max(q);
+        }
+        if i + 100 >= pulse + steps {
+            last = last.max(q);
+        }
+    }
+    last / first
+}
+
+#[test]
+fn segmented_line_step_limit_is_where_rk4_says() {
+    // 0.3 m x 4 mm, 8 segments, c = sqrt(n R T) = 290 m/s: the plant's
+    // check allows dt <= 2.61/(2c/L_seg) = 1.3 L_seg/c; undamped waves are
+    // stable up to 2 sqrt(2)/omega_max ~ sqrt(2) L_seg/c.
+    let p = Params::default();
+    let fid = Fidelity { tube: Some(line_tube(0.3, 4e-3, 8)), ..Fidelity::default() };
+    let l = Line::new(&p, &fid).unwrap();
+    let c = p.rt.sqrt();
+    assert!(rel(l.c, c) < 1e-15);
+    let limit = l.max_step(&p, &fid);
+    assert!(rel(limit, line::RK4_DISK * l.dx / (2.0 * c)) < 1e-15, "waves dominate: {limit}");
+    let sqrt2 = core::f64::consts::SQRT_2 * l.dx / c;
+    let mut report = vec![];
+    for (dt, stable) in [(limit, true), (0.97 * sqrt2, true), (1.03 * sqrt2, false), (1.2 * sqrt2, false)] {
+        let g = ringing_growth(&p, &fid, dt, 4000);
+        report.push(format!("dt {:.3e} s ({:.3} sqrt(2) L_seg/c): growth {g:.2e}", dt, dt / sqrt2));
+        if stable {
+            assert!(g < 1.0, "dt {dt}: {g}");
+        } else {
+            assert!(g > 1e3, "dt {dt}: {g}");
+        }
+    }
+    println!("step limit {limit:.4e} s, sqrt(2) L_seg/c {sqrt2:.4e} s: {}", report.join("; "));
+    // the plant takes the limit and refuses past it, naming tube_segments and what fits
+    assert!(FidelityPlant::new(p.clone(), fid, limit, None).is_ok());
+    let e = FidelityPlant::new(p.clone(), fid, 1.01 * limit, None).unwrap_err().to_string();
+    assert!(e.contains("tube_segments = 8") && e.contains("<= 7 at dt"), "{e}");
+    let e = FidelityPlant::new(p.clone(), Fidelity { tube: Some(line_tube(0.3, 4e-3, 32)), ..fid }, 1e-4, None)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("tube_segments = 32") && e.contains("<= 13 at dt = 0.0001 s"), "{e}");
+    // a capillary: the wall friction's rate decides, whatever the segments
+    let capillary = Fidelity { tube: Some(line_tube(0.3, 1e-4, 2)), ..fid };
+    let cap = Line::new(&p, &capillary).unwrap();
+    let (wave, friction, _) = cap.rates(&p, &capillary);
+    assert!(friction > wave);
+    let e = FidelityPlant::new(p.clone(), capillary, 1e-4, None).unwrap_err().to_string();
+    assert!(e.contains("wall friction"), "{e}");
+    println!("0.1 mm capillary: friction rate {friction:.3e} 1/s > wave rate {wave:.3e} 1/s; {e}");
+}
+
+#[test]
+fn segmented_line_answers_a_valve_step_after_l_over_c() {
+    // polytropic_n = kappa: the line's waves travel at sqrt(k R T), the
+    // speed of the lumped tube's delay. The chamber's inflow reaches half
+    // the valve's flow when the front arrives: at L/c, within the front's
+    // numerical spread.
+    let p = Params::with(&[("polytropic_n", 1.4)]).unwrap();
+    for (len, n, dt) in [(1.0, 32, 5e-5), (2.0, 32, 5e-5), (3.0, 32, 1e-4), (0.3, 16, 5e-5)] {
+        let fid = Fidelity { tube: Some(line_tube(len, 4e-3, n)), ..Fidelity::default() };
+        let mut plant = FidelityPlant::new(p.clone(), fid, dt, None).unwrap();
+        let u = Input { area_a: p.a_v_max, area_b: 0.0, f_ext: 0.0 };
+        let (mut before, mut arrival) = (*plant.totals(), None);
+        for i in 0..4000 {
+            plant.step(&u, 1).unwrap();
+            let now = *plant.totals();
+            if now.mdot[0] - before.mdot[0] >= 0.5 * (now.valve[0] - before.valve[0]) {
+                arrival = Some((f64::from(i) + 0.5) * dt);
+                break;
+            }
+            before = now;
+        }
+        let tau = Tube::new(len, 4e-3).unwrap().delay_time(&p);
+        let t = arrival.expect("the front must arrive");
+        println!(
+            "segmented {len} m, N {n}, dt {dt}: L/c = {:.3} ms, half the valve's flow at {:.3} ms",
+            tau * 1e3,
+            t * 1e3
+        );
+        assert!((t - tau).abs() <= 0.03 * tau + dt, "{t} vs {tau}");
+    }
+}
+
+/// The gain |Q_N / Q_0| at `f` (Hz) of chamber a's tube: valve a opened as
+/// `amp` A_v,max sin(2 pi f t), flows from the plant's per-step ledgers,
+/// their Fourier coefficients over 20 periods after 0.15 s.
+fn tube_gain(p: &Params, fid: Fidelity, dt: f64, f: f64, amp: f64) -> f64 {
+    let mut plant = FidelityPlant::new(p.clone(), fid, dt, None).unwrap();
+    let w = 2.0 * core::f64::consts::PI * f;
+    let settle = (0.15 / dt).round() as usize;
+    let measure = (20.0 / (f * dt)).round() as usize;
+    let (mut v0, mut m0) = (0.0, 0.0);
+    let (mut q0, mut qn) = ([0.0; 2], [0.0; 2]);
+    for i in 0..settle + measure {
+        let t = plant.t() + 0.5 * dt;
+        plant.step(&Input { area_a: amp * p.a_v_max * (w * t).sin(), area_b: 0.0, f_ext: 0.0 }, 1).unwrap();
+        let tot = plant.totals();
+        let (dv, dm) = (tot.valve[0] - v0, tot.mdot[0] - m0);
+        (v0, m0) = (tot.valve[0], tot.mdot[0]);
+        if i >= settle {
+            let (sn, cs) = (w * t).sin_cos();
+            q0 = [q0[0] + dv * cs, q0[1] + dv * sn];
+            qn = [qn[0] + dm * cs, qn[1] + dm * sn];
+        }
+    }
+    qn[0].hypot(qn[1]) / q0[0].hypot(q0[1])
+}
+
+/// The frequency (Hz) of the largest [`tube_gain`] over `f0 (1 + 0.02 k)`,
+/// k = -10..=10, refined by a parabola through the three best; and that gain.
+fn gain_peak(p: &Params, fid: Fidelity, f0: f64) -> (f64, f64) {
+    let fs: Vec<f64> = (-10..=10).map(|k| f0 * (1.0 + 0.02 * f64::from(k))).collect();
+    let gs: Vec<f64> = fs.iter().map(|&f| tube_gain(p, fid, 5e-5, f, 0.003)).collect();
+    let k = (1..fs.len() - 1).max_by(|&a, &b| gs[a].total_cmp(&gs[b])).unwrap();
+    let (g0, g1, g2) = (gs[k - 1], gs[k], gs[k + 1]);
+    let shift = 0.5 * (g0 - g2) / (g0 - 2.0 * g1 + g2);
+    (fs[k] + shift * 0.02 * f0, g1)
+}
+
+#[test]
+fn segmented_line_rings_at_its_quarter_wave_and_the_lumped_tube_does_not() {
+    // Piston held (M = 1e6 kg), chamber a at x = 0: the line into the
+    // chamber's compliance resonates where cos y + (V_t/V_c) sin(y)/y = 0,
+    // y = omega L/c (just above the quarter wave c/(4L) of a line into an
+    // infinite volume). The lumped tube only delays: |Q_N/Q_0| = 1.
+    let p = Params::with(&[("mass", 1.0e6)]).unwrap();
+    let c = p.rt.sqrt();
+    for (len, d, n) in [(0.5, 4e-3, 8), (0.5, 4e-3, 4), (1.0, 2e-3, 16)] {
+        let tube = line_tube(len, d, n);
+        let fid = Fidelity { tube: Some(tube), ..Fidelity::default() };
+        let ratio = tube.volume() / (p.a_a * p.x_mid_a);
+        let (mut lo, mut hi) = (core::f64::consts::FRAC_PI_2, core::f64::consts::PI);
+        for _ in 0..100 {
+            let y = 0.5 * (lo + hi);
+            if y.cos() + ratio * y.sin() / y > 0.0 {
+                lo = y;
+            } else {
+                hi = y;
+            }
+        }
+        let f_exact = lo * c / (2.0 * core::f64::consts::PI * len);
+        let quarter = c / (4.0 * len);
+        let (f_peak, g_peak) = gain_peak(&p, fid, f_exact);
+        println!(
+            "{len} m x {} mm, N {n}: c/(4L) {quarter:.1} Hz, line into V_c (V_t/V_c {ratio:.3}) {f_exact:.1} Hz, \
+             measured peak {f_peak:.1} Hz ({:+.2} %, {:+.2} % from c/(4L)), gain {g_peak:.1}",
+            d * 1e3,
+            (f_peak / f_exact - 1.0) * 100.0,
+            (f_peak / quarter - 1.0) * 100.0
+        );
+        assert!(g_peak > 3.0, "a resonance: {g_peak}");
+        assert!((f_peak / f_exact - 1.0).abs() < 0.015, "{f_peak} vs {f_exact}");
+    }
+    let lumped = Fidelity { tube: Some(Tube::new(0.5, 4e-3).unwrap()), ..Fidelity::default() };
+    let quarter = c / 2.0;
+    let gains: Vec<f64> =
+        [0.5, 1.0, 1.07, 1.5].iter().map(|&k| tube_gain(&p, lumped, 5e-5, k * quarter, 0.003)).collect();
+    println!("lumped 0.5 m x 4 mm: |Q_N/Q_0| at 0.5, 1, 1.07, 1.5 c/(4L): {gains:?}");
+    assert!(gains.iter().all(|g| (g - 1.0).abs() < 0.02), "{gains:?}");
+}
+
+#[test]
+fn segmented_line_options_are_checked() {
+    let p = Params::default();
+    let tube = Tube::new(0.3, 4e-3).unwrap();
+    for n in [0, 1, MAX_SEGMENTS + 1] {
+        let e = tube.segmented(n).unwrap_err().to_string();
+        assert!(e.contains("tube.segments"), "{e}");
+    }
+    assert!(Tube { delay: false, ..tube }.segmented(4).unwrap_err().to_string().contains("tube.delay"));
+    assert_eq!(Tube::SEGMENTS_MIN, 2);
+    assert!(tube.segmented(2).is_ok() && tube.segmented(MAX_SEGMENTS).is_ok());
+    // a frictionless line is allowed (pure waves)
+    let f = Fidelity { tube: Some(Tube { resistance: false, ..tube }.segmented(4).unwrap()), ..Fidelity::default() };
+    assert!(FidelityPlant::new(p.clone(), f, 1e-4, None).is_ok());
+    // a line state from outside is checked
+    let fid = Fidelity { tube: Some(tube.segmented(4).unwrap()), ..Fidelity::default() };
+    let l = Line::new(&p, &fid).unwrap();
+    let good = LineState::rest(&l, &p, &ExtState::rest(&p));
+    assert!(good.check(4).is_ok());
+    let mut past = good;
+    past.p[1][4] = 1.0;
+    assert!(past.check(4).is_err());
+    let mut negative = good;
+    negative.m[0][2] = -1e-9;
+    assert!(negative.check(4).is_err());
+    assert!(Line::new(&p, &Fidelity { tube: Some(tube), ..Fidelity::default() }).is_none());
+}
+
 // --------------------------------------------------------- valve options
 
 #[test]
@@ -761,33 +1137,50 @@ fn stiffness_of_the_true_plant() {
 
 #[test]
 fn a_restored_full_plant_continues_bitwise() {
-    // Every option on, mid-run (tube lines full of flow in transit, LuGre
-    // bristles deflected, temperatures off the wall's): the snapshot holds
-    // the whole changing state, so the copy and the original step alike.
+    // Every option on, mid-run (tube lines full of flow in transit, or the
+    // segmented lines sloshing; LuGre bristles deflected, temperatures off
+    // the wall's): the snapshot holds the whole changing state, so the copy
+    // and the original step alike.
     let p = Params::default();
-    let mut plant = FidelityPlant::new(p.clone(), everything(&p), 2e-5, None).unwrap();
-    plant.set_valve_lag(Some(1.6e-3)).unwrap();
-    plant.set_wall(Some(Wall::new(0.02, 1e5, 200.0).unwrap().moving(1e-3, 3.0).unwrap()));
-    let drive = |pl: &mut FidelityPlant, i: i32| {
-        let a = 1.2e-5 * (f64::from(i) * 0.11).sin();
-        pl.step(&Input { area_a: a, area_b: -a, f_ext: 1.0 }, 9).unwrap()
-    };
-    for i in 0..50 {
-        drive(&mut plant, i);
+    let lumped = everything(&p);
+    let segmented = Fidelity { tube: Some(line_tube(0.5, 4e-3, 8)), ..lumped };
+    for fid in [lumped, segmented] {
+        let mut plant = FidelityPlant::new(p.clone(), fid, 2e-5, None).unwrap();
+        plant.set_valve_lag(Some(1.6e-3)).unwrap();
+        plant.set_wall(Some(Wall::new(0.02, 1e5, 200.0).unwrap().moving(1e-3, 3.0).unwrap()));
+        let drive = |pl: &mut FidelityPlant, i: i32| {
+            let a = 1.2e-5 * (f64::from(i) * 0.11).sin();
+            pl.step(&Input { area_a: a, area_b: -a, f_ext: 1.0 }, 9).unwrap()
+        };
+        for i in 0..50 {
+            drive(&mut plant, i);
+        }
+        assert!(plant.mass_in_transit()[0] != 0.0 && plant.state().z != 0.0 && plant.state().t_a != p.t);
+        assert_eq!(
+            plant.line().is_some_and(|(_, ls)| ls.q[0][3] != 0.0),
+            fid.tube.is_some_and(|t| t.segments.is_some())
+        );
+        let mut copy: FidelityPlant = snapshot::load(&snapshot::save(&plant).unwrap()).unwrap();
+        assert_eq!(copy, plant);
+        for i in 50..120 {
+            let a = drive(&mut plant, i);
+            let b = drive(&mut copy, i);
+            assert_eq!(a.to_array().map(f64::to_bits), b.to_array().map(f64::to_bits), "step {i}");
+        }
+        assert_eq!(copy.totals(), plant.totals());
+        assert_eq!(copy.line(), plant.line());
+        assert_eq!(copy.t().to_bits(), plant.t().to_bits());
+        // truncated bytes are refused, not misread
+        let bytes = snapshot::save(&plant).unwrap();
+        assert!(snapshot::load::<FidelityPlant>(&bytes[..bytes.len() - 1]).is_err());
+        // reset empties the lumped tubes and puts the lines at rest at the chambers' pressures
+        plant.reset(None).unwrap();
+        if let Some((l, ls)) = plant.line() {
+            assert!((0..l.n).all(|i| ls.p[0][i] == plant.state().p_a && ls.q[1][i] == 0.0));
+        } else {
+            assert_eq!(plant.mass_in_transit(), [0.0; 2]);
+        }
     }
-    assert!(plant.mass_in_transit()[0] != 0.0 && plant.state().z != 0.0 && plant.state().t_a != p.t);
-    let mut copy: FidelityPlant = snapshot::load(&snapshot::save(&plant).unwrap()).unwrap();
-    assert_eq!(copy, plant);
-    for i in 50..120 {
-        let a = drive(&mut plant, i);
-        let b = drive(&mut copy, i);
-        assert_eq!(a.to_array().map(f64::to_bits), b.to_array().map(f64::to_bits), "step {i}");
-    }
-    assert_eq!(copy.totals(), plant.totals());
-    assert_eq!(copy.t().to_bits(), plant.t().to_bits());
-    // truncated bytes are refused, not misread
-    let bytes = snapshot::save(&plant).unwrap();
-    assert!(snapshot::load::<FidelityPlant>(&bytes[..bytes.len() - 1]).is_err());
 }
 
 #[test]

@@ -315,6 +315,23 @@ fn the_full_plant_steps_without_allocating() {
 }
 
 #[test]
+fn the_full_plant_with_segmented_lines_steps_without_allocating() {
+    // Every option on, the tubes as 8-segment lines (fixed-size state, the
+    // valve node's bracketed solve): no heap allocation in a step.
+    let p = Params::default();
+    let mut fid = full_fidelity(&p, Friction::Stribeck(Stribeck::default()));
+    fid.tube = Some(Tube::new(0.5, 4e-3).and_then(|t| t.segmented(8)).expect("valid"));
+    let mut plant = FidelityPlant::new(p.clone(), fid, 5e-5, None).expect("valid");
+    plant.set_valve_lag(Some(1.6e-3)).expect("valid");
+    plant.set_wall(Some(Wall::new(0.03, 1e5, 100.0).expect("valid")));
+    for u in
+        [Input { area_a: 4e-6, area_b: -4e-6, f_ext: 1.0 }, Input { area_a: -p.a_v_max, area_b: p.a_v_max, f_ext: 0.0 }]
+    {
+        assert_no_alloc("FidelityPlant::step (segmented)", || plant.step(&u, 50).expect("steps"));
+    }
+}
+
+#[test]
 fn simulate_on_the_full_plant_allocates_independently_of_run_length() {
     let p = Params::default();
     let position = ForceDemand::Position {

@@ -201,6 +201,7 @@ impl PyFidelity {
                 viscosity: pneuctl_core::fidelity::tube::MU_AIR,
                 delay: tube_delay,
                 resistance: tube_resistance,
+                segments: None,
             }),
         };
         let inner = Fidelity { valve: Valve { law, deadband, leakage }, heat, friction, tube };

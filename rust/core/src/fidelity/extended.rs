@@ -13,11 +13,12 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::line::{self, Line, LineState};
 use super::thermal::{self, chamber_rates, wall_areas, Process};
 use super::tube::{solve_node, DelayLine, Tube};
 use super::valve::{open_port_gains, PortFlows};
 use super::{Fidelity, Friction};
-use crate::error::{bounded, positive_at_most, CoreError, Result};
+use crate::error::{bounded, g, positive_at_most, CoreError, Result};
 use crate::model::{chamber_lengths, check_initial_state, check_state, force, valve_flow, State};
 use crate::params::Params;
 use crate::plant::{check_area, resisting_force, stop_force, Actuator, Input, Plant, Wall, T_MAX};
@@ -69,7 +70,7 @@ impl ExtState {
 
     /// `self + d h`, component-wise (`d` a derivative, `h` a time, s).
     #[inline]
-    fn add(&self, d: &Self, h: f64) -> Self {
+    pub(crate) fn add(&self, d: &Self, h: f64) -> Self {
         Self {
             x: self.x + d.x * h,
             v: self.v + d.v * h,
@@ -105,7 +106,8 @@ pub struct Fluxes {
 }
 
 impl Fluxes {
-    fn comb(k: [&Self; 4], w: f64) -> Self {
+    /// `(k1 + 2 k2 + 2 k3 + k4) w`, entry-wise: RK4's weights.
+    pub(crate) fn comb(k: [&Self; 4], w: f64) -> Self {
         let c = |f: fn(&Self) -> [f64; 2]| {
             let (a, b, cc, d) = (f(k[0]), f(k[1]), f(k[2]), f(k[3]));
             [0, 1].map(|j| (a[j] + (b[j] + cc[j]) * 2.0 + d[j]) * w)
@@ -131,10 +133,11 @@ impl Fluxes {
 }
 
 /// Chamber volumes `(V_a, V_b)` at position `x`, m³: `A_a l_a + V_t`,
-/// `A_b l_b + V_t` (V_t the tube volume, if any; Eqs. (9), (14) otherwise).
+/// `A_b l_b + V_t` (V_t the lumped tube's volume, or a segmented line's
+/// last half segment, [`Tube::chamber_share`]; Eqs. (9), (14) without a tube).
 pub fn chamber_volumes(p: &Params, f: &Fidelity, x: f64) -> (f64, f64) {
     let (l_a, l_b) = chamber_lengths(p, x);
-    let v_t = f.tube.map_or(0.0, |t| t.volume());
+    let v_t = f.tube.map_or(0.0, |t| t.volume() * t.chamber_share());
     (p.a_a * l_a + v_t, p.a_b * l_b + v_t)
 }
 
@@ -166,7 +169,9 @@ pub fn stiffness(p: &Params, f: &Fidelity, s: &ExtState, process: Process) -> f6
 /// own polytropic process (n of `p`, P V^n constant). N/m:
 /// `K = n (P_a A_a²/V_a + P_b A_b²/V_b)`, V including any tube volume; with
 /// no tube and no energy equation this is Eq. (18) (with n), bitwise the
-/// stiffness the default plant's trace records.
+/// stiffness the default plant's trace records. A segmented line's air is
+/// behind the line's inertance, not at the chamber's fixed mass: only the
+/// last half segment, which the chamber counts, is in V.
 pub fn true_stiffness(p: &Params, f: &Fidelity, s: &ExtState) -> f64 {
     if f.heat.is_some() {
         return stiffness(p, f, s, Process::Adiabatic);
@@ -179,18 +184,18 @@ pub fn true_stiffness(p: &Params, f: &Fidelity, s: &ExtState) -> f64 {
 }
 
 /// What the valve side delivers toward one chamber.
-struct ValveSide {
+pub(crate) struct ValveSide {
     /// net mass flow, kg/s
-    net: f64,
+    pub(crate) net: f64,
     /// enthalpy flow, W (energy equation only)
-    enthalpy: f64,
+    pub(crate) enthalpy: f64,
 }
 
-/// Valve (and tube resistance) flow toward a chamber at `p_c`, `t_c` for
-/// commanded signed area `a`, supply at `t_s`.
+/// Valve (and lumped tube resistance) flow toward a chamber (or a line's
+/// first segment) at `p_c`, `t_c` for commanded signed area `a`, supply at `t_s`.
 #[inline]
-fn valve_side(p: &Params, f: &Fidelity, t_s: f64, p_c: f64, t_c: f64, a: f64) -> ValveSide {
-    let resist = f.tube.filter(|t| t.resistance);
+pub(crate) fn valve_side(p: &Params, f: &Fidelity, t_s: f64, p_c: f64, t_c: f64, a: f64) -> ValveSide {
+    let resist = f.lumped_tube().filter(|t| t.resistance);
     if f.valve.is_ideal() && f.heat.is_none() && resist.is_none() {
         // The default plant's valve: the same call as plant.rs.
         return ValveSide { net: valve_flow(p, p_c, a), enthalpy: 0.0 };
@@ -227,6 +232,10 @@ fn valve_side(p: &Params, f: &Fidelity, t_s: f64, p_c: f64, t_c: f64, a: f64) ->
 ///   with it (then n is not used: the process follows from the heat flow)
 /// - ż from LuGre, else 0; Ṫ = 0 without the energy option.
 /// - `t`: the time, s (it matters only for a moving wall, [`Wall::force`]).
+///
+/// A segmented tube ([`Tube::segments`]) has states of its own: its
+/// right-hand side is [`super::line::derivative`], which calls this
+/// function's chamber and piston part with the line's end flows.
 #[inline]
 pub fn derivative(
     p: &Params,
@@ -246,10 +255,32 @@ pub fn derivative(
         Some([qa, qb]) => (qa, qb, delayed_enthalpy(qa, s.t_a), delayed_enthalpy(qb, s.t_b)),
         None => (side_a.net, side_b.net, side_a.enthalpy, side_b.enthalpy),
     };
+    chambers_and_piston(p, f, s, u, wall, t, [side_a.net, side_b.net], [mdot_a, mdot_b], [h_a, h_b])
+}
+
+/// The chamber and piston part of [`derivative`]: the rates of `s` given
+/// the valve flows `valve` (kg/s, only recorded in the [`Fluxes`]), the
+/// mass flows `mdot` (kg/s) and enthalpy flows `enthalpy` (W, used by the
+/// energy equation only) entering the chambers.
+#[inline]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn chambers_and_piston(
+    p: &Params,
+    f: &Fidelity,
+    s: &ExtState,
+    u: &Input,
+    wall: Option<&Wall>,
+    t: f64,
+    valve: [f64; 2],
+    mdot: [f64; 2],
+    enthalpy: [f64; 2],
+) -> (ExtState, Fluxes) {
+    let [mdot_a, mdot_b] = mdot;
+    let [h_a, h_b] = enthalpy;
     let (l_a, l_b) = chamber_lengths(p, s.x);
     let (ia, ib) = (1.0 / l_a, 1.0 / l_b);
     let (dvol_a, dvol_b) = (p.a_a * s.v, -p.a_b * s.v);
-    let mut flux = Fluxes { valve: [side_a.net, side_b.net], mdot: [mdot_a, mdot_b], ..Fluxes::default() };
+    let mut flux = Fluxes { valve, mdot: [mdot_a, mdot_b], ..Fluxes::default() };
     let (dp_a, dp_b, dt_a, dt_b) = match (&f.heat, &f.tube) {
         (None, None) => {
             // plant.rs's Eq. (3), bit for bit.
@@ -260,7 +291,8 @@ pub fn derivative(
             (dp_a, dp_b, 0.0, 0.0)
         }
         (None, Some(tube)) => {
-            let v_t = tube.volume();
+            // The chamber's share of the tube (a segmented line keeps the rest).
+            let v_t = tube.volume() * tube.chamber_share();
             let (vol_a, vol_b) = (p.a_a * l_a + v_t, p.a_b * l_b + v_t);
             let dp_a = p.n * (p.rt * mdot_a - s.p_a * dvol_a) / vol_a;
             let dp_b = p.n * (p.rt * mdot_b - s.p_b * dvol_b) / vol_b;
@@ -268,7 +300,8 @@ pub fn derivative(
             (dp_a, dp_b, 0.0, 0.0)
         }
         (Some(heat), tube) => {
-            let (v_t, w_t) = tube.map_or((0.0, 0.0), |t| (t.volume(), t.wall_area()));
+            let (v_t, w_t) =
+                tube.map_or((0.0, 0.0), |t| (t.volume() * t.chamber_share(), t.wall_area() * t.chamber_share()));
             let (vol_a, vol_b) = (p.a_a * l_a + v_t, p.a_b * l_b + v_t);
             let (aw_a, aw_b) = wall_areas(p, l_a, l_b);
             let q_a = heat.h * (aw_a + w_t) * (heat.t_wall - s.t_a);
@@ -324,8 +357,16 @@ pub fn rk4_step(
     let (k3, f3) = derivative(p, f, &s.add(&k2, h), u, wall, t_mid, arriving);
     let (k4, f4) = derivative(p, f, &s.add(&k3, dt), u, wall, t_end, arriving);
     let w = dt / 6.0;
+    (rk4_combine(s, [&k1, &k2, &k3, &k4], dt), Fluxes::comb([&f1, &f2, &f3, &f4], w))
+}
+
+/// RK4's update `s + (k1 + 2 k2 + 2 k3 + k4) dt/6`, component-wise.
+#[inline]
+pub(crate) fn rk4_combine(s: &ExtState, k: [&ExtState; 4], dt: f64) -> ExtState {
+    let [k1, k2, k3, k4] = k;
+    let w = dt / 6.0;
     let comb = |a: f64, b: f64, c: f64, d: f64| (a + (b + c) * 2.0 + d) * w;
-    let s1 = ExtState {
+    ExtState {
         x: s.x + comb(k1.x, k2.x, k3.x, k4.x),
         v: s.v + comb(k1.v, k2.v, k3.v, k4.v),
         p_a: s.p_a + comb(k1.p_a, k2.p_a, k3.p_a, k4.p_a),
@@ -333,8 +374,7 @@ pub fn rk4_step(
         t_a: s.t_a + comb(k1.t_a, k2.t_a, k3.t_a, k4.t_a),
         t_b: s.t_b + comb(k1.t_b, k2.t_b, k3.t_b, k4.t_b),
         z: s.z + comb(k1.z, k2.z, k3.z, k4.z),
-    };
-    (s1, Fluxes::comb([&f1, &f2, &f3, &f4], w))
+    }
 }
 
 /// RK4 steps of the full plant between two stop checks of a long call: at
@@ -358,8 +398,8 @@ pub struct ExtFull {
 
 /// A simulated full-fidelity actuator: parameters, options, a clock
 /// (t0 + steps dt, as [`Plant`]'s), the extended state, the valve lag's
-/// actual areas, the tubes' delay lines and the ledgers of mass and energy
-/// since the last reset.
+/// actual areas, the tubes' delay lines or segmented lines, and the ledgers
+/// of mass and energy since the last reset.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "FidelityPlantData", into = "FidelityPlantData")]
 pub struct FidelityPlant {
@@ -375,6 +415,10 @@ pub struct FidelityPlant {
     lag: Option<crate::plant::ValveLag>,
     area: [f64; 2],
     lines: Option<[DelayLine; 2]>,
+    /// the segmented lines' constants and state (a segmented tube only)
+    seg: Option<(Line, LineState)>,
+    /// the valves' node horizon into a segmented line, s ([`line::valve_node`])
+    valve_tau: f64,
     totals: Fluxes,
 }
 
@@ -389,6 +433,7 @@ struct FidelityPlantData {
     full: ExtFull,
     steps: u64,
     lines: Option<[DelayLine; 2]>,
+    line: Option<LineState>,
     totals: Fluxes,
 }
 
@@ -413,6 +458,14 @@ impl TryFrom<FidelityPlantData> for FidelityPlant {
             }
             _ => return Err(CoreError::arg("tube delay lines", 0.0, "as many as the options make")),
         }
+        match (&mut plant.seg, d.line) {
+            (None, None) => {}
+            (Some((line, mine)), Some(saved)) => {
+                saved.check(line.n)?;
+                *mine = saved;
+            }
+            _ => return Err(CoreError::arg("tube line state", 0.0, "present exactly when tube_segments is set")),
+        }
         let t = &d.totals;
         for v in [t.valve, t.mdot, t.enthalpy, t.heat, t.work].iter().flatten() {
             bounded("totals", *v, 1.0e12, "kg or J")?;
@@ -435,6 +488,7 @@ impl From<FidelityPlant> for FidelityPlantData {
             fid: p.fid,
             dt: p.dt,
             lines: p.lines,
+            line: p.seg.map(|(_, ls)| ls),
             totals: p.totals,
         }
     }
@@ -445,11 +499,16 @@ impl FidelityPlant {
     /// step `dt` (s, within (0, [`Plant::DT_MAX`]]). Validates the options,
     /// the state (as [`check_initial_state`], temperatures in (0, 2000] K)
     /// and allocates the delay lines (fails if L/c needs more than
-    /// [`MAX_DELAY_STEPS`](super::tube::MAX_DELAY_STEPS) steps).
+    /// [`MAX_DELAY_STEPS`](super::tube::MAX_DELAY_STEPS) steps); a segmented
+    /// tube's step must meet its limit ([`Line::check_step`]).
     pub fn new(params: Params, fid: Fidelity, dt: f64, state: Option<ExtState>) -> Result<Self> {
         positive_at_most("dt", dt, Plant::DT_MAX, "s")?;
         fid.validate()?;
-        let lines = match fid.tube {
+        let seg = Line::new(&params, &fid);
+        if let Some(line) = &seg {
+            line.check_step(&params, &fid, dt)?;
+        }
+        let lines = match fid.lumped_tube() {
             Some(tube @ Tube { delay: true, .. }) => {
                 let line = DelayLine::for_delay(tube.delay_time(&params), dt)?;
                 if line.steps() == 0 {
@@ -471,6 +530,8 @@ impl FidelityPlant {
             lag: None,
             area: [0.0; 2],
             lines,
+            seg: seg.map(|line| (line, LineState::ZERO)),
+            valve_tau: line::VALVE_NODE_TAU * dt,
             totals: Fluxes::default(),
         };
         plant.reset(state)?;
@@ -494,7 +555,8 @@ impl FidelityPlant {
     }
 
     /// Back to time 0 at `state` (default [`ExtState::rest`]): empty tubes
-    /// and ledgers, valves shut.
+    /// (a segmented line at its chamber's pressure and temperature, no
+    /// flow) and ledgers, valves shut.
     pub fn reset(&mut self, state: Option<ExtState>) -> Result<()> {
         let s = state.unwrap_or_else(|| ExtState::rest(&self.params));
         self.check(&s, true)?;
@@ -505,6 +567,9 @@ impl FidelityPlant {
         self.totals = Fluxes::default();
         if let Some(lines) = &mut self.lines {
             lines.iter_mut().for_each(DelayLine::clear);
+        }
+        if let Some((line, ls)) = &mut self.seg {
+            *ls = LineState::rest(line, &self.params, &s);
         }
         Ok(())
     }
@@ -571,12 +636,23 @@ impl FidelityPlant {
         self.lines.as_ref().map_or(0, |l| l[0].steps())
     }
 
-    /// Air in transit in each tube's delay line, kg.
+    /// Air in each tube beyond what the chambers' masses count, kg: in a
+    /// lumped tube's delay line, the air in transit (0 after a reset; the
+    /// dead volume's air is the chamber's); in a segmented line, all its
+    /// air, Σ m_i. Either way chamber air + this changes by the valve's flow.
     pub fn mass_in_transit(&self) -> [f64; 2] {
+        if let Some((_, ls)) = &self.seg {
+            return ls.masses();
+        }
         match &self.lines {
             Some([a, b]) => [a.sum() * self.dt, b.sum() * self.dt],
             None => [0.0; 2],
         }
+    }
+
+    /// The segmented lines' constants and state (`None` without a segmented tube).
+    pub fn line(&self) -> Option<(&Line, &LineState)> {
+        self.seg.as_ref().map(|(l, s)| (l, s))
     }
 
     /// The true plant's instantaneous stiffness at the present state, N/m ([`true_stiffness`]).
@@ -635,6 +711,9 @@ impl FidelityPlant {
 
     /// [`FidelityPlant::step`] without checking `u` and `n` (the caller did).
     pub fn step_unchecked(&mut self, u: &Input, n: usize) -> Result<State> {
+        if self.seg.is_some() {
+            return self.step_line(u, n);
+        }
         let p = &self.params;
         let f = &self.fid;
         let wall = self.wall.as_ref();
@@ -670,6 +749,58 @@ impl FidelityPlant {
         self.area = area;
         Ok(s.state())
     }
+
+    /// [`FidelityPlant::step_unchecked`] with segmented lines ([`line::rk4_step`]).
+    fn step_line(&mut self, u: &Input, n: usize) -> Result<State> {
+        let Some((line, mut ls)) = self.seg else { return Ok(self.state.state()) };
+        let p = &self.params;
+        let f = &self.fid;
+        let wall = self.wall.as_ref();
+        let dt = self.dt;
+        let mut s = self.state;
+        let mut area = self.area;
+        let mut result = Ok(());
+        for _ in 0..n {
+            let held = crate::plant::hold(self.lag.as_ref(), u, &mut area);
+            let t = self.t0 + self.steps as f64 * dt;
+            let (s1, ls1, d) = line::rk4_step(p, f, &line, &s, &ls, &held, wall, t, dt, self.valve_tau);
+            let inside = s1.x > -p.x_mid_a && s1.x < p.x_mid_b;
+            if !(s1.is_finite() && s1.p_a > 0.0 && s1.p_b > 0.0 && s1.t_a > 0.0 && s1.t_b > 0.0 && inside) {
+                result = Err(crate::plant::divergence(p, dt, t, u.f_ext));
+                break;
+            }
+            if !ls1.is_valid(line.n) {
+                result = Err(line_divergence(&line, dt, t));
+                break;
+            }
+            s = s1;
+            ls = ls1;
+            self.totals.accumulate(&d);
+            self.steps += 1;
+        }
+        self.state = s;
+        self.area = area;
+        self.seg = Some((line, ls));
+        result.map(|()| s.state())
+    }
+}
+
+/// The error of a step whose segmented line left the valid states at time `t` (s).
+#[cold]
+#[inline(never)]
+fn line_divergence(line: &Line, dt: f64, t: f64) -> CoreError {
+    CoreError::arg(
+        "tube_segments",
+        line.n as f64,
+        format!(
+            "few enough for dt = {} s: the tube line diverged at t = {} s (most likely at the valve end, where an \
+             open valve near its source's pressure is stiffer than any step into a segment of {} m^3); use fewer \
+             segments or a shorter step",
+            g(dt),
+            g(t),
+            g(line.v_seg)
+        ),
+    )
 }
 
 impl Actuator for FidelityPlant {

@@ -16,6 +16,9 @@
 //! - [`friction`]: Stribeck and LuGre seal friction;
 //! - [`tube`]: connecting tubes (dead volume, transport delay L/c,
 //!   friction pressure drop);
+//! - [`line`]: the same tubes as segmented lines (finite volumes with
+//!   inertance and friction: waves at the speed of sound, reflections,
+//!   the quarter-wave resonance), their RK4 step and step limit;
 //! - [`extended`]: the right-hand side of the extended state
 //!   (x, v, P_a, P_b, T_a, T_b, z), its RK4 step, and [`FidelityPlant`],
 //!   the stepping object that owns the tube delay lines (the closed loop
@@ -36,6 +39,7 @@
 pub mod extended;
 pub mod friction;
 pub mod iso6358;
+pub mod line;
 pub mod thermal;
 pub mod tube;
 pub mod valve;
@@ -79,6 +83,12 @@ impl Fidelity {
             t.validate()?;
         }
         Ok(())
+    }
+
+    /// The tube if it is the lumped one (`None` without a tube or with a
+    /// segmented line, whose volume, delay and friction are its own states).
+    pub fn lumped_tube(&self) -> Option<Tube> {
+        self.tube.and_then(|t| t.lumped())
     }
 
     /// Every option off.

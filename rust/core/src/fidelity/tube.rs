@@ -1,4 +1,6 @@
-//! Connecting tube between a valve and its chamber: a lumped model.
+//! Connecting tube between a valve and its chamber: a lumped model (and
+//! the parameters of the segmented line of [`super::line`], chosen with
+//! [`Tube::segments`]).
 //!
 //! Three effects, each switchable:
 //!
@@ -49,6 +51,10 @@ use serde::{Deserialize, Serialize};
 use crate::error::{CoreError, Result};
 use crate::params::Params;
 
+/// Most control volumes of a segmented line ([`Tube::segments`]): the line's
+/// states live in fixed arrays of this length (no allocation in a step).
+pub const MAX_SEGMENTS: usize = 32;
+
 /// Most steps a [`DelayLine`] may hold: 65 536 (3.3 s at dt = 5e-5 s, a
 /// tube of about 1 km; 6.6 s at 1e-4 s). Construction fails beyond it.
 pub const MAX_DELAY_STEPS: usize = 1 << 16;
@@ -73,14 +79,20 @@ pub struct Tube {
     pub viscosity: f64,
     /// delay the valve flow by L_t/c
     pub delay: bool,
-    /// put the friction pressure drop in series with the valve
+    /// put the friction pressure drop in series with the valve (in the
+    /// segmented line: the friction of each face; off, a frictionless line)
     pub resistance: bool,
+    /// `None`: the lumped tube of this module. `Some(N)`, N in
+    /// [[`Tube::SEGMENTS_MIN`], [`MAX_SEGMENTS`]]: the segmented
+    /// (finite-volume) line of [`super::line`], N control volumes in series
+    /// (then `delay` must be on: the line delays by its own waves)
+    pub segments: Option<usize>,
 }
 
 impl Tube {
     /// A tube of `length` and inner `diameter` (m) with delay and resistance on, μ of air at 20 °C.
     pub fn new(length: f64, diameter: f64) -> Result<Self> {
-        let t = Self { length, diameter, viscosity: MU_AIR, delay: true, resistance: true };
+        let t = Self { length, diameter, viscosity: MU_AIR, delay: true, resistance: true, segments: None };
         t.validate()?;
         Ok(t)
     }
@@ -90,8 +102,32 @@ impl Tube {
     /// Widest tube, m.
     pub const DIAMETER_MAX: f64 = 0.1;
 
+    /// Fewest segments of a segmented line.
+    pub const SEGMENTS_MIN: usize = 2;
+
+    /// A number of segments given as any integer `n`, checked within
+    /// [[`Tube::SEGMENTS_MIN`], [`MAX_SEGMENTS`]].
+    pub fn segments_from(n: i128) -> Result<usize> {
+        match usize::try_from(n) {
+            Ok(k) if (Self::SEGMENTS_MIN..=MAX_SEGMENTS).contains(&k) => Ok(k),
+            _ => Err(CoreError::arg(
+                "tube.segments",
+                n as f64,
+                format!("an integer in [{}, {MAX_SEGMENTS}]", Self::SEGMENTS_MIN),
+            )),
+        }
+    }
+
+    /// The same tube as a segmented line of `n` control volumes (checked).
+    pub fn segmented(self, n: usize) -> Result<Self> {
+        let t = Self { segments: Some(n), ..self };
+        t.validate()?;
+        Ok(t)
+    }
+
     /// Check length within (0, 100] m, diameter within (0, 0.1] m,
-    /// viscosity within (0, 1] Pa s.
+    /// viscosity within (0, 1] Pa s, segments (if any) within
+    /// [[`Tube::SEGMENTS_MIN`], [`MAX_SEGMENTS`]] and with the delay on.
     pub fn validate(&self) -> Result<()> {
         for (name, v, hi, unit) in [
             ("tube.length", self.length, Self::LENGTH_MAX, "m"),
@@ -100,7 +136,30 @@ impl Tube {
         ] {
             crate::error::positive_at_most(name, v, hi, unit)?;
         }
+        if let Some(n) = self.segments {
+            Self::segments_from(n as i128)?;
+            if !self.delay {
+                return Err(CoreError::arg(
+                    "tube.delay",
+                    0.0,
+                    "on with tube_segments (the segmented line delays by its own waves; the switch is the lumped tube's)",
+                ));
+            }
+        }
         Ok(())
+    }
+
+    /// The lumped tube's options (`None` for a segmented line, whose volume,
+    /// delay and friction live in its own states).
+    pub fn lumped(&self) -> Option<Self> {
+        self.segments.is_none().then_some(*self)
+    }
+
+    /// The share of the tube's volume and wall that its chamber counts as
+    /// its own: all of it for the lumped tube, the last half segment,
+    /// 1/(2N), for a segmented line ([`super::line`]).
+    pub fn chamber_share(&self) -> f64 {
+        self.segments.map_or(1.0, |n| 0.5 / n as f64)
     }
 
     /// Cross-section π D_t²/4, m².
@@ -172,9 +231,17 @@ impl TubeLaw {
     /// `p1² = p2² + sgn(q) Δ(|q|)` (0 when a backflow would need p1² < 0).
     #[inline]
     pub fn upstream(&self, q: f64, p2: f64) -> f64 {
+        (p2 * p2 + self.drop_sq(q)).max(0.0).sqrt()
+    }
+
+    /// The friction drop of flow `q` (kg/s, signed) in squared pressure,
+    /// Pa², signed as `q`: `p_1² − p_2² = f(Re) G² R T L_t/D_t` (module
+    /// docs), laminar `G/lam`, turbulent `G^(7/4)/turb`, G = |q|/(π D²/4).
+    #[inline]
+    pub fn drop_sq(&self, q: f64) -> f64 {
         let g = q.abs() / self.section;
         let delta = if g * self.re_d_mu <= self.re_tr { g / self.lam } else { g.powf(7.0 / 4.0) / self.turb };
-        (p2 * p2 + delta.copysign(q)).max(0.0).sqrt()
+        delta.copysign(q)
     }
 
     /// Signed flow from `p1` to `p2` (Pa), kg/s: [`Tube::flow`].
@@ -213,20 +280,29 @@ pub fn solve_node(valve: impl Fn(f64) -> f64, tube: &Tube, p_c: f64, rt: f64, lo
     }
     let p_t = law.upstream(q0, p_c).clamp(lo, hi);
     let f_t = h(p_t);
-    let (mut a, mut b, mut fa, mut fb) = if q0 > 0.0 && f_t <= 0.0 {
+    let (a, b, fa, fb) = if q0 > 0.0 && f_t <= 0.0 {
         (p_c, p_t, q0, f_t)
     } else if q0 < 0.0 && f_t >= 0.0 {
         (p_t, p_c, f_t, q0)
     } else {
         (lo, hi, h(lo), h(hi))
     };
+    illinois(h, [a, b], [fa, fb], 1e-13 * q0.abs(), 1e-14 * hi.abs())
+}
+
+/// The root of a decreasing `h` in the bracket `[a, b]` with `h(a) = fa`,
+/// `h(b) = fb` (`fa >= 0 >= fb` expected; an end where `h` already has
+/// the other sign is returned as it is), by the Illinois variant of regula
+/// falsi: until |h| <= `f_tol` or the bracket is `x_tol` wide, at most 200
+/// iterations (no allocation).
+pub fn illinois(h: impl Fn(f64) -> f64, bracket: [f64; 2], values: [f64; 2], f_tol: f64, x_tol: f64) -> f64 {
+    let ([mut a, mut b], [mut fa, mut fb]) = (bracket, values);
     if fa <= 0.0 {
         return a;
     }
     if fb >= 0.0 {
         return b;
     }
-    let tol = 1e-14 * hi.abs();
     let mut side = 0_i8;
     let mut c = a;
     for _ in 0..200 {
@@ -235,7 +311,7 @@ pub fn solve_node(valve: impl Fn(f64) -> f64, tube: &Tube, p_c: f64, rt: f64, lo
             c = 0.5 * (a + b);
         }
         let fc = h(c);
-        if fc.abs() <= 1e-13 * q0.abs() {
+        if fc.abs() <= f_tol {
             return c;
         }
         if fc < 0.0 {
@@ -253,7 +329,7 @@ pub fn solve_node(valve: impl Fn(f64) -> f64, tube: &Tube, p_c: f64, rt: f64, lo
             }
             side = 1;
         }
-        if b - a <= tol {
+        if b - a <= x_tol {
             break;
         }
     }
