@@ -113,7 +113,7 @@ VALID: dict[str, Any] = {
     "iso6358": (2e-8, 0.3, 0.5), "deadband": 0.02, "leakage": 1e-3, "heat_transfer": 30.0,
     "wall_temperature": 300.0, "supply_temperature": 293.15, "friction": "stribeck", "friction_static": 15.0,
     "friction_coulomb": 10.0, "friction_viscous": 13.1, "stribeck_velocity": 0.01, "friction_smoothing": 1e-3,
-    "tube_length": 0.3, "tube_diameter": 4e-3, "tube_delay": True, "tube_resistance": True,
+    "tube_length": 0.3, "tube_diameter": 4e-3, "tube_delay": True, "tube_resistance": True, "tube_segments": 4,
     "kv": 1.0, "cv": 1.0, "qn": 100.0, "b": 0.3, "m": 0.5,
     "FidelityPlant.fidelity": pc.Fidelity.full_plant(P), "FidelityPlant.dt": 1e-4,
 }
@@ -307,6 +307,9 @@ STRUCTURED: list[Callable[[Any], dict[str, Any]]] = [
     lambda c: {"fidelity": [pc.Fidelity(friction="lugre"), "full"]},
     lambda c: {"fidelity": [pc.Fidelity(tube_length=100.0), None], "substeps": 1000},
     lambda c: {"fidelity": [pc.Fidelity(heat_transfer=1e6, tube_length=0.01)] * 2, "substeps": 1},
+    lambda c: {"fidelity": [pc.Fidelity(tube_length=0.3, tube_segments=32), None], "substeps": 1},
+    lambda c: {"fidelity": [pc.Fidelity(tube_length=0.05, tube_segments=2, heat_transfer=1e6)] * 2, "substeps": 50},
+    lambda c: {"fidelity": [pc.Fidelity(tube_length=100.0, tube_diameter=0.1, tube_segments=32)] * 2},
     lambda c: {"fidelity": (pc.Fidelity(),)},
 ]
 

@@ -90,6 +90,33 @@ def test_the_papers_plant_is_bitwise_mains() -> None:
     assert not differ, f"the default plant's traces changed: {differ}"
 
 
+#: Digests of every column and the final state of full-plant runs, recorded with main's build (bfab9f0)
+#: before ``tube_segments`` existed: the lumped tubes and the full plant preset must give these bits.
+FULL_PLANT_DIGESTS = {
+    "fig4 sine": "c8ff2f3f2728c462",
+    "iso ctrl + lag": "02b63caa6c7d0447",
+    "tube no resistance": "dd08e7c29febf2e1",
+}
+
+
+def test_the_full_plant_and_the_lumped_tube_are_bitwise_mains() -> None:
+    def digest(r: pc.SimResult) -> str:
+        a = r.arrays()
+        return _digest(a, r.final_state, tuple(sorted(a)))
+
+    full = pc.Fidelity.full_plant(P)
+    c = pc.SlidingModeController(P)
+    iso = pc.SlidingModeController(P, iso6358=full.options()["iso6358"], deadband=0.02)
+    runs = {
+        "fig4 sine": lambda: pc.simulate(P, c, **SIM, fidelity=full),
+        "iso ctrl + lag": lambda: pc.simulate(P, iso, **SIM, fidelity=full, valve_time_constant=1.6e-3),
+        "tube no resistance": lambda: pc.simulate(
+            P, c, **SIM, fidelity=pc.Fidelity(tube_length=1.0, tube_resistance=False, heat_transfer=30.0)),
+    }
+    got = {name: digest(run()) for name, run in runs.items()}
+    assert got == FULL_PLANT_DIGESTS
+
+
 def test_fidelity_off_is_the_papers_plant_bitwise() -> None:
     c = pc.SlidingModeController(P)
     a = pc.simulate(P, c, **SIM)
@@ -326,3 +353,51 @@ def test_the_full_plant_steps_from_python() -> None:
         g.step(1.0, 0.0)
     with pytest.raises(pc.PneuctlTypeError):
         pc.FidelityPlant(P, None)
+
+
+def test_a_segmented_tube_from_python() -> None:
+    f = pc.Fidelity(tube_length=0.3, tube_segments=8)
+    o = f.options()
+    assert o["tube_segments"] == 8 and pc.Fidelity(**{k: v for k, v in o.items() if v is not None}) == f
+    assert "tube_segments=8" in repr(f) and pc.Fidelity(tube_length=0.3).options()["tube_segments"] is None
+    assert pickle.loads(pickle.dumps(f)) == f and copy.deepcopy(f) == f and f != pc.Fidelity(tube_length=0.3)
+    for kw, match in [({"tube_segments": 4}, "tube_segments needs tube_length"),
+                      ({"tube_length": 0.3, "tube_segments": 1}, r"tube\.segments = 1"),
+                      ({"tube_length": 0.3, "tube_segments": 33}, r"tube\.segments = 33"),
+                      ({"tube_length": 0.3, "tube_segments": -2}, r"tube\.segments = -2"),
+                      ({"tube_length": 0.3, "tube_segments": 4, "tube_delay": False}, r"tube\.delay")]:
+        with pytest.raises(pc.InputError, match=match):
+            pc.Fidelity(**kw)
+    for bad in (8.0, True, "8"):
+        with pytest.raises(pc.PneuctlTypeError, match="tube_segments"):
+            pc.Fidelity(tube_length=0.3, tube_segments=bad)
+    # the step limit: refused with the number of segments that fit, from the plant and from simulate
+    with pytest.raises(pc.InputError, match=r"tube_segments = 32 is invalid: must be <= 13 at dt = 0\.0001 s"):
+        pc.FidelityPlant(P, pc.Fidelity(tube_length=0.3, tube_segments=32), dt=1e-4)
+    with pytest.raises(pc.InputError, match="tube_segments"):
+        pc.simulate(P, pc.SlidingModeController(P), **SIM, substeps=2,
+                    fidelity=pc.Fidelity(tube_length=0.3, tube_segments=8))
+    # the lines' state: N nodes, all of the line's air in mass_in_transit, waves running after a valve step
+    plant = pc.FidelityPlant(P, f, dt=5e-5)
+    assert plant.line_state is not None and pc.FidelityPlant(P, pc.Fidelity(tube_length=0.3)).line_state is None
+    plant.step(P.valve_area_max, 0.0, n=10)
+    ls = plant.line_state
+    assert ls is not None and set(ls) == {"p", "m", "q"} and all(len(v[0]) == len(v[1]) == 8 for v in ls.values())
+    assert plant.mass_in_transit == pytest.approx((sum(ls["m"][0]), sum(ls["m"][1])), rel=1e-14)
+    assert ls["p"][0][0] > ls["p"][0][-1] and ls["q"][0][0] > 0.0 and plant.delay_steps == 0
+    # copies and pickles carry the lines: a copy steps on bitwise
+    twin = pickle.loads(pickle.dumps(plant))
+    other = copy.copy(plant)
+    for pl in (plant, twin, other):
+        pl.step(2e-6, -3e-6, n=37)
+    assert plant.ext_state == twin.ext_state == other.ext_state and plant.line_state == twin.line_state
+    plant.reset()
+    ls = plant.line_state
+    assert ls is not None and set(ls["p"][0]) == {plant.state[2]} and set(ls["q"][1]) == {0.0}
+    # a closed loop on the full plant with segmented tubes runs and differs from the lumped tubes
+    full = pc.Fidelity.full_plant(P)
+    lines = pc.Fidelity(**{k: v for k, v in full.options().items() if v is not None}, tube_segments=8)
+    c = pc.SlidingModeController(P)
+    a, b = pc.simulate(P, c, **SIM, fidelity=full), pc.simulate(P, c, **SIM, fidelity=lines)
+    assert b.t_a is not None and np.all(np.isfinite(b.f)) and not np.array_equal(a.f, b.f)
+    assert np.max(np.abs(a.x - b.x)) < 1e-3, "the same task: a few per cent apart, not another plant"

@@ -850,20 +850,36 @@ class Fidelity:
         assumptions for a 27 mm cylinder, to be identified.
 
     Tubes (lumped: dead volume, transport delay L/c, Blasius /
-    Hagen-Poiseuille resistance):
+    Hagen-Poiseuille resistance; or a segmented line):
         tube_length (float | None): length L_t of each valve-to-chamber
             tube, m, in (0, 100]. None: no tubes.
         tube_diameter (float): inner diameter D_t, m, in (0, 0.1] (default 4e-3).
         tube_delay (bool): delay the valve flow by L_t/c (default True).
         tube_resistance (bool): the friction pressure drop in series with
-            the valve (default True).
+            the valve (default True); with tube_segments, the friction of
+            the line (False: a frictionless line).
+        tube_segments (int | None): the tube as a segmented line of N
+            control volumes, N in [2, 32]: pressure waves travel along it,
+            reflect at its ends and ring near its quarter-wave frequency
+            c/(4 L_t) (the lumped tube has none of this). None (default): the
+            lumped tube. The air of the line follows the chambers' process,
+            so c = sqrt(n R T) (290 m/s at polytropic_n = 1), or about
+            sqrt(kappa R T) (343 m/s) with the energy equation. The plant
+            step must satisfy dt <= 1.3 L_t/(N c) (RK4 on the line's
+            waves): 0.3 m tubes take N <= 26 at dt = 5e-5 s, N <= 13 at 1e-4
+            s (22 and 11 with the energy equation); a longer step is refused
+            (InputError naming tube_segments). Needs tube_delay (the line
+            delays by its own waves). Validity: tube Mach number well below
+            1, the lumped law's friction (smooth tube, fully developed flow)
+            at every segment; resolves frequencies up to about c N/(4 L_t).
 
     A ``Fidelity`` is immutable; it copies and pickles. ``simulate`` and
     ``simulate_batch`` take it as ``fidelity=``.
 
     Raises:
         InputError: a value out of its bounds (the message names it), or
-            friction or tube keywords given without friction / tube_length.
+            friction or tube keywords given without friction / tube_length,
+            or tube_segments with tube_delay=False.
     """
 
     def __new__(
@@ -887,6 +903,7 @@ class Fidelity:
         tube_diameter: float | None = None,
         tube_delay: bool = True,
         tube_resistance: bool = True,
+        tube_segments: int | None = None,
     ) -> Self:
         """Options (SI units; bounds and sources in the class docstring and the Model page)."""
     @staticmethod
@@ -954,7 +971,8 @@ class FidelityPlant:
         params (ActuatorParams): the plant's physics.
         fidelity (Fidelity): its options.
         dt (float): RK4 step, s, within (0, 1] (default 1e-4); the tubes'
-            delay L/c must fit in 65536 steps.
+            delay L/c must fit in 65536 steps, a segmented line's step limit
+            hold (``Fidelity``'s tube_segments).
         state (tuple | None): initial (x, v, p_a, p_b) (chambers at the
             parameters' temperature, z = 0) or (x, v, p_a, p_b, t_a, t_b, z);
             default at rest as ``Plant``'s.
@@ -1038,7 +1056,19 @@ class FidelityPlant:
         """
     @property
     def mass_in_transit(self) -> tuple[float, float]:
-        """Air in transit in each tube (a, b), kg (0 without a delayed tube)."""
+        """Air in each tube (a, b) beyond what the chambers count, kg: a
+        lumped tube's air in transit in its delay line (0 after a reset and
+        without a delay), or all of a segmented line's air. Chamber air plus
+        this changes by exactly the valves' flow.
+        """
+    @property
+    def line_state(self) -> dict[str, tuple[tuple[float, ...], tuple[float, ...]]] | None:
+        """The segmented lines' state, or None without tube_segments: a dict of
+        ``p`` (node pressures, Pa), ``m`` (node air masses, kg) and ``q``
+        (face flows toward the chamber, kg/s), each a pair (tube a, tube b)
+        of N-tuples from the valve end (node 1, a half segment at the valve;
+        face N enters the chamber).
+        """
     @property
     def delay_steps(self) -> int:
         """The tubes' transport delay, in plant steps (0: none)."""

@@ -10,7 +10,7 @@ use pneuctl_core::fidelity::{
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::convert::{arg_bool, arg_class, arg_opt_real, arg_real, real, real_vec, type_name};
+use crate::convert::{arg_bool, arg_class, arg_opt_int, arg_opt_real, arg_real, real, real_vec, type_name};
 use crate::errors::{input_error, type_error, IntoPyResult};
 use crate::params::PyParams;
 use crate::persist::persist_cloned;
@@ -58,20 +58,36 @@ use crate::persist::persist_cloned;
 ///     assumptions for a 27 mm cylinder, to be identified.
 ///
 /// Tubes (lumped: dead volume, transport delay L/c, Blasius /
-/// Hagen-Poiseuille resistance):
+/// Hagen-Poiseuille resistance; or a segmented line):
 ///     tube_length (float | None): length L_t of each valve-to-chamber
 ///         tube, m, in (0, 100]. None: no tubes.
 ///     tube_diameter (float): inner diameter D_t, m, in (0, 0.1] (default 4e-3).
 ///     tube_delay (bool): delay the valve flow by L_t/c (default True).
 ///     tube_resistance (bool): the friction pressure drop in series with
-///         the valve (default True).
+///         the valve (default True); with tube_segments, the friction of
+///         the line (False: a frictionless line).
+///     tube_segments (int | None): the tube as a segmented line of N
+///         control volumes, N in [2, 32]: pressure waves travel along it,
+///         reflect at its ends and ring near its quarter-wave frequency
+///         c/(4 L_t) (the lumped tube has none of this). None (default): the
+///         lumped tube. The air of the line follows the chambers' process,
+///         so c = sqrt(n R T) (290 m/s at polytropic_n = 1), or about
+///         sqrt(kappa R T) (343 m/s) with the energy equation. The plant
+///         step must satisfy dt <= 1.3 L_t/(N c) (RK4 on the line's
+///         waves): 0.3 m tubes take N <= 26 at dt = 5e-5 s, N <= 13 at 1e-4
+///         s (22 and 11 with the energy equation); a longer step is refused
+///         (InputError naming tube_segments). Needs tube_delay (the line
+///         delays by its own waves). Validity: tube Mach number well below
+///         1, the lumped law's friction (smooth tube, fully developed flow)
+///         at every segment; resolves frequencies up to about c N/(4 L_t).
 ///
 /// A ``Fidelity`` is immutable; it copies and pickles. ``simulate`` and
 /// ``simulate_batch`` take it as ``fidelity=``.
 ///
 /// Raises:
 ///     InputError: a value out of its bounds (the message names it), or
-///         friction or tube keywords given without friction / tube_length.
+///         friction or tube keywords given without friction / tube_length,
+///         or tube_segments with tube_delay=False.
 #[pyclass(frozen, eq, name = "Fidelity", module = "pneuctl")]
 #[derive(PartialEq)]
 pub struct PyFidelity {
@@ -121,7 +137,7 @@ impl PyFidelity {
                         friction_static = None, friction_coulomb = None, friction_viscous = None,
                         stribeck_velocity = None, friction_smoothing = None, bristle_stiffness = None,
                         bristle_damping = None, tube_length = None, tube_diameter = None, tube_delay = true,
-                        tube_resistance = true))]
+                        tube_resistance = true, tube_segments = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         iso6358: Option<&Bound<'_, PyAny>>,
@@ -142,6 +158,7 @@ impl PyFidelity {
         #[pyo3(from_py_with = arg_opt_real)] tube_diameter: Option<f64>,
         #[pyo3(from_py_with = arg_bool)] tube_delay: bool,
         #[pyo3(from_py_with = arg_bool)] tube_resistance: bool,
+        #[pyo3(from_py_with = arg_opt_int)] tube_segments: Option<i64>,
     ) -> PyResult<Self> {
         let law = match iso6358 {
             Some(o) if !o.is_none() => FlowLaw::Iso6358(iso_triple(o, "iso6358")?),
@@ -190,8 +207,14 @@ impl PyFidelity {
         )?;
         let tube = match tube_length {
             None => {
-                if tube_diameter.is_some() {
-                    return Err(input_error("argument tube_diameter needs tube_length (no tube without a length)"));
+                for (name, given) in
+                    [("tube_diameter", tube_diameter.is_some()), ("tube_segments", tube_segments.is_some())]
+                {
+                    if given {
+                        return Err(input_error(format!(
+                            "argument {name} needs tube_length (no tube without a length)"
+                        )));
+                    }
                 }
                 None
             }
@@ -201,7 +224,7 @@ impl PyFidelity {
                 viscosity: pneuctl_core::fidelity::tube::MU_AIR,
                 delay: tube_delay,
                 resistance: tube_resistance,
-                segments: None,
+                segments: tube_segments.map(|n| Tube::segments_from(i128::from(n))).transpose().py()?,
             }),
         };
         let inner = Fidelity { valve: Valve { law, deadband, leakage }, heat, friction, tube };
@@ -317,6 +340,7 @@ impl PyFidelity {
         d.set_item("tube_diameter", f.tube.map(|t| t.diameter))?;
         d.set_item("tube_delay", f.tube.is_some_and(|t| t.delay))?;
         d.set_item("tube_resistance", f.tube.is_some_and(|t| t.resistance))?;
+        d.set_item("tube_segments", f.tube.and_then(|t| t.segments))?;
         Ok(d)
     }
 
@@ -406,7 +430,8 @@ const FULL_STATE_FIELDS: [&str; 10] = ["x", "v", "p_a", "p_b", "t_a", "t_b", "z"
 ///     params (ActuatorParams): the plant's physics.
 ///     fidelity (Fidelity): its options.
 ///     dt (float): RK4 step, s, within (0, 1] (default 1e-4); the tubes'
-///         delay L/c must fit in 65536 steps.
+///         delay L/c must fit in 65536 steps, a segmented line's step limit
+///         hold (``Fidelity``'s tube_segments).
 ///     state (tuple | None): initial (x, v, p_a, p_b) (chambers at the
 ///         parameters' temperature, z = 0) or (x, v, p_a, p_b, t_a, t_b, z);
 ///         default at rest as ``Plant``'s.
@@ -592,11 +617,32 @@ impl PyFidelityPlant {
         Ok(d)
     }
 
-    /// Air in transit in each tube (a, b), kg (0 without a delayed tube).
+    /// Air in each tube (a, b) beyond what the chambers count, kg: a
+    /// lumped tube's air in transit in its delay line (0 after a reset and
+    /// without a delay), or all of a segmented line's air. Chamber air plus
+    /// this changes by exactly the valves' flow.
     #[getter]
     fn mass_in_transit(&self) -> PyResult<(f64, f64)> {
         let m = self.plant()?.mass_in_transit();
         Ok((m[0], m[1]))
+    }
+
+    /// The segmented lines' state, or None without tube_segments: a dict of
+    /// ``p`` (node pressures, Pa), ``m`` (node air masses, kg) and ``q``
+    /// (face flows toward the chamber, kg/s), each a pair (tube a, tube b)
+    /// of N-tuples from the valve end (node 1, a half segment at the valve;
+    /// face N enters the chamber).
+    #[getter]
+    fn line_state<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let plant = self.plant()?;
+        let Some((line, ls)) = plant.line() else { return Ok(None) };
+        let d = PyDict::new(py);
+        let n = line.n;
+        for (name, v) in [("p", &ls.p), ("m", &ls.m), ("q", &ls.q)] {
+            let side = |j: usize| pyo3::types::PyTuple::new(py, v[j].iter().take(n));
+            d.set_item(name, (side(0)?, side(1)?))?;
+        }
+        Ok(Some(d))
     }
 
     /// The tubes' transport delay, in plant steps (0: none).
