@@ -394,10 +394,28 @@ def test_a_segmented_tube_from_python() -> None:
     plant.reset()
     ls = plant.line_state
     assert ls is not None and set(ls["p"][0]) == {plant.state[2]} and set(ls["q"][1]) == {0.0}
-    # a closed loop on the full plant with segmented tubes runs and differs from the lumped tubes
+
+
+def test_the_papers_loop_rings_at_the_lines_quarter_wave() -> None:
+    # The full plant with its 0.3 m tubes as lines: the sliding-mode loop (1 kHz) excites the lines'
+    # first resonance, which the lumped tubes (a pure delay) do not have: the stiffness error rings
+    # near c/(4L), c = sqrt(kappa R T) with the energy equation (measured: 2.8 % RMS at 261 Hz here,
+    # 0.01 % with the lumped tubes; the same at 25 us steps and 16 segments, see docs/model.md).
     full = pc.Fidelity.full_plant(P)
     lines = pc.Fidelity(**{k: v for k, v in full.options().items() if v is not None}, tube_segments=8)
     c = pc.SlidingModeController(P)
     a, b = pc.simulate(P, c, **SIM, fidelity=full), pc.simulate(P, c, **SIM, fidelity=lines)
-    assert b.t_a is not None and np.all(np.isfinite(b.f)) and not np.array_equal(a.f, b.f)
-    assert np.max(np.abs(a.x - b.x)) < 1e-3, "the same task: a few per cent apart, not another plant"
+    assert b.t_a is not None and np.all(np.isfinite(b.f))
+    assert np.max(np.abs(a.x - b.x)) < 1e-3, "the same task, tracked alike"
+
+    def stiffness_error(r: pc.SimResult) -> tuple[float, float]:
+        """RMS relative stiffness error after 0.1 s, and the frequency of its spectrum's peak (Hz)."""
+        m = r.t > 0.1
+        e = (r.k[m] - r.k_d[m]) / r.k_d[m]
+        spectrum = np.abs(np.fft.rfft((e - e.mean()) * np.hanning(e.size)))
+        return float(np.sqrt(np.mean(e**2))), float(np.fft.rfftfreq(e.size, r.t[1] - r.t[0])[np.argmax(spectrum)])
+
+    (rms_lumped, _), (rms_lines, f_ring) = stiffness_error(a), stiffness_error(b)
+    quarter = math.sqrt(P.kappa * P.gas_constant * P.temperature) / (4.0 * 0.3)
+    assert rms_lines > 10.0 * rms_lumped and rms_lines > 0.01
+    assert 0.8 * quarter < f_ring < 1.1 * quarter, (f_ring, quarter)

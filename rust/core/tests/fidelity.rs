@@ -790,11 +790,14 @@ fn segmented_line_answers_a_valve_step_after_l_over_c() {
     }
 }
 
-/// The gain |Q_N / Q_0| at `f` (Hz) of chamber a's tube: valve a opened as
-/// `amp` A_v,max sin(2 pi f t), flows from the plant's per-step ledgers,
-/// their Fourier coefficients over 20 periods after 0.15 s.
-fn tube_gain(p: &Params, fid: Fidelity, dt: f64, f: f64, amp: f64) -> f64 {
-    let mut plant = FidelityPlant::new(p.clone(), fid, dt, None).unwrap();
+/// The gain |Q_N / Q_0| at `f` (Hz) of chamber a's tube, the piston at
+/// `x0` (m): valve a opened as `amp` A_v,max sin(2 pi f t), flows from the
+/// plant's per-step ledgers, their Fourier coefficients over 20 periods
+/// after 0.15 s.
+fn tube_gain(p: &Params, fid: Fidelity, x0: f64, f: f64, amp: f64) -> f64 {
+    let dt = 5e-5;
+    let s0 = ExtState { x: x0, ..ExtState::rest(p) };
+    let mut plant = FidelityPlant::new(p.clone(), fid, dt, Some(s0)).unwrap();
     let w = 2.0 * core::f64::consts::PI * f;
     let settle = (0.15 / dt).round() as usize;
     let measure = (20.0 / (f * dt)).round() as usize;
@@ -817,9 +820,9 @@ fn tube_gain(p: &Params, fid: Fidelity, dt: f64, f: f64, amp: f64) -> f64 {
 
 /// The frequency (Hz) of the largest [`tube_gain`] over `f0 (1 + 0.02 k)`,
 /// k = -10..=10, refined by a parabola through the three best; and that gain.
-fn gain_peak(p: &Params, fid: Fidelity, f0: f64) -> (f64, f64) {
+fn gain_peak(p: &Params, fid: Fidelity, x0: f64, f0: f64) -> (f64, f64) {
     let fs: Vec<f64> = (-10..=10).map(|k| f0 * (1.0 + 0.02 * f64::from(k))).collect();
-    let gs: Vec<f64> = fs.iter().map(|&f| tube_gain(p, fid, 5e-5, f, 0.003)).collect();
+    let gs: Vec<f64> = fs.iter().map(|&f| tube_gain(p, fid, x0, f, 0.003)).collect();
     let k = (1..fs.len() - 1).max_by(|&a, &b| gs[a].total_cmp(&gs[b])).unwrap();
     let (g0, g1, g2) = (gs[k - 1], gs[k], gs[k + 1]);
     let shift = 0.5 * (g0 - g2) / (g0 - 2.0 * g1 + g2);
@@ -828,16 +831,18 @@ fn gain_peak(p: &Params, fid: Fidelity, f0: f64) -> (f64, f64) {
 
 #[test]
 fn segmented_line_rings_at_its_quarter_wave_and_the_lumped_tube_does_not() {
-    // Piston held (M = 1e6 kg), chamber a at x = 0: the line into the
-    // chamber's compliance resonates where cos y + (V_t/V_c) sin(y)/y = 0,
+    // Piston held (M = 1e6 kg) at x0: the line into the chamber's
+    // compliance V_c resonates where cos y + (V_t/V_c) sin(y)/y = 0,
     // y = omega L/c (just above the quarter wave c/(4L) of a line into an
-    // infinite volume). The lumped tube only delays: |Q_N/Q_0| = 1.
+    // infinite volume; by 1 % at V_t/V_c = 0.027). The lumped tube only
+    // delays: |Q_N/Q_0| = 1.
     let p = Params::with(&[("mass", 1.0e6)]).unwrap();
     let c = p.rt.sqrt();
-    for (len, d, n) in [(0.5, 4e-3, 8), (0.5, 4e-3, 4), (1.0, 2e-3, 16)] {
+    for (len, d, n, x0) in [(0.5, 4e-3, 8, 0.0), (0.5, 4e-3, 4, 0.0), (1.0, 2e-3, 16, 0.0), (0.5, 2e-3, 8, 0.045)] {
         let tube = line_tube(len, d, n);
         let fid = Fidelity { tube: Some(tube), ..Fidelity::default() };
-        let ratio = tube.volume() / (p.a_a * p.x_mid_a);
+        // the chamber's volume, with the last half segment it counts
+        let ratio = tube.volume() / (p.a_a * (p.x_mid_a + x0) + 0.5 * tube.volume() / n as f64);
         let (mut lo, mut hi) = (core::f64::consts::FRAC_PI_2, core::f64::consts::PI);
         for _ in 0..100 {
             let y = 0.5 * (lo + hi);
@@ -849,7 +854,7 @@ fn segmented_line_rings_at_its_quarter_wave_and_the_lumped_tube_does_not() {
         }
         let f_exact = lo * c / (2.0 * core::f64::consts::PI * len);
         let quarter = c / (4.0 * len);
-        let (f_peak, g_peak) = gain_peak(&p, fid, f_exact);
+        let (f_peak, g_peak) = gain_peak(&p, fid, x0, f_exact);
         println!(
             "{len} m x {} mm, N {n}: c/(4L) {quarter:.1} Hz, line into V_c (V_t/V_c {ratio:.3}) {f_exact:.1} Hz, \
              measured peak {f_peak:.1} Hz ({:+.2} %, {:+.2} % from c/(4L)), gain {g_peak:.1}",
@@ -859,11 +864,14 @@ fn segmented_line_rings_at_its_quarter_wave_and_the_lumped_tube_does_not() {
         );
         assert!(g_peak > 3.0, "a resonance: {g_peak}");
         assert!((f_peak / f_exact - 1.0).abs() < 0.015, "{f_peak} vs {f_exact}");
+        if ratio < 0.03 {
+            assert!((f_peak / quarter - 1.0).abs() < 0.02, "{f_peak} vs c/(4L) = {quarter}");
+        }
     }
     let lumped = Fidelity { tube: Some(Tube::new(0.5, 4e-3).unwrap()), ..Fidelity::default() };
     let quarter = c / 2.0;
     let gains: Vec<f64> =
-        [0.5, 1.0, 1.07, 1.5].iter().map(|&k| tube_gain(&p, lumped, 5e-5, k * quarter, 0.003)).collect();
+        [0.5, 1.0, 1.07, 1.5].iter().map(|&k| tube_gain(&p, lumped, 0.0, k * quarter, 0.003)).collect();
     println!("lumped 0.5 m x 4 mm: |Q_N/Q_0| at 0.5, 1, 1.07, 1.5 c/(4L): {gains:?}");
     assert!(gains.iter().all(|g| (g - 1.0).abs() < 0.02), "{gains:?}");
 }

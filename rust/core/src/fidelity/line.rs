@@ -112,8 +112,8 @@
 //! (the quasi-steady balance), as it should. Measured on a fill through
 //! 0.3 m × 4 mm, N = 8 (`cargo test --release -p pneuctl-core --test
 //! fidelity valve_node -- --nocapture`): chamber and valve-end pressures
-//! within 0.1-0.5 kPa of a run at a 50-100 times shorter step, against
-//! 20-150 kPa (chamber) and 50-290 kPa (valve end) with the explicit valve.
+//! within 70-450 Pa of a run at a 50-100 times shorter step, against
+//! 19-148 kPa (chamber) and 48-286 kPa (valve end) with the explicit valve.
 
 use serde::{Deserialize, Serialize};
 

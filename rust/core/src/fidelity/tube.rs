@@ -38,10 +38,10 @@
 //!
 //! # Validity
 //! The lumped model keeps the tube's mean behaviour: delay, resistance,
-//! capacity. It has no wave dynamics, so it holds for frequencies well
-//! below the tube's first acoustic resonance, about c/(4 L_t) (86 Hz for
-//! 1 m), and for tubes short enough that the delay is not longer than the
-//! buffer ([`MAX_DELAY_STEPS`] steps). The friction law assumes a smooth
+//! capacity. It has no wave dynamics (for those, the segmented line of
+//! [`super::line`]), so it holds for frequencies well below the tube's
+//! first acoustic resonance, about c/(4 L_t) (86 Hz for 1 m), and for
+//! tubes short enough that the delay is not longer than the buffer ([`MAX_DELAY_STEPS`] steps). The friction law assumes a smooth
 //! tube, fully developed flow and a tube Mach number well below
 //! 1/sqrt(k) (isothermal choking); beyond Re ≈ 1e5 Blasius underestimates f.
 //! Typical use: D_t 2-8 mm, L_t 0.1-5 m.
