@@ -755,11 +755,12 @@ def sweep(
             ``f(fn, iterable)`` yielding results in order (``map``,
             ``pool.map``), as scipy's ``workers=``. pneuctl imports none
             of them. On an executor each chunk runs on one thread unless
-            ``threads=`` says otherwise, always on a thread pool of the
-            chunk's own: rayon's global pool, which ``simulate_batch``
-            uses with ``threads=None``, hangs in a worker forked from a
-            process that has used it. Even so, prefer the "spawn" or
-            "forkserver" start methods for process pools.
+            ``threads=`` says otherwise (the executor gives the
+            parallelism); in this process, on one thread per core.
+            Forked workers are safe (a child forked after its parent ran
+            batches gets a thread pool of its own); prefer the "spawn" or
+            "forkserver" start methods for process pools anyway, as for
+            any threaded library.
         chunk_size: runs per chunk (default: chosen by
             :func:`auto_chunk_size` from the run cost and the executor's
             worker count).
@@ -849,11 +850,10 @@ def sweep(
     bounds = chunk_bounds(plan.n, size)
     threads = kwargs.get("threads")
     if threads is None:
-        # On an executor, one thread per chunk: the executor gives the parallelism (and a pool of the batch's
-        # own is fork-safe, where rayon's global one is not). In this process, one per core, as simulate_batch's
-        # default, but as a pool of the call's own: measured here, a small batch returns ~3.5 ms later from
-        # rayon's global pool (its sleeping threads) than from a fresh pool (~0.15 ms), a cost paid per chunk.
-        threads = 1 if executor is not None else _local_threads()
+        # On an executor, one thread per chunk: the executor gives the parallelism. In this process, one per
+        # core, simulate_batch's default (its shared pool: a small batch returns from it in ~0.12 ms, from a
+        # pool made for the call in ~0.19 ms, measured here).
+        threads = 1 if executor is not None else None
     plan.shared["threads"] = threads
     tasks = (plan.task(params, controller, a, b, reduce, seed) for a, b in bounds)
     out = _Collector(plan.n)
@@ -892,18 +892,6 @@ def sweep(
         overrides=overrides, chunks=tuple(bounds),
         chunk_seconds=np.array([out.seconds[a] for a, _ in bounds]), elapsed=time.perf_counter() - t0,
         workers=workers)
-
-
-def _local_threads() -> int:
-    """The cores this process may use (rayon's default: RAYON_NUM_THREADS, else the affinity mask)."""
-    env = os.environ.get("RAYON_NUM_THREADS", "")
-    if env.isdigit() and int(env) > 0:
-        return min(int(env), _core.MAX_THREADS)
-    try:
-        n = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        n = os.cpu_count() or 1
-    return max(1, min(n, _core.MAX_THREADS))
 
 
 def _cost(kwargs: Mapping[str, Any]) -> tuple[int, int]:
