@@ -79,8 +79,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     r.add_argument("--only", nargs="+", metavar="NAME", help="run only these scenarios (e.g. fig4 fig6)")
     r.add_argument("--quiet", action="store_true", help="no progress display")
     r.add_argument("--contact", choices=("full", "quick", "none"), default="full",
-                   help="the contact-stability study: full (default, 1-4 min on 2 cores), quick (reduced grid, "
-                        "about 10 s) or none")
+                   help="the contact-stability study: full (default, about 1 min on 2 cores), quick "
+                        "(reduced grid, about 6 s) or none")
     r.add_argument("--no-contact", action="store_true", help="skip the contact-stability study (= --contact none)")
     r.add_argument("--fidelity", choices=("full", "quick", "none"), default="full",
                    help="the paper's tasks on the full plant (ISO 6358 valve, energy equation, Stribeck, tubes): "
@@ -88,7 +88,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     r.set_defaults(func=_reproduce)
 
     c = sub.add_parser("contact", help="the contact-stability study: which mechanism gives stability, what the "
-                                       "second valve buys (1-4 min on 2 cores; --quick: about 10 s)")
+                                       "second valve buys (about 1 min on 2 cores; --quick: about 6 s)")
     c.add_argument("--out", default="pneuctl-results", help="output directory (default ./pneuctl-results)")
     c.add_argument("--quick", action="store_true", help="reduced grid: 3 walls, 3 seeds, fewer sweep values")
     c.add_argument("--seeds", type=int, default=None, help="noise seeds per cell (default 10, quick 3)")
