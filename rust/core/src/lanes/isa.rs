@@ -33,13 +33,16 @@ use core::arch::x86_64::{
     _mm256_movemask_pd, _mm256_mul_pd, _mm256_or_pd, _mm256_set1_epi64x, _mm256_set1_pd, _mm256_slli_epi64,
     _mm256_sqrt_pd, _mm256_storeu_pd, _mm256_storeu_si256, _mm256_sub_pd, _mm256_xor_pd, _mm512_abs_pd,
     _mm512_add_epi64, _mm512_add_pd, _mm512_and_si512, _mm512_castpd_si512, _mm512_castsi512_pd, _mm512_cmp_pd_mask,
-    _mm512_div_pd, _mm512_i64gather_pd, _mm512_loadu_epi64, _mm512_loadu_pd, _mm512_mask_add_epi64,
-    _mm512_mask_blend_pd, _mm512_max_pd, _mm512_min_epu64, _mm512_min_pd, _mm512_mul_pd, _mm512_set1_epi64,
-    _mm512_set1_pd, _mm512_slli_epi64, _mm512_sqrt_pd, _mm512_storeu_epi64, _mm512_storeu_pd, _mm512_sub_pd,
-    _mm512_xor_si512, _mm_add_pd, _mm_and_pd, _mm_andnot_pd, _mm_castpd_si128, _mm_cmpeq_pd, _mm_cmpge_pd,
-    _mm_cmpgt_pd, _mm_cmple_pd, _mm_cmplt_pd, _mm_div_pd, _mm_max_pd, _mm_min_pd, _mm_movemask_pd, _mm_mul_pd,
-    _mm_or_pd, _mm_set1_pd, _mm_sqrt_pd, _mm_storeu_pd, _mm_storeu_si128, _mm_sub_pd, _mm_xor_pd, _CMP_EQ_OQ,
-    _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ, _CMP_LT_OQ,
+    _mm512_div_pd, _mm512_loadu_epi64, _mm512_loadu_pd, _mm512_mask_add_epi64, _mm512_mask_blend_pd, _mm512_max_pd,
+    _mm512_min_epu64, _mm512_min_pd, _mm512_mul_pd, _mm512_set1_epi64, _mm512_set1_pd, _mm512_sqrt_pd,
+    _mm512_storeu_epi64, _mm512_storeu_pd, _mm512_sub_pd, _mm512_xor_si512, _mm_add_pd, _mm_and_pd, _mm_andnot_pd,
+    _mm_castpd_si128, _mm_cmpeq_pd, _mm_cmpge_pd, _mm_cmpgt_pd, _mm_cmple_pd, _mm_cmplt_pd, _mm_div_pd, _mm_max_pd,
+    _mm_min_pd, _mm_movemask_pd, _mm_mul_pd, _mm_or_pd, _mm_set1_pd, _mm_sqrt_pd, _mm_storeu_pd, _mm_storeu_si128,
+    _mm_sub_pd, _mm_xor_pd, _CMP_EQ_OQ, _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ, _CMP_LT_OQ,
+};
+use core::arch::x86_64::{
+    _mm512_load_pd, _mm512_permutex2var_pd, _mm512_set_epi64, _mm512_shuffle_f64x2, _mm512_unpackhi_pd,
+    _mm512_unpacklo_pd,
 };
 use core::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
 
@@ -829,27 +832,66 @@ impl Isa<8> for Avx512 {
         avx512!({
             // Row min(bits & 0xff, SEGMENTS) + ROWS (inverse) of the table at
             // the lane's offset (a table's, by `Tables`' construction): every
-            // double read, 8 row + k for k <= 6, lies inside `rows`.
+            // row read lies inside `rows`.
             let j = _mm512_and_si512(_mm512_castpd_si512(t), _mm512_set1_epi64(0xff));
             let j = _mm512_min_epu64(j, _mm512_set1_epi64(seg));
             let j = _mm512_mask_add_epi64(j, inverse, j, _mm512_set1_epi64(rows));
             let o = _mm512_loadu_epi64(off.as_ptr().cast());
-            let at = _mm512_slli_epi64::<3>(_mm512_add_epi64(j, o));
-            [
-                _mm512_i64gather_pd::<8>(at, base),
-                _mm512_i64gather_pd::<8>(at, base.add(1)),
-                _mm512_i64gather_pd::<8>(at, base.add(2)),
-                _mm512_i64gather_pd::<8>(at, base.add(3)),
-                _mm512_i64gather_pd::<8>(at, base.add(4)),
-                _mm512_i64gather_pd::<8>(at, base.add(5)),
-                _mm512_i64gather_pd::<8>(at, base.add(6)),
-            ]
+            let mut at = [0u64; 8];
+            _mm512_storeu_epi64(at.as_mut_ptr().cast(), _mm512_add_epi64(j, o));
+            // Each lane's row, a cache line (`Row`), in one load; then the
+            // 8 x 8 transpose (23 shuffles) instead of 7 gathers.
+            #[allow(clippy::cast_possible_truncation)]
+            let row = |i: usize| _mm512_load_pd(base.add(8 * at[i] as usize));
+            let (r0, r1, r2, r3) = (row(0), row(1), row(2), row(3));
+            let (r4, r5, r6, r7) = (row(4), row(5), row(6), row(7));
+            transpose8(r0, r1, r2, r3, r4, r5, r6, r7)
         })
     }
     fn period(self, g: &Group<8, Self>, s: &mut State<8, Self>, u: &Inputs<8, Self>, steps: u64) -> Period<8, Self> {
         // SAFETY: an `Avx512` exists only if `Avx512::new` found AVX-512 F on this CPU.
         unsafe { period_avx512(g, s, u, steps) }
     }
+}
+
+/// Columns 0..7 of the 8 x 8 matrix whose rows are `r0..r7` (lane i of
+/// column k is `r_i[k]`): unpacks, two-source permutes, 128-bit shuffles.
+#[inline(always)]
+#[allow(clippy::too_many_arguments, clippy::many_single_char_names)]
+fn transpose8(
+    r0: __m512d,
+    r1: __m512d,
+    r2: __m512d,
+    r3: __m512d,
+    r4: __m512d,
+    r5: __m512d,
+    r6: __m512d,
+    r7: __m512d,
+) -> [__m512d; 7] {
+    avx512!({
+        // t0 = [r0.0 r1.0 r0.2 r1.2 r0.4 r1.4 r0.6 r1.6], t1 the odd columns
+        let (t0, t1) = (_mm512_unpacklo_pd(r0, r1), _mm512_unpackhi_pd(r0, r1));
+        let (t2, t3) = (_mm512_unpacklo_pd(r2, r3), _mm512_unpackhi_pd(r2, r3));
+        let (t4, t5) = (_mm512_unpacklo_pd(r4, r5), _mm512_unpackhi_pd(r4, r5));
+        let (t6, t7) = (_mm512_unpacklo_pd(r6, r7), _mm512_unpackhi_pd(r6, r7));
+        // s0 = [r0.0 r1.0 r2.0 r3.0 r0.4 r1.4 r2.4 r3.4], s1 the same of columns 2 and 6
+        let lo = _mm512_set_epi64(13, 12, 5, 4, 9, 8, 1, 0);
+        let hi = _mm512_set_epi64(15, 14, 7, 6, 11, 10, 3, 2);
+        let (s0, s1) = (_mm512_permutex2var_pd(t0, lo, t2), _mm512_permutex2var_pd(t0, hi, t2));
+        let (s2, s3) = (_mm512_permutex2var_pd(t1, lo, t3), _mm512_permutex2var_pd(t1, hi, t3));
+        let (s4, s5) = (_mm512_permutex2var_pd(t4, lo, t6), _mm512_permutex2var_pd(t4, hi, t6));
+        let (s6, s7) = (_mm512_permutex2var_pd(t5, lo, t7), _mm512_permutex2var_pd(t5, hi, t7));
+        // column k: the low (k < 4) or high halves of the rows' s's
+        [
+            _mm512_shuffle_f64x2::<0x44>(s0, s4),
+            _mm512_shuffle_f64x2::<0x44>(s2, s6),
+            _mm512_shuffle_f64x2::<0x44>(s1, s5),
+            _mm512_shuffle_f64x2::<0x44>(s3, s7),
+            _mm512_shuffle_f64x2::<0xee>(s0, s4),
+            _mm512_shuffle_f64x2::<0xee>(s2, s6),
+            _mm512_shuffle_f64x2::<0xee>(s1, s5),
+        ]
+    })
 }
 
 /// An instruction set's vectors two at a time: `2 W` lanes whose every
