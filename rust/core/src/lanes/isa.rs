@@ -29,16 +29,16 @@
 use core::arch::x86_64::{
     __m128d, __m256d, __m512d, __mmask8, _mm256_add_epi64, _mm256_add_pd, _mm256_and_pd, _mm256_and_si256,
     _mm256_andnot_pd, _mm256_blendv_epi8, _mm256_blendv_pd, _mm256_castpd_si256, _mm256_cmp_pd, _mm256_cmpgt_epi64,
-    _mm256_div_pd, _mm256_i64gather_pd, _mm256_loadu_pd, _mm256_loadu_si256, _mm256_max_pd, _mm256_min_pd,
-    _mm256_movemask_pd, _mm256_mul_pd, _mm256_or_pd, _mm256_set1_epi64x, _mm256_set1_pd, _mm256_slli_epi64,
-    _mm256_sqrt_pd, _mm256_storeu_pd, _mm256_storeu_si256, _mm256_sub_pd, _mm256_xor_pd, _mm512_abs_pd,
-    _mm512_add_epi64, _mm512_add_pd, _mm512_and_si512, _mm512_castpd_si512, _mm512_castsi512_pd, _mm512_cmp_pd_mask,
-    _mm512_div_pd, _mm512_loadu_epi64, _mm512_loadu_pd, _mm512_mask_add_epi64, _mm512_mask_blend_pd, _mm512_max_pd,
-    _mm512_min_epu64, _mm512_min_pd, _mm512_mul_pd, _mm512_set1_epi64, _mm512_set1_pd, _mm512_sqrt_pd,
-    _mm512_storeu_epi64, _mm512_storeu_pd, _mm512_sub_pd, _mm512_xor_si512, _mm_add_pd, _mm_and_pd, _mm_andnot_pd,
-    _mm_castpd_si128, _mm_cmpeq_pd, _mm_cmpge_pd, _mm_cmpgt_pd, _mm_cmple_pd, _mm_cmplt_pd, _mm_div_pd, _mm_max_pd,
-    _mm_min_pd, _mm_movemask_pd, _mm_mul_pd, _mm_or_pd, _mm_set1_pd, _mm_sqrt_pd, _mm_storeu_pd, _mm_storeu_si128,
-    _mm_sub_pd, _mm_xor_pd, _CMP_EQ_OQ, _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ, _CMP_LT_OQ,
+    _mm256_div_pd, _mm256_i64gather_pd, _mm256_loadu_si256, _mm256_max_pd, _mm256_min_pd, _mm256_movemask_pd,
+    _mm256_mul_pd, _mm256_or_pd, _mm256_set1_epi64x, _mm256_set1_pd, _mm256_slli_epi64, _mm256_sqrt_pd,
+    _mm256_storeu_si256, _mm256_sub_pd, _mm256_xor_pd, _mm512_abs_pd, _mm512_add_epi64, _mm512_add_pd,
+    _mm512_and_si512, _mm512_castpd_si512, _mm512_castsi512_pd, _mm512_cmp_pd_mask, _mm512_div_pd, _mm512_loadu_epi64,
+    _mm512_mask_add_epi64, _mm512_mask_blend_pd, _mm512_max_pd, _mm512_min_epu64, _mm512_min_pd, _mm512_mul_pd,
+    _mm512_set1_epi64, _mm512_set1_pd, _mm512_sqrt_pd, _mm512_storeu_epi64, _mm512_sub_pd, _mm512_xor_si512,
+    _mm_add_pd, _mm_and_pd, _mm_andnot_pd, _mm_castpd_si128, _mm_cmpeq_pd, _mm_cmpge_pd, _mm_cmpgt_pd, _mm_cmple_pd,
+    _mm_cmplt_pd, _mm_div_pd, _mm_max_pd, _mm_min_pd, _mm_movemask_pd, _mm_mul_pd, _mm_or_pd, _mm_set1_pd, _mm_sqrt_pd,
+    _mm_storeu_pd, _mm_storeu_si128, _mm_sub_pd, _mm_xor_pd, _CMP_EQ_OQ, _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ,
+    _CMP_LT_OQ,
 };
 use core::arch::x86_64::{
     _mm512_load_pd, _mm512_permutex2var_pd, _mm512_set_epi64, _mm512_shuffle_f64x2, _mm512_unpackhi_pd,
@@ -558,13 +558,15 @@ impl Isa<4> for Avx2 {
     }
     #[inline(always)]
     fn load_v(self, a: [f64; 4]) -> __m256d {
-        avx!(_mm256_loadu_pd(a.as_ptr()))
+        // SAFETY: the same 32 bytes, any bit pattern a valid value of either.
+        // Not the intrinsic: from code compiled without its instruction set
+        // (the group's loop) that would be a call, not an instruction.
+        unsafe { core::mem::transmute::<[f64; 4], __m256d>(a) }
     }
     #[inline(always)]
     fn store_v(self, v: __m256d) -> [f64; 4] {
-        let mut a = [0.0; 4];
-        avx!(_mm256_storeu_pd(a.as_mut_ptr(), v));
-        a
+        // SAFETY: as `load_v`.
+        unsafe { core::mem::transmute::<__m256d, [f64; 4]>(v) }
     }
     #[inline(always)]
     fn add_v(self, a: __m256d, b: __m256d) -> __m256d {
@@ -726,13 +728,15 @@ impl Isa<8> for Avx512 {
     }
     #[inline(always)]
     fn load_v(self, a: [f64; 8]) -> __m512d {
-        avx512!(_mm512_loadu_pd(a.as_ptr()))
+        // SAFETY: the same 64 bytes, any bit pattern a valid value of either.
+        // Not the intrinsic: from code compiled without its instruction set
+        // (the group's loop) that would be a call, not an instruction.
+        unsafe { core::mem::transmute::<[f64; 8], __m512d>(a) }
     }
     #[inline(always)]
     fn store_v(self, v: __m512d) -> [f64; 8] {
-        let mut a = [0.0; 8];
-        avx512!(_mm512_storeu_pd(a.as_mut_ptr(), v));
-        a
+        // SAFETY: as `load_v`.
+        unsafe { core::mem::transmute::<__m512d, [f64; 8]>(v) }
     }
     #[inline(always)]
     fn add_v(self, a: __m512d, b: __m512d) -> __m512d {
