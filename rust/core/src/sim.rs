@@ -475,6 +475,26 @@ impl Rows {
         }
     }
 
+    /// The next sample's row, to be filled in place and then taken by
+    /// [`Rows::commit`] (or left to be overwritten).
+    #[inline]
+    pub(crate) fn slot(&mut self) -> &mut Row {
+        &mut self.rows[self.len]
+    }
+
+    /// Take the row [`Rows::slot`] holds, with the period's wall-force peak
+    /// and contact losses; hand a full block to `rec`.
+    #[inline]
+    pub(crate) fn commit<R: Record + ?Sized>(&mut self, peak: f64, losses: f64, rec: &mut R) {
+        let row = &mut self.rows[self.len];
+        (row.f_env_peak, row.contact_losses) = (peak, losses);
+        self.len += 1;
+        if self.len == Self::BLOCK {
+            rec.record(&self.rows);
+            self.len = 0;
+        }
+    }
+
     /// Hand what is held to `rec`.
     pub(crate) fn flush<R: Record + ?Sized>(&mut self, rec: &mut R) {
         rec.record(&self.rows[..self.len]);

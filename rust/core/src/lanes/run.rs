@@ -8,7 +8,7 @@ use crate::error::{CoreError, Result};
 use crate::model::State;
 use crate::plant::Plant;
 use crate::reference::SinCosMemo;
-use crate::sim::{run, samples_per_poll, Controls, Record, Rows, Sample, Setup};
+use crate::sim::{run, samples_per_poll, Controls, Record, Rows, Setup};
 
 /// Whether two runs can share a group: they sample at the same instants,
 /// the same number of times, with the same plant step, and record the same
@@ -47,7 +47,8 @@ pub(crate) fn run_group<const W: usize, I: Isa<W>, R: Record + ?Sized>(
 ) {
     let k = runs.len();
     debug_assert!((1..=W).contains(&k) && out.len() == k);
-    let setup = |l: usize| runs[l.min(k - 1)].0;
+    let lanes: [&Setup; W] = core::array::from_fn(|l| runs[l.min(k - 1)].0);
+    let setup = |l: usize| lanes[l];
     let first = setup(0);
     let dt = first.dt_control / first.substeps as f64;
     // A lane whose run the scalar loop would refuse is dead from the start
@@ -78,7 +79,6 @@ pub(crate) fn run_group<const W: usize, I: Isa<W>, R: Record + ?Sized>(
     let mut memo = SinCosMemo::default();
     let per_poll = samples_per_poll(first, W);
     let mut until_poll = per_poll;
-    let mut samples: [Option<Sample>; W] = [None; W];
     let mut rows: [Rows; W] = core::array::from_fn(|_| Rows::new());
     for i in 0..n {
         until_poll -= 1;
@@ -93,13 +93,17 @@ pub(crate) fn run_group<const W: usize, I: Isa<W>, R: Record + ?Sized>(
         }
         let (x, v, p_a, p_b) = (st.x.to_array(), st.v.to_array(), st.p_a.to_array(), st.p_b.to_array());
         let (mut area_a, mut area_b, mut f_ext, mut f_env) = ([0.0; W], [0.0; W], [0.0; W], [0.0; W]);
+        let record = first.record_every != 0 && i % first.record_every == 0;
         for l in 0..W {
-            samples[l] = None;
             let Some(c) = controls[l].as_mut().filter(|_| !dead[l]) else { continue };
             match c.sample(i, &State::new(x[l], v[l], p_a[l], p_b[l]), &mut memo) {
                 Ok(smp) => {
                     (area_a[l], area_b[l], f_ext[l], f_env[l]) = (smp.u.area_a, smp.u.area_b, smp.u.f_ext, smp.f_env);
-                    samples[l] = Some(smp);
+                    // The row, but for what the period adds (`Rows::commit`);
+                    // lanes past the last run record nowhere.
+                    if record && l < k {
+                        *rows[l].slot() = smp.row(&setup(l).plant, 0.0, 0.0);
+                    }
                 }
                 Err(_) => dead[l] = true,
             }
@@ -112,12 +116,11 @@ pub(crate) fn run_group<const W: usize, I: Isa<W>, R: Record + ?Sized>(
         };
         let period = isa.period(&g, &mut st, &u, (i * first.substeps) as u64);
         let failed = period.failed.bits();
-        let record = first.record_every != 0 && i % first.record_every == 0;
         let (peak, losses) = (period.peak.to_array(), period.losses.to_array());
-        for (l, (s, rec)) in runs.iter_mut().enumerate() {
+        for (l, (_, rec)) in runs.iter_mut().enumerate() {
             dead[l] |= failed >> l & 1 == 1;
-            if let (false, true, Some(smp)) = (dead[l], record, &samples[l]) {
-                rows[l].push(smp.row(&s.plant, peak[l], losses[l]), &mut **rec);
+            if record && !dead[l] {
+                rows[l].commit(peak[l], losses[l], &mut **rec);
             }
         }
         if dead[..k].iter().all(|&d| d) {
