@@ -29,20 +29,19 @@
 use core::arch::x86_64::{
     __m128d, __m256d, __m512d, __mmask8, _mm256_add_epi64, _mm256_add_pd, _mm256_and_pd, _mm256_and_si256,
     _mm256_andnot_pd, _mm256_blendv_epi8, _mm256_blendv_pd, _mm256_castpd_si256, _mm256_cmp_pd, _mm256_cmpgt_epi64,
-    _mm256_div_pd, _mm256_i64gather_pd, _mm256_loadu_si256, _mm256_max_pd, _mm256_min_pd, _mm256_movemask_pd,
-    _mm256_mul_pd, _mm256_or_pd, _mm256_set1_epi64x, _mm256_set1_pd, _mm256_slli_epi64, _mm256_sqrt_pd,
-    _mm256_storeu_si256, _mm256_sub_pd, _mm256_xor_pd, _mm512_abs_pd, _mm512_add_epi64, _mm512_add_pd,
-    _mm512_and_si512, _mm512_castpd_si512, _mm512_castsi512_pd, _mm512_cmp_pd_mask, _mm512_div_pd, _mm512_loadu_epi64,
-    _mm512_mask_add_epi64, _mm512_mask_blend_pd, _mm512_max_pd, _mm512_min_epu64, _mm512_min_pd, _mm512_mul_pd,
-    _mm512_set1_epi64, _mm512_set1_pd, _mm512_sqrt_pd, _mm512_storeu_epi64, _mm512_sub_pd, _mm512_xor_si512,
-    _mm_add_pd, _mm_and_pd, _mm_andnot_pd, _mm_castpd_si128, _mm_cmpeq_pd, _mm_cmpge_pd, _mm_cmpgt_pd, _mm_cmple_pd,
-    _mm_cmplt_pd, _mm_div_pd, _mm_max_pd, _mm_min_pd, _mm_movemask_pd, _mm_mul_pd, _mm_or_pd, _mm_set1_pd, _mm_sqrt_pd,
-    _mm_storeu_pd, _mm_storeu_si128, _mm_sub_pd, _mm_xor_pd, _CMP_EQ_OQ, _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ,
-    _CMP_LT_OQ,
+    _mm256_div_pd, _mm256_loadu_si256, _mm256_max_pd, _mm256_min_pd, _mm256_movemask_pd, _mm256_mul_pd, _mm256_or_pd,
+    _mm256_set1_epi64x, _mm256_set1_pd, _mm256_sqrt_pd, _mm256_storeu_si256, _mm256_sub_pd, _mm256_xor_pd,
+    _mm512_abs_pd, _mm512_add_epi64, _mm512_add_pd, _mm512_and_si512, _mm512_castpd_si512, _mm512_castsi512_pd,
+    _mm512_cmp_pd_mask, _mm512_div_pd, _mm512_loadu_epi64, _mm512_mask_add_epi64, _mm512_mask_blend_pd, _mm512_max_pd,
+    _mm512_min_epu64, _mm512_min_pd, _mm512_mul_pd, _mm512_set1_epi64, _mm512_set1_pd, _mm512_sqrt_pd,
+    _mm512_storeu_epi64, _mm512_sub_pd, _mm512_xor_si512, _mm_add_pd, _mm_and_pd, _mm_andnot_pd, _mm_castpd_si128,
+    _mm_cmpeq_pd, _mm_cmpge_pd, _mm_cmpgt_pd, _mm_cmple_pd, _mm_cmplt_pd, _mm_div_pd, _mm_max_pd, _mm_min_pd,
+    _mm_movemask_pd, _mm_mul_pd, _mm_or_pd, _mm_set1_pd, _mm_sqrt_pd, _mm_storeu_pd, _mm_storeu_si128, _mm_sub_pd,
+    _mm_xor_pd, _CMP_EQ_OQ, _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ, _CMP_LT_OQ,
 };
 use core::arch::x86_64::{
-    _mm512_load_pd, _mm512_permutex2var_pd, _mm512_set_epi64, _mm512_shuffle_f64x2, _mm512_unpackhi_pd,
-    _mm512_unpacklo_pd,
+    _mm256_load_pd, _mm256_permute2f128_pd, _mm256_unpackhi_pd, _mm256_unpacklo_pd, _mm512_load_pd,
+    _mm512_permutex2var_pd, _mm512_set_epi64, _mm512_shuffle_f64x2, _mm512_unpackhi_pd, _mm512_unpacklo_pd,
 };
 use core::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
 
@@ -664,21 +663,39 @@ impl Isa<4> for Avx2 {
         avx!({
             // Row min(bits & 0xff, SEGMENTS) + ROWS (inverse) of the table at
             // the lane's offset (a table's, by `Tables`' construction): every
-            // double read, 8 row + k for k <= 6, lies inside `rows`.
+            // row read lies inside `rows`.
             let j = _mm256_and_si256(_mm256_castpd_si256(t), _mm256_set1_epi64x(0xff));
             let seg = _mm256_set1_epi64x(seg);
             let j = _mm256_blendv_epi8(j, seg, _mm256_cmpgt_epi64(j, seg));
             let j = _mm256_add_epi64(j, _mm256_and_si256(_mm256_castpd_si256(inverse), _mm256_set1_epi64x(rows)));
             let o = _mm256_loadu_si256(off.as_ptr().cast());
-            let at = _mm256_slli_epi64::<3>(_mm256_add_epi64(j, o));
+            let mut at = [0u64; 4];
+            _mm256_storeu_si256(at.as_mut_ptr().cast(), _mm256_add_epi64(j, o));
+            // Each lane's row (a cache line, `Row`) in two loads, then two
+            // 4 x 4 transposes (15 shuffles) instead of 7 gathers.
+            #[allow(clippy::cast_possible_truncation)]
+            let row = |i: usize| base.add(8 * at[i] as usize);
+            let (a0, a1, a2, a3) =
+                (_mm256_load_pd(row(0)), _mm256_load_pd(row(1)), _mm256_load_pd(row(2)), _mm256_load_pd(row(3)));
+            let (b0, b1, b2, b3) = (
+                _mm256_load_pd(row(0).add(4)),
+                _mm256_load_pd(row(1).add(4)),
+                _mm256_load_pd(row(2).add(4)),
+                _mm256_load_pd(row(3).add(4)),
+            );
+            // [r0.k r1.k r0.k+2 r1.k+2] for k = 0, 1, then the 128-bit halves
+            let (t0, t1) = (_mm256_unpacklo_pd(a0, a1), _mm256_unpackhi_pd(a0, a1));
+            let (t2, t3) = (_mm256_unpacklo_pd(a2, a3), _mm256_unpackhi_pd(a2, a3));
+            let (u0, u1) = (_mm256_unpacklo_pd(b0, b1), _mm256_unpackhi_pd(b0, b1));
+            let (u2, u3) = (_mm256_unpacklo_pd(b2, b3), _mm256_unpackhi_pd(b2, b3));
             [
-                _mm256_i64gather_pd::<8>(base, at),
-                _mm256_i64gather_pd::<8>(base.add(1), at),
-                _mm256_i64gather_pd::<8>(base.add(2), at),
-                _mm256_i64gather_pd::<8>(base.add(3), at),
-                _mm256_i64gather_pd::<8>(base.add(4), at),
-                _mm256_i64gather_pd::<8>(base.add(5), at),
-                _mm256_i64gather_pd::<8>(base.add(6), at),
+                _mm256_permute2f128_pd::<0x20>(t0, t2),
+                _mm256_permute2f128_pd::<0x20>(t1, t3),
+                _mm256_permute2f128_pd::<0x31>(t0, t2),
+                _mm256_permute2f128_pd::<0x31>(t1, t3),
+                _mm256_permute2f128_pd::<0x20>(u0, u2),
+                _mm256_permute2f128_pd::<0x20>(u1, u3),
+                _mm256_permute2f128_pd::<0x31>(u0, u2),
             ]
         })
     }
