@@ -457,8 +457,10 @@ pub(crate) struct Rows {
 }
 
 impl Rows {
-    /// Samples in a block.
-    pub(crate) const BLOCK: usize = 16;
+    /// Samples in a block (32: each channel written 256 bytes at a time; a
+    /// batch with the trace took 7 % less than with 16, `simulate` 1.5 %,
+    /// BENCHMARKS.md).
+    pub(crate) const BLOCK: usize = 32;
 
     pub(crate) fn new() -> Self {
         Self { rows: [Row::default(); Self::BLOCK], len: 0 }

@@ -79,7 +79,8 @@ pub(crate) fn run_group<const W: usize, I: Isa<W>, R: Record + ?Sized>(
     let mut memo = SinCosMemo::default();
     let per_poll = samples_per_poll(first, W);
     let mut until_poll = per_poll;
-    let mut rows: [Rows; W] = core::array::from_fn(|_| Rows::new());
+    // On the heap: W blocks of rows (~7.5 kB each) are too much for a stack.
+    let mut rows: Vec<Rows> = (0..W).map(|_| Rows::new()).collect();
     for i in 0..n {
         until_poll -= 1;
         if until_poll == 0 {
