@@ -866,7 +866,7 @@ impl Isa<8> for Avx512 {
             let row = |i: usize| _mm512_load_pd(base.add(8 * at[i] as usize));
             let (r0, r1, r2, r3) = (row(0), row(1), row(2), row(3));
             let (r4, r5, r6, r7) = (row(4), row(5), row(6), row(7));
-            transpose8(r0, r1, r2, r3, r4, r5, r6, r7)
+            transpose8(self, [r0, r1, r2, r3, r4, r5, r6, r7])
         })
     }
     fn period(self, g: &Group<8, Self>, s: &mut State<8, Self>, u: &Inputs<8, Self>, steps: u64) -> Period<8, Self> {
@@ -875,20 +875,12 @@ impl Isa<8> for Avx512 {
     }
 }
 
-/// Columns 0..7 of the 8 x 8 matrix whose rows are `r0..r7` (lane i of
-/// column k is `r_i[k]`): unpacks, two-source permutes, 128-bit shuffles.
+/// Columns 0..7 of the 8 x 8 matrix whose rows are `r[0..8]` (lane i of
+/// column k is `r[i][k]`): unpacks, two-source permutes, 128-bit shuffles
+/// (through the token, like every AVX-512 operation here).
 #[inline(always)]
-#[allow(clippy::too_many_arguments, clippy::many_single_char_names)]
-fn transpose8(
-    r0: __m512d,
-    r1: __m512d,
-    r2: __m512d,
-    r3: __m512d,
-    r4: __m512d,
-    r5: __m512d,
-    r6: __m512d,
-    r7: __m512d,
-) -> [__m512d; 7] {
+fn transpose8(_: Avx512, r: [__m512d; 8]) -> [__m512d; 7] {
+    let [r0, r1, r2, r3, r4, r5, r6, r7] = r;
     avx512!({
         // t0 = [r0.0 r1.0 r0.2 r1.2 r0.4 r1.4 r0.6 r1.6], t1 the odd columns
         let (t0, t1) = (_mm512_unpacklo_pd(r0, r1), _mm512_unpackhi_pd(r0, r1));
