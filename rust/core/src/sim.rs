@@ -457,8 +457,10 @@ pub(crate) struct Rows {
 }
 
 impl Rows {
-    /// Samples in a block.
-    pub(crate) const BLOCK: usize = 16;
+    /// Samples in a block (32: each channel written 256 bytes at a time; a
+    /// batch with the trace took 7 % less than with 16, `simulate` 1.5 %,
+    /// BENCHMARKS.md).
+    pub(crate) const BLOCK: usize = 32;
 
     pub(crate) fn new() -> Self {
         Self { rows: [Row::default(); Self::BLOCK], len: 0 }
@@ -468,6 +470,26 @@ impl Rows {
     #[inline]
     pub(crate) fn push<R: Record + ?Sized>(&mut self, row: Row, rec: &mut R) {
         self.rows[self.len] = row;
+        self.len += 1;
+        if self.len == Self::BLOCK {
+            rec.record(&self.rows);
+            self.len = 0;
+        }
+    }
+
+    /// The next sample's row, to be filled in place and then taken by
+    /// [`Rows::commit`] (or left to be overwritten).
+    #[inline]
+    pub(crate) fn slot(&mut self) -> &mut Row {
+        &mut self.rows[self.len]
+    }
+
+    /// Take the row [`Rows::slot`] holds, with the period's wall-force peak
+    /// and contact losses; hand a full block to `rec`.
+    #[inline]
+    pub(crate) fn commit<R: Record + ?Sized>(&mut self, peak: f64, losses: f64, rec: &mut R) {
+        let row = &mut self.rows[self.len];
+        (row.f_env_peak, row.contact_losses) = (peak, losses);
         self.len += 1;
         if self.len == Self::BLOCK {
             rec.record(&self.rows);

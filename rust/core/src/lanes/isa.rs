@@ -29,17 +29,19 @@
 use core::arch::x86_64::{
     __m128d, __m256d, __m512d, __mmask8, _mm256_add_epi64, _mm256_add_pd, _mm256_and_pd, _mm256_and_si256,
     _mm256_andnot_pd, _mm256_blendv_epi8, _mm256_blendv_pd, _mm256_castpd_si256, _mm256_cmp_pd, _mm256_cmpgt_epi64,
-    _mm256_div_pd, _mm256_i64gather_pd, _mm256_loadu_pd, _mm256_loadu_si256, _mm256_max_pd, _mm256_min_pd,
-    _mm256_movemask_pd, _mm256_mul_pd, _mm256_or_pd, _mm256_set1_epi64x, _mm256_set1_pd, _mm256_slli_epi64,
-    _mm256_sqrt_pd, _mm256_storeu_pd, _mm256_storeu_si256, _mm256_sub_pd, _mm256_xor_pd, _mm512_abs_pd,
-    _mm512_add_epi64, _mm512_add_pd, _mm512_and_si512, _mm512_castpd_si512, _mm512_cmp_pd_mask, _mm512_div_pd,
-    _mm512_i64gather_pd, _mm512_loadu_epi64, _mm512_loadu_pd, _mm512_mask_add_epi64, _mm512_mask_blend_pd,
-    _mm512_max_pd, _mm512_min_epu64, _mm512_min_pd, _mm512_mul_pd, _mm512_set1_epi64, _mm512_set1_pd,
-    _mm512_slli_epi64, _mm512_sqrt_pd, _mm512_storeu_epi64, _mm512_storeu_pd, _mm512_sub_pd, _mm512_xor_pd, _mm_add_pd,
-    _mm_and_pd, _mm_andnot_pd, _mm_castpd_si128, _mm_cmpeq_pd, _mm_cmpge_pd, _mm_cmpgt_pd, _mm_cmple_pd, _mm_cmplt_pd,
-    _mm_div_pd, _mm_max_pd, _mm_min_pd, _mm_movemask_pd, _mm_mul_pd, _mm_or_pd, _mm_set1_pd, _mm_sqrt_pd,
-    _mm_storeu_pd, _mm_storeu_si128, _mm_sub_pd, _mm_xor_pd, _CMP_EQ_OQ, _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ,
-    _CMP_LT_OQ,
+    _mm256_div_pd, _mm256_loadu_si256, _mm256_max_pd, _mm256_min_pd, _mm256_movemask_pd, _mm256_mul_pd, _mm256_or_pd,
+    _mm256_set1_epi64x, _mm256_set1_pd, _mm256_sqrt_pd, _mm256_storeu_si256, _mm256_sub_pd, _mm256_xor_pd,
+    _mm512_abs_pd, _mm512_add_epi64, _mm512_add_pd, _mm512_and_si512, _mm512_castpd_si512, _mm512_castsi512_pd,
+    _mm512_cmp_pd_mask, _mm512_div_pd, _mm512_loadu_epi64, _mm512_mask_add_epi64, _mm512_mask_blend_pd, _mm512_max_pd,
+    _mm512_min_epu64, _mm512_min_pd, _mm512_mul_pd, _mm512_set1_epi64, _mm512_set1_pd, _mm512_sqrt_pd,
+    _mm512_storeu_epi64, _mm512_sub_pd, _mm512_xor_si512, _mm_add_pd, _mm_and_pd, _mm_andnot_pd, _mm_castpd_si128,
+    _mm_cmpeq_pd, _mm_cmpge_pd, _mm_cmpgt_pd, _mm_cmple_pd, _mm_cmplt_pd, _mm_div_pd, _mm_max_pd, _mm_min_pd,
+    _mm_movemask_pd, _mm_mul_pd, _mm_or_pd, _mm_set1_pd, _mm_sqrt_pd, _mm_storeu_pd, _mm_storeu_si128, _mm_sub_pd,
+    _mm_xor_pd, _CMP_EQ_OQ, _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ, _CMP_LT_OQ,
+};
+use core::arch::x86_64::{
+    _mm256_load_pd, _mm256_permute2f128_pd, _mm256_unpackhi_pd, _mm256_unpacklo_pd, _mm512_load_pd,
+    _mm512_permutex2var_pd, _mm512_set_epi64, _mm512_shuffle_f64x2, _mm512_unpackhi_pd, _mm512_unpacklo_pd,
 };
 use core::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
 
@@ -555,13 +557,15 @@ impl Isa<4> for Avx2 {
     }
     #[inline(always)]
     fn load_v(self, a: [f64; 4]) -> __m256d {
-        avx!(_mm256_loadu_pd(a.as_ptr()))
+        // SAFETY: the same 32 bytes, any bit pattern a valid value of either.
+        // Not the intrinsic: from code compiled without its instruction set
+        // (the group's loop) that would be a call, not an instruction.
+        unsafe { core::mem::transmute::<[f64; 4], __m256d>(a) }
     }
     #[inline(always)]
     fn store_v(self, v: __m256d) -> [f64; 4] {
-        let mut a = [0.0; 4];
-        avx!(_mm256_storeu_pd(a.as_mut_ptr(), v));
-        a
+        // SAFETY: as `load_v`.
+        unsafe { core::mem::transmute::<__m256d, [f64; 4]>(v) }
     }
     #[inline(always)]
     fn add_v(self, a: __m256d, b: __m256d) -> __m256d {
@@ -659,21 +663,39 @@ impl Isa<4> for Avx2 {
         avx!({
             // Row min(bits & 0xff, SEGMENTS) + ROWS (inverse) of the table at
             // the lane's offset (a table's, by `Tables`' construction): every
-            // double read, 8 row + k for k <= 6, lies inside `rows`.
+            // row read lies inside `rows`.
             let j = _mm256_and_si256(_mm256_castpd_si256(t), _mm256_set1_epi64x(0xff));
             let seg = _mm256_set1_epi64x(seg);
             let j = _mm256_blendv_epi8(j, seg, _mm256_cmpgt_epi64(j, seg));
             let j = _mm256_add_epi64(j, _mm256_and_si256(_mm256_castpd_si256(inverse), _mm256_set1_epi64x(rows)));
             let o = _mm256_loadu_si256(off.as_ptr().cast());
-            let at = _mm256_slli_epi64::<3>(_mm256_add_epi64(j, o));
+            let mut at = [0u64; 4];
+            _mm256_storeu_si256(at.as_mut_ptr().cast(), _mm256_add_epi64(j, o));
+            // Each lane's row (a cache line, `Row`) in two loads, then two
+            // 4 x 4 transposes (15 shuffles) instead of 7 gathers.
+            #[allow(clippy::cast_possible_truncation)]
+            let row = |i: usize| base.add(8 * at[i] as usize);
+            let (a0, a1, a2, a3) =
+                (_mm256_load_pd(row(0)), _mm256_load_pd(row(1)), _mm256_load_pd(row(2)), _mm256_load_pd(row(3)));
+            let (b0, b1, b2, b3) = (
+                _mm256_load_pd(row(0).add(4)),
+                _mm256_load_pd(row(1).add(4)),
+                _mm256_load_pd(row(2).add(4)),
+                _mm256_load_pd(row(3).add(4)),
+            );
+            // [r0.k r1.k r0.k+2 r1.k+2] for k = 0, 1, then the 128-bit halves
+            let (t0, t1) = (_mm256_unpacklo_pd(a0, a1), _mm256_unpackhi_pd(a0, a1));
+            let (t2, t3) = (_mm256_unpacklo_pd(a2, a3), _mm256_unpackhi_pd(a2, a3));
+            let (u0, u1) = (_mm256_unpacklo_pd(b0, b1), _mm256_unpackhi_pd(b0, b1));
+            let (u2, u3) = (_mm256_unpacklo_pd(b2, b3), _mm256_unpackhi_pd(b2, b3));
             [
-                _mm256_i64gather_pd::<8>(base, at),
-                _mm256_i64gather_pd::<8>(base.add(1), at),
-                _mm256_i64gather_pd::<8>(base.add(2), at),
-                _mm256_i64gather_pd::<8>(base.add(3), at),
-                _mm256_i64gather_pd::<8>(base.add(4), at),
-                _mm256_i64gather_pd::<8>(base.add(5), at),
-                _mm256_i64gather_pd::<8>(base.add(6), at),
+                _mm256_permute2f128_pd::<0x20>(t0, t2),
+                _mm256_permute2f128_pd::<0x20>(t1, t3),
+                _mm256_permute2f128_pd::<0x31>(t0, t2),
+                _mm256_permute2f128_pd::<0x31>(t1, t3),
+                _mm256_permute2f128_pd::<0x20>(u0, u2),
+                _mm256_permute2f128_pd::<0x20>(u1, u3),
+                _mm256_permute2f128_pd::<0x31>(u0, u2),
             ]
         })
     }
@@ -723,13 +745,15 @@ impl Isa<8> for Avx512 {
     }
     #[inline(always)]
     fn load_v(self, a: [f64; 8]) -> __m512d {
-        avx512!(_mm512_loadu_pd(a.as_ptr()))
+        // SAFETY: the same 64 bytes, any bit pattern a valid value of either.
+        // Not the intrinsic: from code compiled without its instruction set
+        // (the group's loop) that would be a call, not an instruction.
+        unsafe { core::mem::transmute::<[f64; 8], __m512d>(a) }
     }
     #[inline(always)]
     fn store_v(self, v: __m512d) -> [f64; 8] {
-        let mut a = [0.0; 8];
-        avx512!(_mm512_storeu_pd(a.as_mut_ptr(), v));
-        a
+        // SAFETY: as `load_v`.
+        unsafe { core::mem::transmute::<__m512d, [f64; 8]>(v) }
     }
     #[inline(always)]
     fn add_v(self, a: __m512d, b: __m512d) -> __m512d {
@@ -749,7 +773,10 @@ impl Isa<8> for Avx512 {
     }
     #[inline(always)]
     fn neg_v(self, a: __m512d) -> __m512d {
-        avx512!(_mm512_xor_pd(a, _mm512_set1_pd(-0.0)))
+        // The sign bit flipped by an integer xor: `_mm512_xor_pd` is AVX-512
+        // DQ, which the kernel is not compiled for, so it would be a call
+        // (every live zmm register spilled around it), not an instruction.
+        avx512!(_mm512_castsi512_pd(_mm512_xor_si512(_mm512_castpd_si512(a), _mm512_set1_epi64(i64::MIN))))
     }
     #[inline(always)]
     fn sqrt_v(self, a: __m512d) -> __m512d {
@@ -826,27 +853,58 @@ impl Isa<8> for Avx512 {
         avx512!({
             // Row min(bits & 0xff, SEGMENTS) + ROWS (inverse) of the table at
             // the lane's offset (a table's, by `Tables`' construction): every
-            // double read, 8 row + k for k <= 6, lies inside `rows`.
+            // row read lies inside `rows`.
             let j = _mm512_and_si512(_mm512_castpd_si512(t), _mm512_set1_epi64(0xff));
             let j = _mm512_min_epu64(j, _mm512_set1_epi64(seg));
             let j = _mm512_mask_add_epi64(j, inverse, j, _mm512_set1_epi64(rows));
             let o = _mm512_loadu_epi64(off.as_ptr().cast());
-            let at = _mm512_slli_epi64::<3>(_mm512_add_epi64(j, o));
-            [
-                _mm512_i64gather_pd::<8>(at, base),
-                _mm512_i64gather_pd::<8>(at, base.add(1)),
-                _mm512_i64gather_pd::<8>(at, base.add(2)),
-                _mm512_i64gather_pd::<8>(at, base.add(3)),
-                _mm512_i64gather_pd::<8>(at, base.add(4)),
-                _mm512_i64gather_pd::<8>(at, base.add(5)),
-                _mm512_i64gather_pd::<8>(at, base.add(6)),
-            ]
+            let mut at = [0u64; 8];
+            _mm512_storeu_epi64(at.as_mut_ptr().cast(), _mm512_add_epi64(j, o));
+            // Each lane's row, a cache line (`Row`), in one load; then the
+            // 8 x 8 transpose (23 shuffles) instead of 7 gathers.
+            #[allow(clippy::cast_possible_truncation)]
+            let row = |i: usize| _mm512_load_pd(base.add(8 * at[i] as usize));
+            let (r0, r1, r2, r3) = (row(0), row(1), row(2), row(3));
+            let (r4, r5, r6, r7) = (row(4), row(5), row(6), row(7));
+            transpose8(self, [r0, r1, r2, r3, r4, r5, r6, r7])
         })
     }
     fn period(self, g: &Group<8, Self>, s: &mut State<8, Self>, u: &Inputs<8, Self>, steps: u64) -> Period<8, Self> {
         // SAFETY: an `Avx512` exists only if `Avx512::new` found AVX-512 F on this CPU.
         unsafe { period_avx512(g, s, u, steps) }
     }
+}
+
+/// Columns 0..7 of the 8 x 8 matrix whose rows are `r[0..8]` (lane i of
+/// column k is `r[i][k]`): unpacks, two-source permutes, 128-bit shuffles
+/// (through the token, like every AVX-512 operation here).
+#[inline(always)]
+fn transpose8(_: Avx512, r: [__m512d; 8]) -> [__m512d; 7] {
+    let [r0, r1, r2, r3, r4, r5, r6, r7] = r;
+    avx512!({
+        // t0 = [r0.0 r1.0 r0.2 r1.2 r0.4 r1.4 r0.6 r1.6], t1 the odd columns
+        let (t0, t1) = (_mm512_unpacklo_pd(r0, r1), _mm512_unpackhi_pd(r0, r1));
+        let (t2, t3) = (_mm512_unpacklo_pd(r2, r3), _mm512_unpackhi_pd(r2, r3));
+        let (t4, t5) = (_mm512_unpacklo_pd(r4, r5), _mm512_unpackhi_pd(r4, r5));
+        let (t6, t7) = (_mm512_unpacklo_pd(r6, r7), _mm512_unpackhi_pd(r6, r7));
+        // s0 = [r0.0 r1.0 r2.0 r3.0 r0.4 r1.4 r2.4 r3.4], s1 the same of columns 2 and 6
+        let lo = _mm512_set_epi64(13, 12, 5, 4, 9, 8, 1, 0);
+        let hi = _mm512_set_epi64(15, 14, 7, 6, 11, 10, 3, 2);
+        let (s0, s1) = (_mm512_permutex2var_pd(t0, lo, t2), _mm512_permutex2var_pd(t0, hi, t2));
+        let (s2, s3) = (_mm512_permutex2var_pd(t1, lo, t3), _mm512_permutex2var_pd(t1, hi, t3));
+        let (s4, s5) = (_mm512_permutex2var_pd(t4, lo, t6), _mm512_permutex2var_pd(t4, hi, t6));
+        let (s6, s7) = (_mm512_permutex2var_pd(t5, lo, t7), _mm512_permutex2var_pd(t5, hi, t7));
+        // column k: the low (k < 4) or high halves of the rows' s's
+        [
+            _mm512_shuffle_f64x2::<0x44>(s0, s4),
+            _mm512_shuffle_f64x2::<0x44>(s2, s6),
+            _mm512_shuffle_f64x2::<0x44>(s1, s5),
+            _mm512_shuffle_f64x2::<0x44>(s3, s7),
+            _mm512_shuffle_f64x2::<0xee>(s0, s4),
+            _mm512_shuffle_f64x2::<0xee>(s2, s6),
+            _mm512_shuffle_f64x2::<0xee>(s1, s5),
+        ]
+    })
 }
 
 /// An instruction set's vectors two at a time: `2 W` lanes whose every
