@@ -614,15 +614,7 @@ impl Plant {
     pub fn step_polled(&mut self, u: &Input, n: usize, poll: &mut dyn FnMut() -> bool) -> Result<State> {
         u.check(&self.params)?;
         Self::check_steps(n as u64)?;
-        let mut left = n;
-        while left > 0 {
-            let k = left.min(POLL_STEPS);
-            self.step_unchecked(u, k)?;
-            left -= k;
-            if left > 0 && !poll() {
-                return Err(CoreError::Interrupted);
-            }
-        }
+        in_slices(n, POLL_STEPS, poll, |k| self.step_unchecked(u, k).map(drop))?;
         Ok(self.state)
     }
 
@@ -715,6 +707,29 @@ impl Actuator for Plant {
         let p = &self.params;
         [p.t, p.t, 0.0, crate::model::stiffness(p, &self.state)]
     }
+}
+
+/// `n` steps as `step(k)` calls of at most `slice` steps each, asking
+/// `poll` between slices whether to go on: when it says no, the work stops
+/// at the end of a slice (a consistent state) with
+/// [`CoreError::Interrupted`]. The stepping of [`Plant::step_polled`] and
+/// of the full plant's.
+pub(crate) fn in_slices(
+    n: usize,
+    slice: usize,
+    poll: &mut dyn FnMut() -> bool,
+    mut step: impl FnMut(usize) -> Result<()>,
+) -> Result<()> {
+    let mut left = n;
+    while left > 0 {
+        let k = left.min(slice);
+        step(k)?;
+        left -= k;
+        if left > 0 && !poll() {
+            return Err(CoreError::Interrupted);
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

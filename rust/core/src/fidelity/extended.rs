@@ -697,15 +697,7 @@ impl FidelityPlant {
     pub fn step_polled(&mut self, u: &Input, n: usize, poll: &mut dyn FnMut() -> bool) -> Result<ExtState> {
         u.check(&self.params)?;
         Plant::check_steps(n as u64)?;
-        let mut left = n;
-        while left > 0 {
-            let k = left.min(FIDELITY_POLL_STEPS);
-            self.step_unchecked(u, k)?;
-            left -= k;
-            if left > 0 && !poll() {
-                return Err(CoreError::Interrupted);
-            }
-        }
+        crate::plant::in_slices(n, FIDELITY_POLL_STEPS, poll, |k| self.step_unchecked(u, k).map(drop))?;
         Ok(self.state)
     }
 
