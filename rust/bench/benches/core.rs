@@ -13,7 +13,7 @@ use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 #[cfg(target_arch = "x86_64")]
 use pneuctl_core::lanes::isa::{Avx2, Avx2x2, Avx512, Avx512x2, Isa, Sse2, Sse2x2, Tables, F};
 #[cfg(target_arch = "x86_64")]
-use pneuctl_core::lanes::plant::{Consts, Group, Inputs, Lags, State as Lanes, Walls};
+use pneuctl_core::lanes::plant::{Clock, Consts, Group, Inputs, Lags, State as Lanes, Walls};
 use pneuctl_core::model::{mass_flow, State};
 use pneuctl_core::plant::{derivative, rk4_step, Input, Plant};
 use pneuctl_core::reference::Reference;
@@ -145,7 +145,8 @@ fn kernel<const W: usize, I: Isa<W>>(
         lags: Lags::new(isa, [None; W], 1e-4),
         dt: 1e-4,
         substeps: 10,
-        tables: Tables::new(&[&*p.flow; W]),
+        mass: false,
+        tables: &Tables::new(&[&*p.flow; W]),
     };
     g.bench_function(format!("16 runs x 10 RK4, {name} ({W} lanes)"), |b| {
         b.iter(|| {
@@ -158,6 +159,8 @@ fn kernel<const W: usize, I: Isa<W>>(
                     p_b: s(|s| s.p_b),
                     area_a: F::splat(isa, 0.0),
                     area_b: F::splat(isa, 0.0),
+                    mass_a: F::splat(isa, 0.0),
+                    mass_b: F::splat(isa, 0.0),
                 };
                 let u = Inputs {
                     area_a: F::from_fn(isa, |i| input(first + i).area_a),
@@ -165,7 +168,7 @@ fn kernel<const W: usize, I: Isa<W>>(
                     f_ext: F::splat(isa, 0.0),
                     f_env: F::splat(isa, 0.0),
                 };
-                black_box(isa.period(&group, &mut st, &u, 0));
+                black_box(isa.period(&group, &mut st, &u, &Clock::at(0)));
                 black_box(st);
             }
         });

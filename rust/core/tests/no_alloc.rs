@@ -25,7 +25,7 @@ use pneuctl_core::fidelity::{
 #[cfg(target_arch = "x86_64")]
 use pneuctl_core::lanes::isa::{Avx2, Avx2x2, Avx512, Avx512x2, Isa, Sse2, Sse2x2, Tables, F};
 #[cfg(target_arch = "x86_64")]
-use pneuctl_core::lanes::plant::{Consts, Group, Inputs, Lags, State as Lanes, Walls};
+use pneuctl_core::lanes::plant::{Clock, Consts, Group, Inputs, Lags, State as Lanes, Walls};
 use pneuctl_core::model::State;
 use pneuctl_core::plant::{derivative, rk4_step, Input, Plant, Wall};
 use pneuctl_core::reference::{Reference, Spline};
@@ -463,7 +463,8 @@ fn kernel_does_not_allocate<const W: usize, I: Isa<W>>(name: &str, isa: Option<I
         lags: Lags::new(isa, tau, 1e-4),
         dt: 1e-4,
         substeps: 10,
-        tables: Tables::new(&params.map(|p| &*p.flow)),
+        mass: false,
+        tables: &Tables::new(&params.map(|p| &*p.flow)),
     };
     let st = states(&p);
     let s0 = |f: fn(&State) -> f64| F::from_fn(isa, |i| f(&st[i % st.len()]));
@@ -481,10 +482,12 @@ fn kernel_does_not_allocate<const W: usize, I: Isa<W>>(name: &str, isa: Option<I
         p_b: s0(|s| s.p_b),
         area_a: u.area_a,
         area_b: u.area_b,
+        mass_a: s0(|s| s.p_a * 0.0),
+        mass_b: s0(|s| s.p_b * 0.0),
     };
     let mut steps = 0;
     assert_no_alloc(&format!("lane kernel {name}"), || {
-        let r = isa.period(&g, &mut s, &u, steps);
+        let r = isa.period(&g, &mut s, &u, &Clock::at(steps));
         steps += 10;
         r
     });

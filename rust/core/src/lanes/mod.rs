@@ -284,7 +284,7 @@ mod tests {
     //! lane, and steps that diverge.
 
     use super::isa::{Avx2, Avx2x2, Avx512, Avx512x2, Isa, Sse2, Sse2x2, Tables, F};
-    use super::plant::{Consts, Group, Inputs, Lags, State as Lanes, Walls};
+    use super::plant::{Clock, Consts, Group, Inputs, Lags, State as Lanes, Walls};
     use crate::model::State;
     use crate::plant::{Input, Plant, Wall};
     use crate::Params;
@@ -296,11 +296,13 @@ mod tests {
         u: Input,
         wall: Option<Wall>,
         tau: Option<f64>,
+        /// the clock at the period's start, s
+        t0: f64,
     }
 
-    /// (state, wall-force peak, contact losses) after the period, or None
-    /// if the plant diverged.
-    type End = Option<([u64; 4], u64, u64)>;
+    /// (state, wall-force peak, contact losses, air mass let in) after the
+    /// period, or None if the plant diverged.
+    type End = Option<([u64; 4], u64, u64, [u64; 2])>;
 
     fn cases(n: usize) -> Vec<Case> {
         let mut seed = 0x2545_f491_4f6c_dd1d_u64;
@@ -356,20 +358,22 @@ mod tests {
                     }
                 });
                 let tau = (i % 4 == 1).then(|| r(1e-4, 3e-3));
-                Case { p, s, area: if tau.is_some() { lagged } else { [0.0; 2] }, u, wall, tau }
+                // each lane on a clock of its own (a moving wall reads it)
+                let t0 = if i % 7 == 0 { 0.0 } else { r(0.0, 3.0) };
+                Case { p, s, area: if tau.is_some() { lagged } else { [0.0; 2] }, u, wall, tau, t0 }
             })
             .collect()
     }
 
-    /// One period of `substeps` steps of `dt` from the clock's start, as
+    /// One period of `substeps` steps of `dt` from the case's clock, as
     /// `sim::advance` takes it.
     fn scalar(c: &Case, dt: f64, substeps: usize) -> End {
         let mut pl = Plant::new(c.p.clone(), dt, None).expect("valid");
         pl.set_wall(c.wall);
         pl.set_valve_lag(c.tau).expect("valid");
-        let start = crate::plant::FullState { state: c.s, valve_area: c.area, mass_in: [0.0; 2], t: 0.0 };
+        let start = crate::plant::FullState { state: c.s, valve_area: c.area, mass_in: [1e-4, -2e-4], t: c.t0 };
         pl.set_full_state(&start).expect("valid");
-        let f_env = c.wall.map_or(0.0, |w| w.force(c.s.x, c.s.v, 0.0));
+        let f_env = c.wall.map_or(0.0, |w| w.force(c.s.x, c.s.v, c.t0));
         let (mut peak, mut losses, mut touching) = (f_env, 0.0_f64, f_env > 0.0);
         for _ in 0..substeps {
             let s = pl.step_unchecked(&c.u, 1).ok()?;
@@ -383,10 +387,13 @@ mod tests {
             }
         }
         let s = pl.state();
-        Some((s.to_array().map(f64::to_bits), peak.to_bits(), losses.to_bits()))
+        let m = pl.mass_in();
+        Some((s.to_array().map(f64::to_bits), peak.to_bits(), losses.to_bits(), [m[0].to_bits(), m[1].to_bits()]))
     }
 
-    fn lanes<const W: usize, I: Isa<W>>(isa: I, cs: &[Case], dt: f64, substeps: usize) -> Vec<End> {
+    /// The cases' periods in lanes of `isa`; with `mass` the kernel
+    /// integrates the air mass let in (else it reads back as it went in).
+    fn lanes<const W: usize, I: Isa<W>>(isa: I, cs: &[Case], dt: f64, substeps: usize, mass: bool) -> Vec<End> {
         let mut out = Vec::new();
         for ch in cs.chunks(W) {
             let c = |i: usize| &ch[i.min(ch.len() - 1)];
@@ -396,7 +403,8 @@ mod tests {
                 lags: Lags::new(isa, core::array::from_fn(|i| c(i).tau), dt),
                 dt,
                 substeps,
-                tables: Tables::new(&core::array::from_fn::<_, W, _>(|i| &*c(i).p.flow)),
+                mass,
+                tables: &Tables::new(&core::array::from_fn::<_, W, _>(|i| &*c(i).p.flow)),
             };
             let f = |g: &dyn Fn(&Case) -> f64| F::from_fn(isa, |i| g(c(i)));
             let mut s = Lanes {
@@ -406,22 +414,25 @@ mod tests {
                 p_b: f(&|c| c.s.p_b),
                 area_a: f(&|c| c.area[0]),
                 area_b: f(&|c| c.area[1]),
+                mass_a: f(&|_| 1e-4),
+                mass_b: f(&|_| -2e-4),
             };
             let u = Inputs {
                 area_a: f(&|c| c.u.area_a),
                 area_b: f(&|c| c.u.area_b),
                 f_ext: f(&|c| c.u.f_ext),
-                f_env: f(&|c| c.wall.map_or(0.0, |w| w.force(c.s.x, c.s.v, 0.0))),
+                f_env: f(&|c| c.wall.map_or(0.0, |w| w.force(c.s.x, c.s.v, c.t0))),
             };
-            let r = isa.period(&g, &mut s, &u, 0);
+            let clock = Clock { t0: core::array::from_fn(|i| c(i).t0), steps: [0; W] };
+            let r = isa.period(&g, &mut s, &u, &clock);
             let (x, v, pa, pb) = (s.x.to_array(), s.v.to_array(), s.p_a.to_array(), s.p_b.to_array());
             let (peak, losses) = (r.peak.to_array(), r.losses.to_array());
+            let (ma, mb) = (s.mass_a.to_array(), s.mass_b.to_array());
             for i in 0..ch.len() {
-                out.push(
-                    (!r.failed.get(i)).then(|| {
-                        ([x[i], v[i], pa[i], pb[i]].map(f64::to_bits), peak[i].to_bits(), losses[i].to_bits())
-                    }),
-                );
+                out.push((!r.failed.get(i)).then(|| {
+                    let m = [ma[i].to_bits(), mb[i].to_bits()];
+                    ([x[i], v[i], pa[i], pb[i]].map(f64::to_bits), peak[i].to_bits(), losses[i].to_bits(), m)
+                }));
             }
         }
         out
@@ -434,10 +445,14 @@ mod tests {
             let want: Vec<End> = cs.iter().map(|c| scalar(c, dt, substeps)).collect();
             let diverged = want.iter().filter(|w| w.is_none()).count();
             assert!(diverged > 0 && diverged < 300, "{diverged} of {} diverged", want.len());
-            let got = lanes(isa, &cs, dt, substeps);
+            let got = lanes(isa, &cs, dt, substeps, true);
             for (i, (a, b)) in want.iter().zip(&got).enumerate() {
                 assert_eq!(a, b, "{name}, case {i} (dt {dt}, {substeps} steps)");
             }
+            // Without the mass (a batch's runs): the same state, the mass untouched.
+            let start = [1e-4_f64.to_bits(), (-2e-4_f64).to_bits()];
+            let want: Vec<End> = want.into_iter().map(|w| w.map(|(s, p, l, _)| (s, p, l, start))).collect();
+            assert_eq!(want, lanes(isa, &cs, dt, substeps, false), "{name} without the mass");
         }
     }
 

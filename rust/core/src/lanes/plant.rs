@@ -5,11 +5,13 @@
 //!
 //! Each lane makes the scalar code's IEEE operations in the scalar code's
 //! order, so a lane's state is bitwise the state its run reaches alone
-//! (tested against the scalar plant in `lanes::tests`). Branches are masks:
+//! (tested against the scalar plant in `lanes::tests`); each lane keeps its
+//! own clock. Branches are masks:
 //! both sides are computed, or a side is skipped when no lane takes it, and
 //! each lane keeps its own. The flow table's polynomial rows are gathered
-//! per lane, each lane from its own table (runs may differ in kappa). What
-//! the closed loop never reads is left out: the air mass let in.
+//! per lane, each lane from its own table (runs may differ in kappa). The
+//! air mass let in, which the closed loop never reads, is integrated only
+//! when asked ([`Group::mass`]: the vector environment's plants keep it).
 
 // The kernel must be inlined whole into each instruction set's
 // `#[target_feature]` entry point (`isa::Isa::period`).
@@ -150,10 +152,11 @@ impl<const W: usize, I: Isa<W>> Walls<W, I> {
         }
     }
 
-    /// `Wall::motion(t)` per lane: `(x_w, 0)` for a fixed wall, else
-    /// `(x_w + a sin(ω t), a ω cos(ω t))` (one `sin_cos` per moving lane).
+    /// `Wall::motion(t(i))` in lane i: `(x_w, 0)` for a fixed wall, else
+    /// `(x_w + a sin(ω t), a ω cos(ω t))` (one `sin_cos` per moving lane;
+    /// `t` is asked only for those).
     #[inline(always)]
-    fn motion(&self, t: f64) -> Motion<W, I> {
+    fn motion(&self, t: impl Fn(usize) -> f64) -> Motion<W, I> {
         let zero = self.x_w.with(0.0);
         if !self.any_moving {
             return Motion { x_w: self.x_w, v_w: zero };
@@ -162,7 +165,7 @@ impl<const W: usize, I: Isa<W>> Walls<W, I> {
         let mut v_w = [0.0; W];
         for i in 0..W {
             if self.moving[i] {
-                let (s, c) = (self.omega[i] * t).sin_cos();
+                let (s, c) = (self.omega[i] * t(i)).sin_cos();
                 x_w[i] += self.amplitude[i] * s;
                 v_w[i] = self.amplitude[i] * self.omega[i] * c;
             }
@@ -213,7 +216,7 @@ impl<const W: usize, I: Isa<W>> Lags<W, I> {
 }
 
 /// What one controller period of the plant needs, for `W` lanes.
-pub struct Group<const W: usize, I: Isa<W>> {
+pub struct Group<'a, const W: usize, I: Isa<W>> {
     /// the lanes' plant constants and flow tables
     pub consts: Consts<W, I>,
     /// the lanes' walls
@@ -224,8 +227,33 @@ pub struct Group<const W: usize, I: Isa<W>> {
     pub dt: f64,
     /// plant steps per controller period
     pub substeps: usize,
+    /// integrate the air mass let in ([`State::mass_a`], `mass_b`)
+    pub mass: bool,
     /// the lanes' flow tables (gathered with the instruction set's gather)
-    pub tables: Tables,
+    pub tables: &'a Tables,
+}
+
+/// Each lane's clock: `t0 + steps dt` at the period's start, as a
+/// [`crate::plant::Plant`] keeps it (it matters only for a moving wall).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Clock<const W: usize> {
+    /// the clock at the lane's last reset, s
+    pub t0: [f64; W],
+    /// plant steps since then
+    pub steps: [u64; W],
+}
+
+impl<const W: usize> Clock<W> {
+    /// Every lane at plant step `steps` of a clock started at 0.
+    pub fn at(steps: u64) -> Self {
+        Self { t0: [0.0; W], steps: [steps; W] }
+    }
+
+    /// Lane i's time `k` plant steps into the period, s.
+    #[inline(always)]
+    fn t(&self, i: usize, k: u64, dt: f64) -> f64 {
+        self.t0[i] + (self.steps[i] + k) as f64 * dt
+    }
 }
 
 /// The plant's state in every lane, and the lag's state (the actual areas).
@@ -243,6 +271,10 @@ pub struct State<const W: usize, I: Isa<W>> {
     pub area_a: F<W, I>,
     /// actual valve area b, m^2
     pub area_b: F<W, I>,
+    /// net air mass let into chamber a, kg (kept only where [`Group::mass`])
+    pub mass_a: F<W, I>,
+    /// net air mass let into chamber b, kg
+    pub mass_b: F<W, I>,
 }
 
 /// Inputs held over a controller period, per lane (`plant::Input`), and
@@ -274,7 +306,7 @@ pub struct Period<const W: usize, I: Isa<W>> {
 /// per lane: `sqrt(max(1 - z, 0)) g(z)` or `sqrt(max(z - 1, 0)) G(z)`, the
 /// polynomial's row gathered per lane (`Segments::eval`).
 #[inline(always)]
-fn psi<const W: usize, I: Isa<W>>(g: &Group<W, I>, z: F<W, I>, inverse: M<W, I>) -> F<W, I> {
+fn psi<const W: usize, I: Isa<W>>(g: &Group<'_, W, I>, z: F<W, I>, inverse: M<W, I>) -> F<W, I> {
     let c = &g.consts;
     let one = z.with(1.0);
     let root = inverse.select(z - one, one - z).max(z.with(0.0)).sqrt();
@@ -283,7 +315,7 @@ fn psi<const W: usize, I: Isa<W>>(g: &Group<W, I>, z: F<W, I>, inverse: M<W, I>)
     let t = (z - lo) * inv_h + z.with(MAGIC);
     let isa = z.isa();
     let [c0, b0, b1, b2, b3, b4, b5] =
-        isa.gather_rows(&g.tables, 0, t.raw(), inverse.raw()).map(|v| F::from_raw(isa, v));
+        isa.gather_rows(g.tables, 0, t.raw(), inverse.raw()).map(|v| F::from_raw(isa, v));
     let d = z - c0;
     let d2 = d * d;
     let d4 = d2 * d2;
@@ -340,7 +372,7 @@ impl<const W: usize, I: Isa<W>> Port<W, I> {
 /// The unchoked lanes share one table evaluation; the divisions are made
 /// only when some lane needs one.
 #[inline(always)]
-fn valve_flow<const W: usize, I: Isa<W>>(g: &Group<W, I>, p_c: F<W, I>, v: &Port<W, I>) -> F<W, I> {
+fn valve_flow<const W: usize, I: Isa<W>>(g: &Group<'_, W, I>, p_c: F<W, I>, v: &Port<W, I>) -> F<W, I> {
     let c = &g.consts;
     let zero = p_c.with(0.0);
     if !v.open.any() {
@@ -375,13 +407,15 @@ struct Rates<const W: usize, I: Isa<W>> {
     dv: F<W, I>,
     dp_a: F<W, I>,
     dp_b: F<W, I>,
+    mdot_a: F<W, I>,
+    mdot_b: F<W, I>,
 }
 
 /// `plant::rates` per lane at state `[x, v, p_a, p_b]`, wall motion `m`,
 /// held areas and load `u`.
 #[inline(always)]
 fn rates<const W: usize, I: Isa<W>>(
-    g: &Group<W, I>,
+    g: &Group<'_, W, I>,
     y: [F<W, I>; 4],
     m: &Motion<W, I>,
     ports: &(Port<W, I>, Port<W, I>),
@@ -423,19 +457,20 @@ fn rates<const W: usize, I: Isa<W>>(
         zero
     };
     let resist = c.b * v + f_coul + f_ext + f_wall + f_stop;
-    Rates { dv: (f - resist) * c.inv_m, dp_a, dp_b }
+    Rates { dv: (f - resist) * c.inv_m, dp_a, dp_b, mdot_a, mdot_b }
 }
 
 /// One classical RK4 step of length `dt` (`plant::rk4`), areas and load
-/// held, the wall's motion at t, t + dt/2 and t + dt; the new state.
+/// held, the wall's motion at t, t + dt/2 and t + dt; the new state and,
+/// where [`Group::mass`], the mass let into each chamber over the step.
 #[inline(always)]
 fn rk4<const W: usize, I: Isa<W>>(
-    g: &Group<W, I>,
+    g: &Group<'_, W, I>,
     y: [F<W, I>; 4],
     m: [&Motion<W, I>; 3],
     area: (F<W, I>, F<W, I>),
     f_ext: F<W, I>,
-) -> [F<W, I>; 4] {
+) -> ([F<W, I>; 4], [F<W, I>; 2]) {
     let ports = (Port::new(&g.consts, area.0), Port::new(&g.consts, area.1));
     let area = &ports;
     let [x, v, p_a, p_b] = y;
@@ -451,27 +486,32 @@ fn rk4<const W: usize, I: Isa<W>>(
     let w = x.with(g.dt / 6.0);
     let two = x.with(2.0);
     let comb = |a: F<W, I>, b: F<W, I>, c: F<W, I>, d: F<W, I>| (a + (b + c) * two + d) * w;
-    [
+    let dm = if g.mass {
+        [comb(k1.mdot_a, k2.mdot_a, k3.mdot_a, k4.mdot_a), comb(k1.mdot_b, k2.mdot_b, k3.mdot_b, k4.mdot_b)]
+    } else {
+        [x.with(0.0); 2]
+    };
+    let y1 = [
         x + comb(v, y2[1], y3[1], y4[1]),
         v + comb(k1.dv, k2.dv, k3.dv, k4.dv),
         p_a + comb(k1.dp_a, k2.dp_a, k3.dp_a, k4.dp_a),
         p_b + comb(k1.dp_b, k2.dp_b, k3.dp_b, k4.dp_b),
-    ]
+    ];
+    (y1, dm)
 }
 
-/// One controller period in every lane: `substeps` RK4 steps from plant
-/// step count `steps` (the clock is `0 + steps dt`, as a plant started at 0
-/// keeps it), the inputs held, the valve lag integrated as
+/// One controller period in every lane: `substeps` RK4 steps from each
+/// lane's `clock`, the inputs held, the valve lag integrated as
 /// `Plant::step_unchecked` does, the divergence check after each step, and
 /// with walls the force after each step, its peak and the contact losses
 /// (`sim::advance`). A lane that fails keeps its last good state; its
 /// results from then on mean nothing.
 #[inline(always)]
 pub fn period<const W: usize, I: Isa<W>>(
-    g: &Group<W, I>,
+    g: &Group<'_, W, I>,
     s: &mut State<W, I>,
     u: &Inputs<W, I>,
-    steps: u64,
+    clock: &Clock<W>,
 ) -> Period<W, I> {
     let (c, walls, lags) = (&g.consts, &g.walls, &g.lags);
     let zero = s.x.with(0.0);
@@ -481,7 +521,9 @@ pub fn period<const W: usize, I: Isa<W>>(
     let mut touching = u.f_env.gt(zero);
     let mut y = [s.x, s.v, s.p_a, s.p_b];
     let (mut area_a, mut area_b) = (s.area_a, s.area_b);
-    let mut m_now = walls.motion(0.0 + steps as f64 * g.dt);
+    let (mut mass_a, mut mass_b) = (s.mass_a, s.mass_b);
+    let dt = g.dt;
+    let mut m_now = walls.motion(|i| clock.t(i, 0, dt));
     for k in 0..g.substeps as u64 {
         // The lag: the step integrates with the mean area over it, then the
         // actual area decays toward the command (ideal valves: the command).
@@ -495,10 +537,9 @@ pub fn period<const W: usize, I: Isa<W>>(
             (area_a, area_b) = (u.area_a, u.area_b);
             (u.area_a, u.area_b)
         };
-        let t = 0.0 + (steps + k) as f64 * g.dt;
-        let m_mid = walls.motion(t + 0.5 * g.dt);
-        let m_end = walls.motion(t + g.dt);
-        let y1 = rk4(g, y, [&m_now, &m_mid, &m_end], held, u.f_ext);
+        let m_mid = walls.motion(|i| clock.t(i, k, dt) + 0.5 * dt);
+        let m_end = walls.motion(|i| clock.t(i, k, dt) + dt);
+        let (y1, dm) = rk4(g, y, [&m_now, &m_mid, &m_end], held, u.f_ext);
         let finite = y1[0].finite() & y1[1].finite() & y1[2].finite() & y1[3].finite();
         let inside = y1[0].gt(-c.x_mid_a) & y1[0].lt(c.x_mid_b);
         let ok = (finite & y1[2].gt(zero) & y1[3].gt(zero) & inside).and_not(failed);
@@ -506,7 +547,11 @@ pub fn period<const W: usize, I: Isa<W>>(
         for (a, a1) in y.iter_mut().zip(y1) {
             *a = ok.select(a1, *a);
         }
-        m_now = walls.motion(0.0 + (steps + k + 1) as f64 * g.dt);
+        if g.mass {
+            mass_a = ok.select(mass_a + dm[0], mass_a);
+            mass_b = ok.select(mass_b + dm[1], mass_b);
+        }
+        m_now = walls.motion(|i| clock.t(i, k + 1, dt));
         if walls.any {
             let f = walls.force(y[0], y[1], &m_now);
             peak = peak.max(f);
@@ -514,6 +559,6 @@ pub fn period<const W: usize, I: Isa<W>>(
             touching = f.gt(zero);
         }
     }
-    *s = State { x: y[0], v: y[1], p_a: y[2], p_b: y[3], area_a, area_b };
+    *s = State { x: y[0], v: y[1], p_a: y[2], p_b: y[3], area_a, area_b, mass_a, mass_b };
     Period { peak, losses, failed }
 }

@@ -3,7 +3,7 @@
 //! plant's RK4 substeps of all lanes at once ([`Isa::period`]).
 
 use super::isa::{Isa, Tables, F};
-use super::plant::{Consts, Group, Inputs, Lags, State as Lanes, Walls};
+use super::plant::{Clock, Consts, Group, Inputs, Lags, State as Lanes, Walls};
 use crate::error::{CoreError, Result};
 use crate::model::State;
 use crate::plant::Plant;
@@ -63,7 +63,8 @@ pub(crate) fn run_group<const W: usize, I: Isa<W>, R: Record + ?Sized>(
         lags: Lags::new(isa, core::array::from_fn(|l| setup(l).valve_tau), dt),
         dt,
         substeps: first.substeps,
-        tables: Tables::new(&core::array::from_fn::<_, W, _>(|l| &*setup(l).plant.flow)),
+        mass: false,
+        tables: &Tables::new(&core::array::from_fn::<_, W, _>(|l| &*setup(l).plant.flow)),
     };
     let lane = |f: &dyn Fn(&State) -> f64| F::from_fn(isa, |l| f(&start[l]));
     let zero = F::splat(isa, 0.0);
@@ -74,6 +75,8 @@ pub(crate) fn run_group<const W: usize, I: Isa<W>, R: Record + ?Sized>(
         p_b: lane(&|s| s.p_b),
         area_a: zero,
         area_b: zero,
+        mass_a: zero,
+        mass_b: zero,
     };
     // One memo for the group: its runs sample at the same instants.
     let mut memo = SinCosMemo::default();
@@ -115,7 +118,7 @@ pub(crate) fn run_group<const W: usize, I: Isa<W>, R: Record + ?Sized>(
             f_ext: F::from_array(isa, f_ext),
             f_env: F::from_array(isa, f_env),
         };
-        let period = isa.period(&g, &mut st, &u, (i * first.substeps) as u64);
+        let period = isa.period(&g, &mut st, &u, &Clock::at((i * first.substeps) as u64));
         let failed = period.failed.bits();
         let (peak, losses) = (period.peak.to_array(), period.losses.to_array());
         for (l, (_, rec)) in runs.iter_mut().enumerate() {
