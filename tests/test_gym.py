@@ -212,6 +212,60 @@ def test_render_draws_the_cylinder_and_the_traces() -> None:
     assert frames.render()[0].shape == (360, 480, 3)
 
 
+SIMD = [p for p in pc.simd_paths()["available"] if p != "scalar"]
+
+
+@pytest.mark.parametrize(("single", "vector"), KINDS)
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+@pytest.mark.parametrize("options", [RICH, CONTACT], ids=["rich", "contact"])
+def test_every_simd_path_steps_the_vector_env_bitwise_as_the_scalar_one(
+        single: type, vector: type, mode: AutoresetMode, options: dict[str, Any]) -> None:
+    # 37 environments: through rayon, in lane groups and a remainder group
+    # (37 is no multiple of 4, 8 or 16); then 3: one group, serially.
+    steps = 60 if single is pg.ForceStiffnessEnv else 150
+    # Valve commands need longer episodes than demands to reach an end stop.
+    options = {**options, "max_episode_steps": 25 if single is pg.ForceStiffnessEnv else 120}
+    bias = np.where(np.arange(37)[:, None] % 2 == 0, [0.7, -0.7], [-0.7, 0.7]).astype(np.float32)
+    acts = np.clip(actions(37, steps, seed=5) + (bias if single is pg.CylinderEnv else 0), -1, 1)
+    for n in (37, 3):
+        def run(simd: str, n: int = n) -> tuple[list[Any], list[Any]]:
+            env = vector(n, autoreset_mode=mode, simd=simd, **options)
+            assert env.batch.simd == simd
+            out: list[Any] = [env.reset(seed=21)[0]]
+            for a in acts[:, :n]:
+                o, r, te, tr, info = env.step(a)
+                out += [o, r, te, tr, info.get("final_obs"), info.get("end_stop"), info.get("diverged")]
+            return out, [env.batch.plant_state(i) for i in range(n)]
+
+        want, plants = run("scalar")
+        if single is pg.CylinderEnv and n == 37:
+            assert any(te.any() for te in want[3::7]), "some episodes ended on an end stop"
+        for simd in SIMD:
+            got, got_plants = run(simd)
+            for k, (x, y) in enumerate(zip(want, got, strict=True)):
+                assert data_equivalence(x, y, exact=True), (simd, n, k)
+            assert got_plants == plants, (simd, n)
+
+
+def test_the_simd_path_is_chosen_checked_and_kept() -> None:
+    paths = pc.simd_paths()
+    assert pg.CylinderVectorEnv(2).batch.simd == paths["default"]
+    for simd in paths["available"]:
+        v = pg.ForceStiffnessVectorEnv(20, simd=simd, **RICH)
+        v.reset(seed=4)
+        w = pickle.loads(pickle.dumps(v))
+        assert w.batch.simd == simd and copy.deepcopy(v).batch.simd == simd
+        a = actions(20, 1)[0]
+        assert np.array_equal(v.step(a)[0], w.step(a)[0])
+    with pytest.raises(pc.InputError, match="simd"):
+        pg.CylinderVectorEnv(2, simd="neon")
+    with pytest.raises(pc.PneuctlTypeError, match="simd"):
+        pg.CylinderVectorEnv(2, simd=4)
+    for simd in {"sse2", "avx2", "avx512"} - set(paths["available"]):
+        with pytest.raises(pc.InputError, match="simd"):
+            pg.CylinderVectorEnv(2, simd=simd)
+
+
 @pytest.mark.parametrize(("single", "vector"), KINDS)
 def test_envs_pickle_and_copy_and_continue_bitwise(single: type, vector: type) -> None:
     env = single(**RICH)

@@ -1542,6 +1542,7 @@ class EnvBatch:
         force_rate: float,
         stiffness_rate: float,
         autoreset_mode: Literal["next_step", "same_step", "disabled"],
+        simd: str | None = None,
     ) -> Self:
         """The batch (see pneuctl.gym for every option); raises InputError / ParameterError naming the argument."""
     def reset(
@@ -1620,6 +1621,12 @@ class EnvBatch:
     @property
     def obs_dim(self) -> int:
         """Entries of one observation."""
+    @property
+    def simd(self) -> str:
+        """How the plants step: "scalar" (one environment at a time), or
+        "sse2", "avx2", "avx512" (groups side by side in SIMD lanes; see
+        ``pneuctl.simd_paths()``). Every path gives the same results, bit
+        for bit."""
     @property
     def autoreset_mode(self) -> Literal["next_step", "same_step", "disabled"]:
         """The autoreset mode: "next_step", "same_step" or "disabled"."""

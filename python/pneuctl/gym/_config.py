@@ -55,6 +55,7 @@ def make_batch(
     stiffness_range: tuple[float, float] = (3000.0, 12000.0),
     force_rate: float = 5.0e3,
     stiffness_rate: float = 1.0e5,
+    simd: str | None = None,
 ) -> EnvBatch:
     """The batch of ``num_envs`` environments of ``kind`` (see the
     environments' docstrings for every option)."""
@@ -97,6 +98,7 @@ def make_batch(
         force_rate=force_rate,
         stiffness_rate=stiffness_rate,
         autoreset_mode=autoreset_mode,
+        simd=simd,
     )
 
 

@@ -49,6 +49,11 @@ _OPTIONS_DOC = """
         error_scale: e_s of the reward, m (0.01) or N for contact (10).
         action_cost: c of the reward (1e-3); termination_penalty: taken off
             at a termination (100).
+        simd: how a vector environment steps its plants: "scalar" (one at
+            a time) or a SIMD path ("sse2", "avx2", "avx512": groups of
+            environments side by side in lanes); default the widest this
+            CPU has (pneuctl.simd_paths()). Every path gives the same
+            results, bit for bit. A single environment steps alone.
 
     Observation (float32, each entry clipped to [-10, 10]): measured
     x/(L/2), v/(0.5 m/s), p_a/p_supply, p_b/p_supply, load cell F_env/(100 N),

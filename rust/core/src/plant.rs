@@ -337,6 +337,20 @@ pub struct FullState {
     pub t: f64,
 }
 
+/// A [`Plant`]'s changing state as the lane kernel reads it.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct LaneView {
+    pub state: State,
+    /// actual signed valve areas, m^2
+    pub area: [f64; 2],
+    /// net air mass let into chambers a and b, kg
+    pub mass_in: [f64; 2],
+    /// the clock at the last reset, s
+    pub t0: f64,
+    /// plant steps since then
+    pub steps: u64,
+}
+
 /// A simulated actuator: parameters, a clock and the state it integrates.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "PlantData", into = "PlantData")]
@@ -420,6 +434,11 @@ impl ValveLag {
         crate::error::positive_at_most("valve_time_constant", tau, Self::TAU_MAX, "s")?;
         let decay = (-dt / tau).exp();
         Ok(Self { tau, decay, mean: tau / dt * (1.0 - decay) })
+    }
+
+    /// `(e^(-dt/τ), (τ/dt)(1 - e^(-dt/τ)))`, as a step uses them.
+    pub(crate) fn factors(&self) -> (f64, f64) {
+        (self.decay, self.mean)
     }
 }
 
@@ -575,6 +594,31 @@ impl Plant {
         self.t0 = t;
         self.steps = 0;
         Ok(())
+    }
+
+    /// What the lane kernel (`lanes::plant`) starts a period from.
+    pub(crate) fn lane_view(&self) -> LaneView {
+        LaneView {
+            state: self.state,
+            area: self.area,
+            mass_in: [self.mass_in[0], self.mass_in[1]],
+            t0: self.t0,
+            steps: self.steps,
+        }
+    }
+
+    /// The valve lag, if any.
+    pub(crate) fn lag(&self) -> Option<&ValveLag> {
+        self.lag.as_ref()
+    }
+
+    /// Where `n` RK4 steps from [`Plant::lane_view`] took the plant, as the
+    /// lane kernel computed them (bitwise [`Plant::step_unchecked`]'s).
+    pub(crate) fn set_stepped(&mut self, state: State, area: [f64; 2], mass_in: [f64; 2], n: u64) {
+        self.state = state;
+        self.area = area;
+        self.mass_in = Vector2::new(mass_in[0], mass_in[1]);
+        self.steps += n;
     }
 
     /// Back to time 0 at `state` (default [`State::rest`]), valves closed,

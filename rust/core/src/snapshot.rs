@@ -20,7 +20,9 @@
 //! - 2: the fidelity options and the full plant (`Fidelity`, `FidelityPlant`);
 //! - 3: tubes may be segmented lines (`Tube::segments`, the lines' state in
 //!   `FidelityPlant`): `Fidelity`, `FidelityPlant` and `Setup` (which holds
-//!   a `Fidelity`) read version 3 only; every other type reads 2 and 3.
+//!   a `Fidelity`) read version 3 only; every other type reads 2 and 3;
+//! - 4: the vector environment keeps its SIMD path (`VecEnv`, read from
+//!   version 4 on).
 
 use serde::de::DeserializeOwned;
 use serde::Serialize;
@@ -37,7 +39,7 @@ use crate::sim::Setup;
 /// The version of the byte format written by [`save`]; [`load`] reads it
 /// and, for a type whose layout has not changed since, older ones down to
 /// [`Snapshot::SINCE`].
-pub const FORMAT_VERSION: u32 = 3;
+pub const FORMAT_VERSION: u32 = 4;
 const MAGIC: &[u8; 4] = b"PNEU";
 
 /// A type that can be saved whole and restored.

@@ -29,6 +29,13 @@
 //! [`VecEnv::step`] writes every result into buffers the caller owns and
 //! allocates nothing (`tests/no_alloc.rs`); the environments are stepped in
 //! parallel (rayon) above a few of them, each exactly as it would be alone.
+//! Their plants step in SIMD lanes, groups of environments side by side
+//! ([`crate::lanes`]; the path is [`VecEnv::simd`]): each environment's
+//! controller, sensors and reward stay scalar code, one per lane, and its
+//! plant's RK4 substeps go through the lane kernel, bitwise as alone.
+
+#[cfg(target_arch = "x86_64")]
+mod lanes;
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -39,6 +46,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::control::SlidingModeController;
 use crate::error::{at_most, bounded, g, positive_at_most, CoreError, Result};
+use crate::lanes::Path;
 use crate::model::{check_initial_state, State};
 use crate::params::Params;
 use crate::plant::{Input, Plant, ValveLag, Wall};
@@ -533,58 +541,84 @@ impl Env {
         }
     }
 
-    /// One agent step with `a` (finite, clipped to [-1, 1]); returns
-    /// (reward, terminated, truncated, flags).
-    fn advance(&mut self, spec: &EnvSpec, a: [f64; 2]) -> (f64, bool, bool, u8) {
+    /// Start an agent step with `a` (finite): the action clipped to
+    /// [-1, 1] and, with the force/stiffness kind, the demands it sets.
+    fn begin(&mut self, spec: &EnvSpec, a: [f64; 2]) -> Step {
         let a = [a[0].clamp(-1.0, 1.0), a[1].clamp(-1.0, 1.0)];
-        let h = spec.params.half_stroke();
-        let mut flags = 0;
-        match &spec.kind {
-            Kind::Valves => {
-                let cmd = [a[0] * spec.params.a_v_max, a[1] * spec.params.a_v_max];
-                flags |= self.sample(spec, cmd);
-            }
-            Kind::Demand(d) => {
-                let rate = [a[0] * d.force_rate, a[1] * d.stiffness_rate];
-                if !d.rates {
-                    let value = |v: f64, (lo, hi): (f64, f64)| 0.5 * (lo + hi) + 0.5 * (hi - lo) * v;
-                    self.demand = [value(a[0], d.force), value(a[1], d.stiffness)];
-                }
-                for _ in 0..d.control_per_step {
-                    // The rate the controller is told: zero where the demand sits clipped.
-                    let held = |v: f64, r: f64, (lo, hi): (f64, f64)| {
-                        if (v >= hi && r > 0.0) || (v <= lo && r < 0.0) {
-                            0.0
-                        } else {
-                            r
-                        }
-                    };
-                    let (df, dk) = if d.rates {
-                        (held(self.demand[0], rate[0], d.force), held(self.demand[1], rate[1], d.stiffness))
-                    } else {
-                        (0.0, 0.0)
-                    };
-                    let m = State::new(self.meas[0], self.meas[1], self.meas[2], self.meas[3]);
-                    let Some(ctrl) = self.ctrl.as_mut() else { break };
-                    let Ok(cmd) = ctrl.step(&m, self.demand[0], df, self.demand[1], dk) else {
-                        // The measured state left what the controller accepts: the run has diverged.
-                        flags |= flag::DIVERGED;
-                        break;
-                    };
-                    flags |= self.sample(spec, cmd);
-                    if d.rates {
-                        let t = spec.dt_control;
-                        self.demand[0] = (self.demand[0] + df * t).clamp(d.force.0, d.force.1);
-                        self.demand[1] = (self.demand[1] + dk * t).clamp(d.stiffness.0, d.stiffness.1);
-                    }
-                    if flags != 0 {
-                        break;
-                    }
-                }
+        let mut rate = [0.0; 2];
+        if let Kind::Demand(d) = &spec.kind {
+            rate = [a[0] * d.force_rate, a[1] * d.stiffness_rate];
+            if !d.rates {
+                let value = |v: f64, (lo, hi): (f64, f64)| 0.5 * (lo + hi) + 0.5 * (hi - lo) * v;
+                self.demand = [value(a[0], d.force), value(a[1], d.stiffness)];
             }
         }
+        Step { a, rate, told: [0.0; 2], flags: 0 }
+    }
+
+    /// The input of the step's next controller sample: the valve command
+    /// (the action, or the controller's on the last measurement) through
+    /// the sensors' delay, m^2. None when there is no sample to take (the
+    /// controller refused the measured state: the run has diverged).
+    fn command(&mut self, spec: &EnvSpec, st: &mut Step) -> Option<Input> {
+        let cmd = match &spec.kind {
+            Kind::Valves => [st.a[0] * spec.params.a_v_max, st.a[1] * spec.params.a_v_max],
+            Kind::Demand(d) => {
+                // The rate the controller is told: zero where the demand sits clipped.
+                let held = |v: f64, r: f64, (lo, hi): (f64, f64)| {
+                    if (v >= hi && r > 0.0) || (v <= lo && r < 0.0) {
+                        0.0
+                    } else {
+                        r
+                    }
+                };
+                st.told = if d.rates {
+                    [held(self.demand[0], st.rate[0], d.force), held(self.demand[1], st.rate[1], d.stiffness)]
+                } else {
+                    [0.0, 0.0]
+                };
+                let m = State::new(self.meas[0], self.meas[1], self.meas[2], self.meas[3]);
+                let ctrl = self.ctrl.as_mut()?;
+                let Ok(cmd) = ctrl.step(&m, self.demand[0], st.told[0], self.demand[1], st.told[1]) else {
+                    st.flags |= flag::DIVERGED;
+                    return None;
+                };
+                cmd
+            }
+        };
+        let applied = match self.sensors.as_mut() {
+            Some(sn) => sn.delay_command(cmd),
+            None => cmd,
+        };
+        Some(Input { area_a: applied[0], area_b: applied[1], f_ext: 0.0 })
+    }
+
+    /// After the plant took a sample's `substeps` (`diverged`: it left the
+    /// valid states): a new measurement, the flags, the demands' rates
+    /// integrated. Whether the step takes another sample (nothing went wrong).
+    fn sampled(&mut self, spec: &EnvSpec, st: &mut Step, diverged: bool) -> bool {
+        self.measure();
+        if diverged {
+            st.flags |= flag::DIVERGED;
+        }
+        if self.plant.state().x.abs() >= spec.params.half_stroke() {
+            st.flags |= flag::END_STOP;
+        }
+        if let Kind::Demand(d) = &spec.kind {
+            if d.rates {
+                let (t, [df, dk]) = (spec.dt_control, st.told);
+                self.demand[0] = (self.demand[0] + df * t).clamp(d.force.0, d.force.1);
+                self.demand[1] = (self.demand[1] + dk * t).clamp(d.stiffness.0, d.stiffness.1);
+            }
+        }
+        st.flags == 0
+    }
+
+    /// End an agent step: (reward, terminated, truncated, flags).
+    fn end(&mut self, spec: &EnvSpec, st: Step) -> (f64, bool, bool, u8) {
+        let (a, mut flags) = (st.a, st.flags);
         self.steps += 1;
-        if self.plant.state().x.abs() >= h {
+        if self.plant.state().x.abs() >= spec.params.half_stroke() {
             flags |= flag::END_STOP;
         }
         let e = self.error(spec) / spec.error_scale;
@@ -601,25 +635,34 @@ impl Env {
         (reward, terminated, truncated, flags)
     }
 
-    /// One controller sample: `cmd` (m^2) through the sensors' delay, held
-    /// over the substeps, then a new measurement. Flags of what went wrong.
-    fn sample(&mut self, spec: &EnvSpec, cmd: [f64; 2]) -> u8 {
-        let applied = match self.sensors.as_mut() {
-            Some(sn) => sn.delay_command(cmd),
-            None => cmd,
-        };
-        let u = Input { area_a: applied[0], area_b: applied[1], f_ext: 0.0 };
-        let diverged = self.plant.step_unchecked(&u, spec.substeps).is_err();
-        self.measure();
-        let mut flags = 0;
-        if diverged {
-            flags |= flag::DIVERGED;
+    /// One agent step with `a` (finite, clipped to [-1, 1]), one run alone:
+    /// `control_per_step` controller samples (one with valve commands), each
+    /// held over `substeps` RK4 steps, until one goes wrong; returns
+    /// (reward, terminated, truncated, flags).
+    fn advance(&mut self, spec: &EnvSpec, a: [f64; 2]) -> (f64, bool, bool, u8) {
+        let mut st = self.begin(spec, a);
+        for _ in 0..spec.control_per_step() {
+            let Some(u) = self.command(spec, &mut st) else { break };
+            let diverged = self.plant.step_unchecked(&u, spec.substeps).is_err();
+            if !self.sampled(spec, &mut st, diverged) {
+                break;
+            }
         }
-        if self.plant.state().x.abs() >= spec.params.half_stroke() {
-            flags |= flag::END_STOP;
-        }
-        flags
+        self.end(spec, st)
     }
+}
+
+/// An agent step under way in one environment.
+#[derive(Debug, Clone, Copy)]
+struct Step {
+    /// the action, clipped to [-1, 1]
+    a: [f64; 2],
+    /// the demands' rates the action asks (force/stiffness kind, rate action), N/s and N/(m s)
+    rate: [f64; 2],
+    /// the rates the controller was told at the last sample
+    told: [f64; 2],
+    /// what went wrong so far ([`flag`] bits)
+    flags: u8,
 }
 
 /// One environment's slots of the step's output buffers.
@@ -709,6 +752,10 @@ pub struct VecEnv {
     envs: Vec<Env>,
     /// a step was interrupted part way: every environment must be reset
     broken: bool,
+    /// how the plants step: one at a time, or groups in SIMD lanes
+    simd: Path,
+    /// the flow table's rows as the lane kernel reads them
+    tables: LaneTables,
 }
 
 /// A [`VecEnv`] as saved (validated again when loaded).
@@ -718,6 +765,45 @@ struct VecEnvData {
     autoreset: Autoreset,
     envs: Vec<Env>,
     broken: bool,
+    simd: Path,
+}
+
+/// The rows of the batch's flow table laid out for the lane kernel
+/// (`lanes::isa::Tables`), made with the batch so that a step allocates
+/// nothing: every environment's table is the nominal parameters' (kappa is
+/// not randomised, and parameters of one kappa share one table). A cache
+/// of the spec, so not saved, and equal in any two batches.
+#[derive(Clone, Default)]
+struct LaneTables {
+    #[cfg(target_arch = "x86_64")]
+    tables: Option<std::sync::Arc<crate::lanes::isa::Tables>>,
+}
+
+impl LaneTables {
+    fn new(spec: &EnvSpec) -> Self {
+        #[cfg(target_arch = "x86_64")]
+        return Self {
+            tables: crate::lanes::plant::supports(&spec.params)
+                .then(|| std::sync::Arc::new(crate::lanes::isa::Tables::new(&[&*spec.params.flow]))),
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        return {
+            let _ = spec;
+            Self {}
+        };
+    }
+}
+
+impl PartialEq for LaneTables {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
+impl core::fmt::Debug for LaneTables {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str("LaneTables")
+    }
 }
 
 impl TryFrom<VecEnvData> for VecEnv {
@@ -739,23 +825,43 @@ impl TryFrom<VecEnvData> for VecEnv {
                 return Err(CoreError::BadSnapshot { what: "VecEnv", why: "non-finite measurement".into() });
             }
         }
-        Ok(Self { spec: d.spec, autoreset: d.autoreset, envs: d.envs, broken: d.broken })
+        // A path this CPU lacks (saved on another machine): the best it has,
+        // which steps the plants to the same bits.
+        let simd = if d.simd.available() { d.simd } else { Path::best() };
+        let tables = LaneTables::new(&d.spec);
+        Ok(Self { spec: d.spec, autoreset: d.autoreset, envs: d.envs, broken: d.broken, simd, tables })
     }
 }
 
 impl From<VecEnv> for VecEnvData {
     fn from(v: VecEnv) -> Self {
-        Self { spec: v.spec, autoreset: v.autoreset, envs: v.envs, broken: v.broken }
+        Self { spec: v.spec, autoreset: v.autoreset, envs: v.envs, broken: v.broken, simd: v.simd }
     }
 }
 
 impl VecEnv {
-    /// `n` environments (none seeded yet: the first reset gives the seeds).
+    /// `n` environments (none seeded yet: the first reset gives the seeds),
+    /// their plants stepped on the default SIMD path ([`Path::from_env`]).
     pub fn new(spec: EnvSpec, n: usize, autoreset: Autoreset) -> Result<Self> {
         spec.check()?;
         count("num_envs", n, MAX_ENVS)?;
+        let simd = Path::from_env()?;
         let envs = (0..n).map(|_| Env::new(&spec)).collect::<Result<Vec<_>>>()?;
-        Ok(Self { spec, autoreset, envs, broken: false })
+        let tables = LaneTables::new(&spec);
+        Ok(Self { spec, autoreset, envs, broken: false, simd, tables })
+    }
+
+    /// How the plants step: [`Path::Scalar`] one environment at a time,
+    /// else groups of [`Path::group`] environments side by side in SIMD
+    /// lanes. Every path gives the same results, bit for bit.
+    pub fn simd(&self) -> Path {
+        self.simd
+    }
+
+    /// Step on `path` from now on (an error if this CPU lacks it).
+    pub fn set_simd(&mut self, path: Path) -> Result<()> {
+        self.simd = path.checked()?;
+        Ok(())
     }
 
     /// The shared specification.
@@ -886,40 +992,45 @@ impl VecEnv {
 
     /// One agent step of every environment, results into `out` (see
     /// [`Autoreset`] for a finished environment). `go` is read before each
-    /// environment's step; once false the call stops with
-    /// [`CoreError::Interrupted`] and the batch must be reset. Allocates
-    /// nothing; parallel over rayon's pool above a few environments.
+    /// environment's step (each group's, in lanes); once false the call
+    /// stops with [`CoreError::Interrupted`] and the batch must be reset.
+    /// Allocates nothing; parallel over rayon's pool above a few environments.
     pub fn step(&mut self, actions: &[f64], out: StepOut<'_>, go: &AtomicBool) -> Result<()> {
         self.check_step(actions, &out)?;
         let d = self.obs_dim();
-        let (spec, mode) = (&self.spec, self.autoreset);
-        let one = |(e, (a, mut s)): (&mut Env, (&[f64], Slot<'_>))| -> Result<()> {
+        // Environments per unit of work: a lane group, or one.
+        let g = self.simd.group();
+        let ctx = Context { spec: &self.spec, mode: self.autoreset, simd: self.simd, tables: &self.tables, d };
+        let unit = |(envs, (a, mut o)): (&mut [Env], (&[f64], StepOut<'_>))| -> Result<()> {
             if !go.load(Ordering::Relaxed) {
                 return Err(CoreError::Interrupted);
             }
-            e.step_slot(spec, mode, [a[0], a[1]], &mut s)
+            ctx.step(envs, a, &mut o)
         };
         let StepOut { obs, final_obs, reward, terminated, truncated, flags } = out;
         let n = self.envs.len();
         let r = if n < 2 * CHUNK {
-            let slots = obs
-                .chunks_mut(d)
-                .zip(final_obs.chunks_mut(d))
-                .zip(reward.iter_mut())
-                .zip(terminated.iter_mut().zip(truncated.iter_mut()).zip(flags.iter_mut()))
-                .map(slot);
-            self.envs.iter_mut().zip(actions.chunks(2).zip(slots)).try_for_each(one)
+            let outs = obs
+                .chunks_mut(g * d)
+                .zip(final_obs.chunks_mut(g * d))
+                .zip(reward.chunks_mut(g))
+                .zip(terminated.chunks_mut(g).zip(truncated.chunks_mut(g)).zip(flags.chunks_mut(g)))
+                .map(step_out);
+            self.envs.chunks_mut(g).zip(actions.chunks(2 * g).zip(outs)).try_for_each(unit)
         } else {
             let envs = &mut self.envs;
             // rayon's pool, or this process's own after a fork (see crate::pool)
             crate::pool::install(None, move || {
-                let slots = obs
-                    .par_chunks_mut(d)
-                    .zip(final_obs.par_chunks_mut(d))
-                    .zip(reward.par_iter_mut())
-                    .zip(terminated.par_iter_mut().zip(truncated.par_iter_mut()).zip(flags.par_iter_mut()))
-                    .map(slot);
-                envs.par_iter_mut().zip(actions.par_chunks(2).zip(slots)).with_min_len(CHUNK).try_for_each(one)
+                let outs = obs
+                    .par_chunks_mut(g * d)
+                    .zip(final_obs.par_chunks_mut(g * d))
+                    .zip(reward.par_chunks_mut(g))
+                    .zip(terminated.par_chunks_mut(g).zip(truncated.par_chunks_mut(g)).zip(flags.par_chunks_mut(g)))
+                    .map(step_out);
+                envs.par_chunks_mut(g)
+                    .zip(actions.par_chunks(2 * g).zip(outs))
+                    .with_min_len(CHUNK.div_ceil(g))
+                    .try_for_each(unit)
             })
             .and_then(|r| r)
         };
@@ -930,32 +1041,98 @@ impl VecEnv {
     }
 }
 
+/// What stepping a unit of environments reads of the batch.
+#[derive(Clone, Copy)]
+struct Context<'a> {
+    spec: &'a EnvSpec,
+    mode: Autoreset,
+    simd: Path,
+    tables: &'a LaneTables,
+    /// entries of an observation
+    d: usize,
+}
+
+impl Context<'_> {
+    /// One agent step of `envs` (a lane group, or one environment) with
+    /// `actions` (2 each), results into `o` (their rows): in lanes when
+    /// there are two or more and their plants can go in lanes, else one
+    /// after the other.
+    fn step(&self, envs: &mut [Env], actions: &[f64], o: &mut StepOut<'_>) -> Result<()> {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(tables) = self.tables.tables.as_deref() {
+            use crate::lanes::isa::{Avx2x2, Avx512x2, Sse2x2};
+            // Every plant on the table made for the batch (one kappa: one table).
+            let fits = envs.len() > 1
+                && envs.iter().all(|e| std::sync::Arc::ptr_eq(&e.plant.params().flow, &self.spec.params.flow));
+            if fits {
+                let done = match self.simd {
+                    Path::Scalar => None,
+                    Path::Sse2 => Sse2x2::new().map(|i| lanes::step::<4, _>(i, self, tables, envs, actions, o)),
+                    Path::Avx2 => Avx2x2::new().map(|i| lanes::step::<8, _>(i, self, tables, envs, actions, o)),
+                    Path::Avx512 => Avx512x2::new().map(|i| lanes::step::<16, _>(i, self, tables, envs, actions, o)),
+                };
+                if let Some(done) = done {
+                    return done;
+                }
+            }
+        }
+        for (i, (e, a)) in envs.iter_mut().zip(actions.chunks(2)).enumerate() {
+            e.step_slot(self.spec, self.mode, [a[0], a[1]], &mut slot(o, i, self.d))?;
+        }
+        Ok(())
+    }
+}
+
 impl crate::snapshot::Snapshot for VecEnv {
     const NAME: &'static str = "EnvBatch";
 }
 
-type SlotParts<'a> = (((&'a mut [f32], &'a mut [f32]), &'a mut f64), ((&'a mut bool, &'a mut bool), &'a mut u8));
+type OutParts<'a> = (((&'a mut [f32], &'a mut [f32]), &'a mut [f64]), ((&'a mut [bool], &'a mut [bool]), &'a mut [u8]));
 
-fn slot((((o, f), r), ((te, tr), fl)): SlotParts<'_>) -> Slot<'_> {
-    Slot { obs: o, final_obs: f, reward: r, terminated: te, truncated: tr, flags: fl }
+fn step_out((((obs, final_obs), reward), ((terminated, truncated), flags)): OutParts<'_>) -> StepOut<'_> {
+    StepOut { obs, final_obs, reward, terminated, truncated, flags }
+}
+
+/// Environment `i`'s slots of `o` (rows of `d` observation entries).
+fn slot<'b>(o: &'b mut StepOut<'_>, i: usize, d: usize) -> Slot<'b> {
+    Slot {
+        obs: &mut o.obs[i * d..(i + 1) * d],
+        final_obs: &mut o.final_obs[i * d..(i + 1) * d],
+        reward: &mut o.reward[i],
+        terminated: &mut o.terminated[i],
+        truncated: &mut o.truncated[i],
+        flags: &mut o.flags[i],
+    }
 }
 
 impl Env {
-    fn step_slot(&mut self, spec: &EnvSpec, mode: Autoreset, a: [f64; 2], s: &mut Slot<'_>) -> Result<()> {
-        if self.done && mode == Autoreset::NextStep {
-            self.reset(spec, None)?;
-            self.observe(spec, s.obs);
-            *s.reward = 0.0;
-            *s.terminated = false;
-            *s.truncated = false;
-            *s.flags = flag::RESET;
-            return Ok(());
+    /// A finished environment under next-step autoreset starts its next
+    /// episode instead of stepping, its slot the new first observation;
+    /// whether it did.
+    fn reset_slot(&mut self, spec: &EnvSpec, mode: Autoreset, s: &mut Slot<'_>) -> Result<bool> {
+        if !(self.done && mode == Autoreset::NextStep) {
+            return Ok(false);
         }
-        let (reward, terminated, truncated, flags) = self.advance(spec, a);
-        *s.reward = reward;
-        *s.terminated = terminated;
-        *s.truncated = truncated;
-        *s.flags = flags;
+        self.reset(spec, None)?;
+        self.observe(spec, s.obs);
+        *s.reward = 0.0;
+        *s.terminated = false;
+        *s.truncated = false;
+        *s.flags = flag::RESET;
+        Ok(true)
+    }
+
+    /// The slot of an agent step that ended as `r` (see [`Env::end`]); a
+    /// finished environment under same-step autoreset starts its next
+    /// episode, the last observation into `final_obs`.
+    fn finish_slot(
+        &mut self,
+        spec: &EnvSpec,
+        mode: Autoreset,
+        r: (f64, bool, bool, u8),
+        s: &mut Slot<'_>,
+    ) -> Result<()> {
+        (*s.reward, *s.terminated, *s.truncated, *s.flags) = r;
         self.observe(spec, s.obs);
         if self.done && mode == Autoreset::SameStep {
             s.final_obs.copy_from_slice(s.obs);
@@ -964,12 +1141,21 @@ impl Env {
         }
         Ok(())
     }
+
+    fn step_slot(&mut self, spec: &EnvSpec, mode: Autoreset, a: [f64; 2], s: &mut Slot<'_>) -> Result<()> {
+        if self.reset_slot(spec, mode, s)? {
+            return Ok(());
+        }
+        let r = self.advance(spec, a);
+        self.finish_slot(spec, mode, r, s)
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::control::Mode;
+    use crate::sensors::SensorSpec;
 
     fn spec(kind: Kind, task: Task) -> EnvSpec {
         EnvSpec {
@@ -1048,6 +1234,114 @@ mod tests {
             // Episodes ended (50 steps) and restarted within the 120 steps.
             assert!(together.iter().filter(|(_, _, done)| done[0]).count() >= 2);
         }
+    }
+
+    /// Everything a step gives, bit for bit, over `steps` steps of `v` from
+    /// seeds 100 + i with pseudo-random actions (some beyond ±1; every
+    /// third environment pushes toward +x all along), then the plants'
+    /// saved bytes.
+    fn trace(v: &mut VecEnv, steps: usize) -> (Vec<Vec<u64>>, Vec<Vec<u8>>) {
+        let n = v.len();
+        let d = v.obs_dim();
+        let mut b = StepBuffers::new(n, d);
+        let seeds: Vec<Option<u64>> = (0..n as u64).map(|i| Some(100 + i)).collect();
+        v.reset(&seeds, None, &mut b.obs).unwrap();
+        let go = AtomicBool::new(true);
+        let mut out = Vec::new();
+        let mut x = 0x9e37_79b9_7f4a_7c15_u64;
+        for _ in 0..steps {
+            let a: Vec<f64> = (0..2 * n)
+                .map(|j| {
+                    x ^= x << 13;
+                    x ^= x >> 7;
+                    x ^= x << 17;
+                    let r = (x >> 11) as f64 / (1u64 << 53) as f64 * 2.4 - 1.2;
+                    if j / 2 % 3 == 0 {
+                        [1.2, -1.2][j % 2]
+                    } else {
+                        r
+                    }
+                })
+                .collect();
+            v.step(&a, b.out(), &go).unwrap();
+            let mut row: Vec<u64> = b.obs.iter().chain(&b.final_obs).map(|o| u64::from(o.to_bits())).collect();
+            row.extend(b.reward.iter().map(|r| r.to_bits()));
+            row.extend(b.terminated.iter().chain(&b.truncated).map(|&t| u64::from(t)));
+            row.extend(b.flags.iter().map(|&f| u64::from(f)));
+            out.push(row);
+        }
+        let plants = (0..n).map(|i| crate::snapshot::save(v.plant(i).unwrap()).unwrap()).collect();
+        (out, plants)
+    }
+
+    #[test]
+    fn every_simd_path_steps_the_batch_bitwise_as_the_scalar_one() {
+        let sensors = SensorSpec { pressure_noise: 300.0, force_noise: 0.5, delay: true, ..SensorSpec::default() };
+        let contact = Task::Contact { x_wall: 0.0, k_env: 1e5, zeta_env: 0.1, f_c: (20.0, 60.0) };
+        let random = Task::Position(Target::Random { amplitude: 0.03, freq: (0.2, 1.0) });
+        let rates = match demand() {
+            Kind::Demand(d) => Kind::Demand(DemandSpec { rates: true, control_per_step: 3, ..d }),
+            Kind::Valves => unreachable!(),
+        };
+        let mut cases = Vec::new();
+        for (kind, task) in [
+            (Kind::Valves, random.clone()),
+            (Kind::Valves, contact.clone()),
+            (demand(), random.clone()),
+            (rates.clone(), contact.clone()),
+        ] {
+            let mut s = spec(kind, task.clone());
+            s.sensors = Some(sensors);
+            s.randomize.params.push(("coulomb_friction".into(), 0.0, 4.0));
+            s.randomize.params.push(("discharge_coeff".into(), 0.6, 0.9));
+            if matches!(task, Task::Contact { .. }) {
+                s.initial_x = (-0.02, -0.01);
+                s.error_scale = 10.0;
+                s.randomize.k_env = Some((1e4, 1e7));
+            }
+            cases.push(s);
+        }
+        // Plant steps of 1 ms, walls up to 1e9 N/m that kick the piston back
+        // onto end stops of 1e12 N/m: some episodes diverge.
+        let mut coarse = spec(Kind::Valves, contact);
+        let mut stiff = *coarse.params.values();
+        stiff.k_stop = 1e12;
+        coarse.params = Params::new(stiff).unwrap();
+        coarse.substeps = 1;
+        coarse.max_episode_steps = 120;
+        coarse.initial_x = (-0.002, -0.001);
+        coarse.randomize.k_env = Some((1e6, 1e9));
+        cases.push(coarse);
+        let mut diverged = 0;
+        for (c, s) in cases.iter().enumerate() {
+            for mode in [Autoreset::NextStep, Autoreset::SameStep] {
+                // 5 environments: serial, one lane group; 37: through rayon, groups and a remainder.
+                for n in [5, 37] {
+                    let mut v = VecEnv::new(s.clone(), n, mode).unwrap();
+                    v.set_simd(Path::Scalar).unwrap();
+                    let want = trace(&mut v, 130);
+                    let flags = want.0.iter().flat_map(|r| r[r.len() - n..].iter().copied());
+                    diverged += flags.filter(|f| f & u64::from(flag::DIVERGED) != 0).count();
+                    // What sends a group into lanes holds (`Context::step`): the
+                    // batch's table made, every episode's plant on it.
+                    #[cfg(target_arch = "x86_64")]
+                    {
+                        assert!(v.tables.tables.is_some(), "case {c}: no lane tables");
+                        let on_it = |e: &Env| std::sync::Arc::ptr_eq(&e.plant.params().flow, &s.params.flow);
+                        assert!(v.envs.iter().all(on_it), "case {c}: a plant off the batch's table");
+                    }
+                    for path in Path::ALL.into_iter().filter(|p| p.available() && *p != Path::Scalar) {
+                        v.set_simd(path).unwrap();
+                        let got = trace(&mut v, 130);
+                        for (k, (a, b)) in want.0.iter().zip(&got.0).enumerate() {
+                            assert_eq!(a, b, "case {c} {mode:?} n={n} {}: step {k}", path.name());
+                        }
+                        assert_eq!(want.1, got.1, "case {c} {mode:?} n={n} {}: the plants", path.name());
+                    }
+                }
+            }
+        }
+        assert!(diverged > 0, "no episode diverged: the lanes' fallback went untested");
     }
 
     #[test]

@@ -415,9 +415,13 @@ fn vector_env_steps_do_not_allocate() {
             spec.randomize = Randomize { k_env: Some((1e4, 1e6)), ..spec.randomize };
         }
         for mode in [Autoreset::NextStep, Autoreset::SameStep] {
-            // 4 environments run serially on this thread; 64 go through rayon.
-            for n in [4, 64] {
+            // 4 environments run serially on this thread (in one lane group on
+            // a SIMD path); 64 go through rayon. Every path this CPU has.
+            for (n, path) in
+                [4, 64].into_iter().flat_map(|n| Path::ALL.into_iter().filter(|p| p.available()).map(move |p| (n, p)))
+            {
                 let mut v = VecEnv::new(spec.clone(), n, mode).expect("valid");
+                v.set_simd(path).expect("available");
                 let d = v.obs_dim();
                 let seeds: Vec<Option<u64>> = (0..n as u64).map(Some).collect();
                 let mut b = StepBuffers::new(n, d);
@@ -431,14 +435,14 @@ fn vector_env_steps_do_not_allocate() {
                     // Serial: every environment's step (and autoreset) runs on this thread.
                     for k in 0..20 {
                         let ((), allocs) = count(&mut step);
-                        assert_eq!(allocs, 0, "VecEnv::step {mode:?} n={n} step {k}: {allocs} allocation(s)");
+                        assert_eq!(allocs, 0, "VecEnv::step {mode:?} n={n} {path:?} step {k}: {allocs} allocation(s)");
                     }
                 } else {
                     // Through rayon the same per-environment code runs on the workers
                     // (counted above); this thread only hands the job over, and rayon's
                     // job queue grows a block now and then (amortised, not per step).
                     let ((), allocs) = count(|| (0..64).for_each(|_| step()));
-                    assert!(allocs <= 4, "VecEnv::step {mode:?} n={n}: {allocs} allocations in 64 steps");
+                    assert!(allocs <= 4, "VecEnv::step {mode:?} n={n} {path:?}: {allocs} allocations in 64 steps");
                 }
             }
         }

@@ -531,7 +531,7 @@ pub fn simulate<'py>(
 /// The SIMD path a batch takes: `simd` if given (a name, see
 /// [`Path::parse`]; a path this CPU lacks is an error), else the default
 /// ([`Path::from_env`]).
-fn simd_path(simd: Option<&Bound<'_, PyAny>>) -> PyResult<Path> {
+pub(crate) fn simd_path(simd: Option<&Bound<'_, PyAny>>) -> PyResult<Path> {
     match simd {
         None => Path::from_env().py(),
         Some(o) if o.is_none() => Path::from_env().py(),

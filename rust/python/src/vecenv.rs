@@ -177,7 +177,7 @@ impl PyEnvBatch {
                         k_env, zeta_env, f_c, initial_x, dt_control, substeps, max_episode_steps, sensors,
                         valve_time_constant, randomize, error_scale, action_cost, termination_penalty,
                         controller, control_per_step, action, force_range, stiffness_range, force_rate,
-                        stiffness_rate, autoreset_mode))]
+                        stiffness_rate, autoreset_mode, simd = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         #[pyo3(from_py_with = arg_class::<PyParams>)] params: Bound<'_, PyParams>,
@@ -209,7 +209,9 @@ impl PyEnvBatch {
         #[pyo3(from_py_with = arg_real)] force_rate: f64,
         #[pyo3(from_py_with = arg_real)] stiffness_rate: f64,
         #[pyo3(from_py_with = arg_str)] autoreset_mode: String,
+        simd: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
+        let path = crate::sim::simd_path(simd)?;
         let p = params.get().0.clone();
         let n = crate::convert::count(num_envs, "num_envs")?;
         let as_usize = |v: i64, name: &str| crate::convert::count(v, name);
@@ -283,7 +285,9 @@ impl PyEnvBatch {
             termination_penalty,
         };
         let mode = Autoreset::parse(&autoreset_mode).py()?;
-        Ok(Self { inner: Mutex::new(VecEnv::new(spec, n, mode).py()?) })
+        let mut batch = VecEnv::new(spec, n, mode).py()?;
+        batch.set_simd(path).py()?;
+        Ok(Self { inner: Mutex::new(batch) })
     }
 
     /// Reset the environments (those where ``mask`` is True, or all).
@@ -473,6 +477,15 @@ impl PyEnvBatch {
     #[classattr]
     fn obs_bound() -> f64 {
         OBS_BOUND
+    }
+
+    /// How the plants step: "scalar" (one environment at a time), or
+    /// "sse2", "avx2", "avx512" (groups side by side in SIMD lanes; see
+    /// ``pneuctl.simd_paths()``). Every path gives the same results, bit
+    /// for bit.
+    #[getter]
+    fn simd(&self) -> PyResult<&'static str> {
+        Ok(self.batch()?.simd().name())
     }
 
     /// The autoreset mode: "next_step", "same_step" or "disabled".

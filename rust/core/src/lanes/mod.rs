@@ -34,7 +34,8 @@ use crate::sim::{Record, Setup};
 use isa::Isa;
 
 /// How a batch steps its runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Path {
     /// one run at a time (the scalar loop of `simulate`)
     Scalar,

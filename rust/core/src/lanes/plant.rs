@@ -19,7 +19,7 @@
 
 use super::isa::{Isa, Tables, F, M};
 use crate::params::Params;
-use crate::plant::Wall;
+use crate::plant::{ValveLag, Wall};
 
 /// 1.5 * 2^52, as in `flow_table::Segments::eval`.
 const MAGIC: f64 = 6_755_399_441_055_744.0;
@@ -210,6 +210,19 @@ impl<const W: usize, I: Isa<W>> Lags<W, I> {
             on: M::from_array(isa, on),
             decay: F::from_array(isa, decay),
             mean: F::from_array(isa, mean),
+            any: on.contains(&true),
+        }
+    }
+
+    /// Lanes with the plants' valve lags `lags` (`None`: ideal valves), their
+    /// factors as made for the plants' step.
+    pub fn of(isa: I, lags: [Option<&ValveLag>; W]) -> Self {
+        let factors = lags.map(|l| l.map_or((0.0, 0.0), ValveLag::factors));
+        let on = lags.map(|l| l.is_some());
+        Self {
+            on: M::from_array(isa, on),
+            decay: F::from_array(isa, factors.map(|f| f.0)),
+            mean: F::from_array(isa, factors.map(|f| f.1)),
             any: on.contains(&true),
         }
     }
