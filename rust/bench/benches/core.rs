@@ -145,8 +145,7 @@ fn kernel<const W: usize, I: Isa<W>>(
         lags: Lags::new(isa, [None; W], 1e-4),
         dt: 1e-4,
         substeps: 10,
-        mass: false,
-        tables: &Tables::new(&[&*p.flow; W]),
+        tables: Tables::new(&[&*p.flow; W]),
     };
     g.bench_function(format!("16 runs x 10 RK4, {name} ({W} lanes)"), |b| {
         b.iter(|| {
@@ -168,7 +167,7 @@ fn kernel<const W: usize, I: Isa<W>>(
                     f_ext: F::splat(isa, 0.0),
                     f_env: F::splat(isa, 0.0),
                 };
-                black_box(isa.period(&group, &mut st, &u, &Clock::at(0)));
+                black_box(isa.period::<false>(&group, &mut st, &u, &Clock::at(0)));
                 black_box(st);
             }
         });

@@ -776,7 +776,7 @@ struct VecEnvData {
 #[derive(Clone, Default)]
 struct LaneTables {
     #[cfg(target_arch = "x86_64")]
-    tables: Option<std::sync::Arc<crate::lanes::isa::Tables>>,
+    tables: Option<crate::lanes::isa::Tables>,
 }
 
 impl LaneTables {
@@ -784,7 +784,7 @@ impl LaneTables {
         #[cfg(target_arch = "x86_64")]
         return Self {
             tables: crate::lanes::plant::supports(&spec.params)
-                .then(|| std::sync::Arc::new(crate::lanes::isa::Tables::new(&[&*spec.params.flow]))),
+                .then(|| crate::lanes::isa::Tables::new(&[&*spec.params.flow])),
         };
         #[cfg(not(target_arch = "x86_64"))]
         return {
@@ -1059,7 +1059,7 @@ impl Context<'_> {
     /// after the other.
     fn step(&self, envs: &mut [Env], actions: &[f64], o: &mut StepOut<'_>) -> Result<()> {
         #[cfg(target_arch = "x86_64")]
-        if let Some(tables) = self.tables.tables.as_deref() {
+        if let Some(tables) = self.tables.tables.as_ref() {
             use crate::lanes::isa::{Avx2x2, Avx512x2, Sse2x2};
             // Every plant on the table made for the batch (one kappa: one table).
             let fits = envs.len() > 1

@@ -467,8 +467,7 @@ fn kernel_does_not_allocate<const W: usize, I: Isa<W>>(name: &str, isa: Option<I
         lags: Lags::new(isa, tau, 1e-4),
         dt: 1e-4,
         substeps: 10,
-        mass: false,
-        tables: &Tables::new(&params.map(|p| &*p.flow)),
+        tables: Tables::new(&params.map(|p| &*p.flow)),
     };
     let st = states(&p);
     let s0 = |f: fn(&State) -> f64| F::from_fn(isa, |i| f(&st[i % st.len()]));
@@ -491,8 +490,12 @@ fn kernel_does_not_allocate<const W: usize, I: Isa<W>>(name: &str, isa: Option<I
     };
     let mut steps = 0;
     assert_no_alloc(&format!("lane kernel {name}"), || {
-        let r = isa.period(&g, &mut s, &u, &Clock::at(steps));
-        steps += 10;
+        // without the air mass (a batch's runs) and with it (the vector env's plants)
+        let r = (
+            isa.period::<false>(&g, &mut s, &u, &Clock::at(steps)),
+            isa.period::<true>(&g, &mut s, &u, &Clock::at(steps + 10)),
+        );
+        steps += 20;
         r
     });
 }

@@ -110,9 +110,9 @@ pub trait Isa<const W: usize>: Copy + Send + Sync + core::fmt::Debug + 'static {
     fn gather_rows(self, tables: &Tables, first: usize, t: Self::V, inverse: Self::K) -> [Self::V; 7];
     /// One controller period of the plant in every lane, [`period`],
     /// compiled for this instruction set.
-    fn period(
+    fn period<const MASS: bool>(
         self,
-        g: &Group<'_, W, Self>,
+        g: &Group<W, Self>,
         s: &mut State<W, Self>,
         u: &Inputs<W, Self>,
         clock: &Clock<W>,
@@ -329,7 +329,8 @@ pub const MAX_LANES: usize = 16;
 /// rely on it, and only [`Tables::new`] makes offsets.
 #[derive(Debug, Clone)]
 pub struct Tables {
-    rows: Box<[Row]>,
+    /// shared: a copy of the tables (one per lane group) costs no allocation
+    rows: std::sync::Arc<[Row]>,
     lane: [u64; MAX_LANES],
 }
 
@@ -523,14 +524,14 @@ impl Isa<2> for Sse2 {
         gather_lanes(self, tables, first, t, inverse)
     }
     #[inline(never)]
-    fn period(
+    fn period<const MASS: bool>(
         self,
-        g: &Group<'_, 2, Self>,
+        g: &Group<2, Self>,
         s: &mut State<2, Self>,
         u: &Inputs<2, Self>,
         clock: &Clock<2>,
     ) -> Period<2, Self> {
-        period(g, s, u, clock)
+        period::<_, _, MASS>(g, s, u, clock)
     }
 }
 
@@ -546,13 +547,13 @@ impl Avx2 {
 }
 
 #[target_feature(enable = "avx2")]
-fn period_avx2(
-    g: &Group<'_, 4, Avx2>,
+fn period_avx2<const MASS: bool>(
+    g: &Group<4, Avx2>,
     s: &mut State<4, Avx2>,
     u: &Inputs<4, Avx2>,
     clock: &Clock<4>,
 ) -> Period<4, Avx2> {
-    period(g, s, u, clock)
+    period::<_, _, MASS>(g, s, u, clock)
 }
 
 /// Call an AVX intrinsic through the token that proves AVX2 (which implies AVX).
@@ -716,15 +717,15 @@ impl Isa<4> for Avx2 {
             ]
         })
     }
-    fn period(
+    fn period<const MASS: bool>(
         self,
-        g: &Group<'_, 4, Self>,
+        g: &Group<4, Self>,
         s: &mut State<4, Self>,
         u: &Inputs<4, Self>,
         clock: &Clock<4>,
     ) -> Period<4, Self> {
         // SAFETY: an `Avx2` exists only if `Avx2::new` found AVX2 on this CPU.
-        unsafe { period_avx2(g, s, u, clock) }
+        unsafe { period_avx2::<MASS>(g, s, u, clock) }
     }
 }
 
@@ -740,13 +741,13 @@ impl Avx512 {
 }
 
 #[target_feature(enable = "avx512f")]
-fn period_avx512(
-    g: &Group<'_, 8, Avx512>,
+fn period_avx512<const MASS: bool>(
+    g: &Group<8, Avx512>,
     s: &mut State<8, Avx512>,
     u: &Inputs<8, Avx512>,
     clock: &Clock<8>,
 ) -> Period<8, Avx512> {
-    period(g, s, u, clock)
+    period::<_, _, MASS>(g, s, u, clock)
 }
 
 /// Call an AVX-512 F intrinsic through the token that proves it.
@@ -892,15 +893,15 @@ impl Isa<8> for Avx512 {
             transpose8(self, [r0, r1, r2, r3, r4, r5, r6, r7])
         })
     }
-    fn period(
+    fn period<const MASS: bool>(
         self,
-        g: &Group<'_, 8, Self>,
+        g: &Group<8, Self>,
         s: &mut State<8, Self>,
         u: &Inputs<8, Self>,
         clock: &Clock<8>,
     ) -> Period<8, Self> {
         // SAFETY: an `Avx512` exists only if `Avx512::new` found AVX-512 F on this CPU.
-        unsafe { period_avx512(g, s, u, clock) }
+        unsafe { period_avx512::<MASS>(g, s, u, clock) }
     }
 }
 
@@ -954,13 +955,13 @@ macro_rules! pair {
         }
 
         #[target_feature(enable = $feature)]
-        fn $entry(
-            g: &Group<'_, $w2, $name>,
+        fn $entry<const MASS: bool>(
+            g: &Group<$w2, $name>,
             s: &mut State<$w2, $name>,
             u: &Inputs<$w2, $name>,
             clock: &Clock<$w2>,
         ) -> Period<$w2, $name> {
-            period(g, s, u, clock)
+            period::<_, _, MASS>(g, s, u, clock)
         }
 
         impl Isa<$w2> for $name {
@@ -1071,10 +1072,11 @@ macro_rules! pair {
                 let hi = self.0.gather_rows(tables, first + $w, t[1], inverse[1]);
                 core::array::from_fn(|k| [lo[k], hi[k]])
             }
-            fn period(self, g: &Group<'_, $w2, Self>, s: &mut State<$w2, Self>, u: &Inputs<$w2, Self>, clock: &Clock<$w2>) -> Period<$w2, Self> {
+            fn period<const MASS: bool>(
+self, g: &Group<$w2, Self>, s: &mut State<$w2, Self>, u: &Inputs<$w2, Self>, clock: &Clock<$w2>) -> Period<$w2, Self> {
                 // SAFETY: a pair exists only if its inner instruction set's
                 // `new` found it on this CPU.
-                unsafe { $entry(g, s, u, clock) }
+                unsafe { $entry::<MASS>(g, s, u, clock) }
             }
         }
     };

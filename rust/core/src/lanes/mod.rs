@@ -404,8 +404,7 @@ mod tests {
                 lags: Lags::new(isa, core::array::from_fn(|i| c(i).tau), dt),
                 dt,
                 substeps,
-                mass,
-                tables: &Tables::new(&core::array::from_fn::<_, W, _>(|i| &*c(i).p.flow)),
+                tables: Tables::new(&core::array::from_fn::<_, W, _>(|i| &*c(i).p.flow)),
             };
             let f = |g: &dyn Fn(&Case) -> f64| F::from_fn(isa, |i| g(c(i)));
             let mut s = Lanes {
@@ -425,7 +424,11 @@ mod tests {
                 f_env: f(&|c| c.wall.map_or(0.0, |w| w.force(c.s.x, c.s.v, c.t0))),
             };
             let clock = Clock { t0: core::array::from_fn(|i| c(i).t0), steps: [0; W] };
-            let r = isa.period(&g, &mut s, &u, &clock);
+            let r = if mass {
+                isa.period::<true>(&g, &mut s, &u, &clock)
+            } else {
+                isa.period::<false>(&g, &mut s, &u, &clock)
+            };
             let (x, v, pa, pb) = (s.x.to_array(), s.v.to_array(), s.p_a.to_array(), s.p_b.to_array());
             let (peak, losses) = (r.peak.to_array(), r.losses.to_array());
             let (ma, mb) = (s.mass_a.to_array(), s.mass_b.to_array());

@@ -11,7 +11,8 @@
 //! each lane keeps its own. The flow table's polynomial rows are gathered
 //! per lane, each lane from its own table (runs may differ in kappa). The
 //! air mass let in, which the closed loop never reads, is integrated only
-//! when asked ([`Group::mass`]: the vector environment's plants keep it).
+//! when asked (`MASS`, a constant so that a batch's kernel carries none of
+//! it: the vector environment's plants keep it).
 
 // The kernel must be inlined whole into each instruction set's
 // `#[target_feature]` entry point (`isa::Isa::period`).
@@ -229,7 +230,7 @@ impl<const W: usize, I: Isa<W>> Lags<W, I> {
 }
 
 /// What one controller period of the plant needs, for `W` lanes.
-pub struct Group<'a, const W: usize, I: Isa<W>> {
+pub struct Group<const W: usize, I: Isa<W>> {
     /// the lanes' plant constants and flow tables
     pub consts: Consts<W, I>,
     /// the lanes' walls
@@ -240,10 +241,8 @@ pub struct Group<'a, const W: usize, I: Isa<W>> {
     pub dt: f64,
     /// plant steps per controller period
     pub substeps: usize,
-    /// integrate the air mass let in ([`State::mass_a`], `mass_b`)
-    pub mass: bool,
     /// the lanes' flow tables (gathered with the instruction set's gather)
-    pub tables: &'a Tables,
+    pub tables: Tables,
 }
 
 /// Each lane's clock: `t0 + steps dt` at the period's start, as a
@@ -284,7 +283,7 @@ pub struct State<const W: usize, I: Isa<W>> {
     pub area_a: F<W, I>,
     /// actual valve area b, m^2
     pub area_b: F<W, I>,
-    /// net air mass let into chamber a, kg (kept only where [`Group::mass`])
+    /// net air mass let into chamber a, kg (kept only by [`period`] with `MASS`)
     pub mass_a: F<W, I>,
     /// net air mass let into chamber b, kg
     pub mass_b: F<W, I>,
@@ -319,7 +318,7 @@ pub struct Period<const W: usize, I: Isa<W>> {
 /// per lane: `sqrt(max(1 - z, 0)) g(z)` or `sqrt(max(z - 1, 0)) G(z)`, the
 /// polynomial's row gathered per lane (`Segments::eval`).
 #[inline(always)]
-fn psi<const W: usize, I: Isa<W>>(g: &Group<'_, W, I>, z: F<W, I>, inverse: M<W, I>) -> F<W, I> {
+fn psi<const W: usize, I: Isa<W>>(g: &Group<W, I>, z: F<W, I>, inverse: M<W, I>) -> F<W, I> {
     let c = &g.consts;
     let one = z.with(1.0);
     let root = inverse.select(z - one, one - z).max(z.with(0.0)).sqrt();
@@ -328,7 +327,7 @@ fn psi<const W: usize, I: Isa<W>>(g: &Group<'_, W, I>, z: F<W, I>, inverse: M<W,
     let t = (z - lo) * inv_h + z.with(MAGIC);
     let isa = z.isa();
     let [c0, b0, b1, b2, b3, b4, b5] =
-        isa.gather_rows(g.tables, 0, t.raw(), inverse.raw()).map(|v| F::from_raw(isa, v));
+        isa.gather_rows(&g.tables, 0, t.raw(), inverse.raw()).map(|v| F::from_raw(isa, v));
     let d = z - c0;
     let d2 = d * d;
     let d4 = d2 * d2;
@@ -385,7 +384,7 @@ impl<const W: usize, I: Isa<W>> Port<W, I> {
 /// The unchoked lanes share one table evaluation; the divisions are made
 /// only when some lane needs one.
 #[inline(always)]
-fn valve_flow<const W: usize, I: Isa<W>>(g: &Group<'_, W, I>, p_c: F<W, I>, v: &Port<W, I>) -> F<W, I> {
+fn valve_flow<const W: usize, I: Isa<W>>(g: &Group<W, I>, p_c: F<W, I>, v: &Port<W, I>) -> F<W, I> {
     let c = &g.consts;
     let zero = p_c.with(0.0);
     if !v.open.any() {
@@ -428,7 +427,7 @@ struct Rates<const W: usize, I: Isa<W>> {
 /// held areas and load `u`.
 #[inline(always)]
 fn rates<const W: usize, I: Isa<W>>(
-    g: &Group<'_, W, I>,
+    g: &Group<W, I>,
     y: [F<W, I>; 4],
     m: &Motion<W, I>,
     ports: &(Port<W, I>, Port<W, I>),
@@ -475,10 +474,10 @@ fn rates<const W: usize, I: Isa<W>>(
 
 /// One classical RK4 step of length `dt` (`plant::rk4`), areas and load
 /// held, the wall's motion at t, t + dt/2 and t + dt; the new state and,
-/// where [`Group::mass`], the mass let into each chamber over the step.
+/// with `MASS`, the mass let into each chamber over the step.
 #[inline(always)]
-fn rk4<const W: usize, I: Isa<W>>(
-    g: &Group<'_, W, I>,
+fn rk4<const W: usize, I: Isa<W>, const MASS: bool>(
+    g: &Group<W, I>,
     y: [F<W, I>; 4],
     m: [&Motion<W, I>; 3],
     area: (F<W, I>, F<W, I>),
@@ -499,7 +498,7 @@ fn rk4<const W: usize, I: Isa<W>>(
     let w = x.with(g.dt / 6.0);
     let two = x.with(2.0);
     let comb = |a: F<W, I>, b: F<W, I>, c: F<W, I>, d: F<W, I>| (a + (b + c) * two + d) * w;
-    let dm = if g.mass {
+    let dm = if MASS {
         [comb(k1.mdot_a, k2.mdot_a, k3.mdot_a, k4.mdot_a), comb(k1.mdot_b, k2.mdot_b, k3.mdot_b, k4.mdot_b)]
     } else {
         [x.with(0.0); 2]
@@ -517,11 +516,13 @@ fn rk4<const W: usize, I: Isa<W>>(
 /// lane's `clock`, the inputs held, the valve lag integrated as
 /// `Plant::step_unchecked` does, the divergence check after each step, and
 /// with walls the force after each step, its peak and the contact losses
-/// (`sim::advance`). A lane that fails keeps its last good state; its
-/// results from then on mean nothing.
+/// (`sim::advance`). With `MASS` the air mass let in is integrated too
+/// (`State::mass_a`, `mass_b`; without, they are left as they are). A lane
+/// that fails keeps its last good state; its results from then on mean
+/// nothing.
 #[inline(always)]
-pub fn period<const W: usize, I: Isa<W>>(
-    g: &Group<'_, W, I>,
+pub fn period<const W: usize, I: Isa<W>, const MASS: bool>(
+    g: &Group<W, I>,
     s: &mut State<W, I>,
     u: &Inputs<W, I>,
     clock: &Clock<W>,
@@ -552,7 +553,7 @@ pub fn period<const W: usize, I: Isa<W>>(
         };
         let m_mid = walls.motion(|i| clock.t(i, k, dt) + 0.5 * dt);
         let m_end = walls.motion(|i| clock.t(i, k, dt) + dt);
-        let (y1, dm) = rk4(g, y, [&m_now, &m_mid, &m_end], held, u.f_ext);
+        let (y1, dm) = rk4::<W, I, MASS>(g, y, [&m_now, &m_mid, &m_end], held, u.f_ext);
         let finite = y1[0].finite() & y1[1].finite() & y1[2].finite() & y1[3].finite();
         let inside = y1[0].gt(-c.x_mid_a) & y1[0].lt(c.x_mid_b);
         let ok = (finite & y1[2].gt(zero) & y1[3].gt(zero) & inside).and_not(failed);
@@ -560,7 +561,7 @@ pub fn period<const W: usize, I: Isa<W>>(
         for (a, a1) in y.iter_mut().zip(y1) {
             *a = ok.select(a1, *a);
         }
-        if g.mass {
+        if MASS {
             mass_a = ok.select(mass_a + dm[0], mass_a);
             mass_b = ok.select(mass_b + dm[1], mass_b);
         }

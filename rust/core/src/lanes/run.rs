@@ -63,8 +63,7 @@ pub(crate) fn run_group<const W: usize, I: Isa<W>, R: Record + ?Sized>(
         lags: Lags::new(isa, core::array::from_fn(|l| setup(l).valve_tau), dt),
         dt,
         substeps: first.substeps,
-        mass: false,
-        tables: &Tables::new(&core::array::from_fn::<_, W, _>(|l| &*setup(l).plant.flow)),
+        tables: Tables::new(&core::array::from_fn::<_, W, _>(|l| &*setup(l).plant.flow)),
     };
     let lane = |f: &dyn Fn(&State) -> f64| F::from_fn(isa, |l| f(&start[l]));
     let zero = F::splat(isa, 0.0);
@@ -118,7 +117,7 @@ pub(crate) fn run_group<const W: usize, I: Isa<W>, R: Record + ?Sized>(
             f_ext: F::from_array(isa, f_ext),
             f_env: F::from_array(isa, f_env),
         };
-        let period = isa.period(&g, &mut st, &u, &Clock::at((i * first.substeps) as u64));
+        let period = isa.period::<false>(&g, &mut st, &u, &Clock::at((i * first.substeps) as u64));
         let failed = period.failed.bits();
         let (peak, losses) = (period.peak.to_array(), period.losses.to_array());
         for (l, (_, rec)) in runs.iter_mut().enumerate() {

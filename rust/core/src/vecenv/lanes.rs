@@ -47,8 +47,7 @@ pub(super) fn step<const W: usize, I: Isa<W>>(
         lags: Lags::of(isa, core::array::from_fn(|l| plant(l).lag())),
         dt,
         substeps: spec.substeps,
-        mass: true,
-        tables,
+        tables: tables.clone(),
     };
     // the environments still taking samples in this step
     let mut going: [bool; W] = core::array::from_fn(|l| steps[l].is_some());
@@ -86,7 +85,7 @@ pub(super) fn step<const W: usize, I: Isa<W>>(
             f_ext: zero,
             f_env: zero,
         };
-        let failed = isa.period(&g, &mut s, &inputs, &clock).failed.bits();
+        let failed = isa.period::<true>(&g, &mut s, &inputs, &clock).failed.bits();
         let (x, v, p_a, p_b) = (s.x.to_array(), s.v.to_array(), s.p_a.to_array(), s.p_b.to_array());
         let (area_a, area_b) = (s.area_a.to_array(), s.area_b.to_array());
         let (mass_a, mass_b) = (s.mass_a.to_array(), s.mass_b.to_array());
