@@ -8,7 +8,10 @@ Peers, side by side in one run, all on "pneuctl/Cylinder-v0" (position
 tracking of the Fig. 4 sine, 1 kHz control, 10 RK4 substeps, episodes of
 2000 steps, autoreset "next step"):
 
-- ``CylinderVectorEnv(N)``: one Rust call steps all N (GIL released, rayon);
+- ``CylinderVectorEnv(N)``: one Rust call steps all N (GIL released, rayon),
+  the plants of groups of environments side by side in SIMD lanes (the
+  widest path this CPU has); and the same with ``simd="scalar"`` (one
+  environment at a time), where N >= 1024;
 - ``SyncVectorEnv`` over N ``CylinderEnv`` (gymnasium's Python loop);
 - ``AsyncVectorEnv`` over N ``CylinderEnv`` (one worker process each: run
   only where N processes fit the machine);
@@ -17,7 +20,8 @@ tracking of the Fig. 4 sine, 1 kHz control, 10 RK4 substeps, episodes of
 
 Correctness gate first: the Rust vector env must equal SyncVectorEnv over the
 single envs bitwise (observations, rewards, flags) over steps that cross
-episode ends, else the script exits 1 before timing. Timings: env steps per
+episode ends, and its SIMD path the scalar one, else the script exits 1
+before timing. Timings: env steps per
 second, best of k rounds with the candidates interleaved round by round (a
 shared machine drifts); single-env latencies are medians of timeit repeats.
 """
@@ -103,13 +107,17 @@ def actions_for(n: int, steps: int, seed: int = 0) -> np.ndarray:
 def gate(cfg: dict[str, Any]) -> tuple[bool, str]:
     n, steps = cfg["gate_n"], cfg["gate_steps"]
     ours = pg.CylinderVectorEnv(n, max_episode_steps=50)
+    scalar = pg.CylinderVectorEnv(n, max_episode_steps=50, simd="scalar")
     sync = SyncVectorEnv([lambda: pg.CylinderEnv(max_episode_steps=50) for _ in range(n)])
     ok = np.array_equal(ours.reset(seed=1)[0], sync.reset(seed=1)[0])
+    scalar.reset(seed=1)
     for a in actions_for(n, steps, seed=2) * 5:
-        r1, r2 = ours.step(a), sync.step(a)
-        ok = ok and all(np.array_equal(x, y) for x, y in zip(r1[:4], r2[:4], strict=True))
+        r1, r2, r3 = ours.step(a), sync.step(a), scalar.step(a)
+        ok = ok and all(np.array_equal(x, y) and np.array_equal(x, z)
+                        for x, y, z in zip(r1[:4], r2[:4], r3[:4], strict=True))
     sync.close()
-    return ok, f"CylinderVectorEnv({n}) vs SyncVectorEnv over {n} CylinderEnv, {steps} steps, episodes of 50"
+    return ok, (f"CylinderVectorEnv({n}) (simd {ours.batch.simd!r}) vs SyncVectorEnv over {n} CylinderEnv and vs "
+                f"CylinderVectorEnv({n}, simd='scalar'), {steps} steps, episodes of 50")
 
 
 def steps_per_second(make: Any, n: int, cfg: dict[str, Any], rounds: int) -> list[float]:
@@ -138,19 +146,22 @@ def steps_per_second(make: Any, n: int, cfg: dict[str, Any], rounds: int) -> lis
 def measure(cfg: dict[str, Any]) -> dict[str, Any]:
     peers = {
         "rust": lambda n: pg.CylinderVectorEnv(n),
+        "rust_scalar": lambda n: pg.CylinderVectorEnv(n, simd="scalar"),
         "sync": lambda n: SyncVectorEnv([pg.CylinderEnv for _ in range(n)]),
         "async": lambda n: AsyncVectorEnv([pg.CylinderEnv for _ in range(n)]),
         "hand_sync": lambda n: SyncVectorEnv([HandWrittenEnv for _ in range(n)]),
         "fs_rust": lambda n: pg.ForceStiffnessVectorEnv(n),
+        "fs_rust_scalar": lambda n: pg.ForceStiffnessVectorEnv(n, simd="scalar"),
         "fs_sync": lambda n: SyncVectorEnv([pg.ForceStiffnessEnv for _ in range(n)]),
     }
     res: dict[str, dict[int, float]] = {k: {} for k in peers}
     sizes = sorted(set(cfg["sizes"]) | set(cfg["async_sizes"]) | set(cfg["fs_sizes"]))
     for n in sizes:
         names = ["rust", "sync"] if n in cfg["sizes"] else []
+        names += ["rust_scalar"] if n in cfg["fs_sizes"] else []
         names += ["async"] if n in cfg["async_sizes"] else []
         names += ["hand_sync"] if n in cfg["hand_sizes"] else []
-        names += ["fs_rust", "fs_sync"] if n in cfg["fs_sizes"] else []
+        names += ["fs_rust", "fs_rust_scalar", "fs_sync"] if n in cfg["fs_sizes"] else []
         best = dict.fromkeys(names, 0.0)
         # Interleave the peers round by round; keep each one's best round.
         for _ in range(cfg["rounds"]):
@@ -185,7 +196,7 @@ def latencies(cfg: dict[str, Any]) -> dict[str, float]:
 FLOOR_CODE = """
 import time, numpy as np, pneuctl.gym as pg
 n = 4096
-v = pg.CylinderVectorEnv(n); v.reset(seed=0)
+v = pg.CylinderVectorEnv(n, simd=SIMD); v.reset(seed=0)
 a = (0.2 * np.random.default_rng(0).uniform(-1, 1, size=(64, n, 2))).astype(np.float32)
 best = float("inf")
 for _ in range(ROUNDS):
@@ -197,11 +208,12 @@ print(best * 1e9)
 """
 
 
-def serial_floor(cfg: dict[str, Any]) -> float:
-    """ns per environment step of CylinderVectorEnv(4096) on ONE rayon
-    thread (RAYON_NUM_THREADS=1, a fresh interpreter): the Rust work itself,
-    the floor no vectorisation goes under on one core."""
-    code = FLOOR_CODE.replace("ROUNDS", str(cfg["rounds"])).replace("SECONDS", str(cfg["seconds"]))
+def serial_floor(cfg: dict[str, Any], simd: str | None = None) -> float:
+    """ns per environment step of CylinderVectorEnv(4096, simd=simd) on ONE
+    rayon thread (RAYON_NUM_THREADS=1, a fresh interpreter): the Rust work
+    itself, the floor no vectorisation over processes goes under on one core."""
+    code = (FLOOR_CODE.replace("ROUNDS", str(cfg["rounds"])).replace("SECONDS", str(cfg["seconds"]))
+            .replace("SIMD", repr(simd)))
     r = subprocess.run([sys.executable, "-c", code], env={**os.environ, "RAYON_NUM_THREADS": "1"},
                        capture_output=True, text=True, check=True)
     return float(r.stdout.strip().splitlines()[-1])
@@ -220,8 +232,10 @@ def machine() -> str:
             f"numpy {np.__version__}, gymnasium {gymnasium.__version__}, pneuctl {pc.__version__}")
 
 
-def render(cfg: dict[str, Any], res: dict[str, Any], lat: dict[str, float], floor: float, gate_msg: str,
-           wall: float, load: tuple[tuple[float, ...], tuple[float, ...]]) -> str:
+def render(cfg: dict[str, Any], res: dict[str, Any], lat: dict[str, float], floors: tuple[float, float],
+           gate_msg: str, wall: float, load: tuple[tuple[float, ...], tuple[float, ...]]) -> str:
+    floor, floor_scalar = floors
+    simd = pc.simd_paths()["default"]
     when = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     rust, sync, asyn = res["rust"], res["sync"], res["async"]
     lines = [
@@ -270,6 +284,20 @@ def render(cfg: dict[str, Any], res: dict[str, Any], lat: dict[str, float], floo
         "|---:|---:|---:|---:|",
         *[f"| {n:,} | {res['fs_rust'][n]:,.0f} | {res['fs_sync'][n]:,.0f} | "
           f"{res['fs_rust'][n] / res['fs_sync'][n]:,.1f} |" for n in cfg["fs_sizes"]],
+        "",
+        f"SIMD lanes: the same vector environments with their plants stepped in lanes (`simd={simd!r}`, the "
+        f"default here: {pc.simd_paths()['runs'][simd]} environments a group) or one at a time "
+        "(`simd=\"scalar\"`), env steps per second, interleaved with the rows above:",
+        "",
+        "| num_envs | `CylinderVectorEnv` lanes | scalar | × | `ForceStiffnessVectorEnv` lanes | scalar | × |",
+        "|---:|---:|---:|---:|---:|---:|---:|",
+        *[f"| {n:,} | {rust[n]:,.0f} | {res['rust_scalar'][n]:,.0f} | {rust[n] / res['rust_scalar'][n]:.2f} | "
+          f"{res['fs_rust'][n]:,.0f} | {res['fs_rust_scalar'][n]:,.0f} | "
+          f"{res['fs_rust'][n] / res['fs_rust_scalar'][n]:.2f} |" for n in cfg["fs_sizes"] if n in rust],
+        "",
+        f"On one core (`CylinderVectorEnv(4096)`, `RAYON_NUM_THREADS=1`, a fresh interpreter, best of "
+        f"{cfg['rounds']}): {floor:,.0f} ns per environment step in lanes against {floor_scalar:,.0f} ns one at a "
+        f"time, ×{floor_scalar / floor:.2f}.",
         "",
         "Single environment, median per call (`timeit`, "
         f"{cfg['latency_number']:,} calls × {cfg['latency_repeat']}):",
@@ -342,11 +370,11 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     res = measure(cfg)
     lat = latencies(cfg)
-    floor = serial_floor(cfg)
-    print(f"  one env step on one core: {floor:.0f} ns", flush=True)
+    floor, floor_scalar = serial_floor(cfg), serial_floor(cfg, "scalar")
+    print(f"  one env step on one core: {floor:.0f} ns in lanes, {floor_scalar:.0f} ns scalar", flush=True)
     print(f"  Plant.step(n=10) {lat['plant']:.0f} ns, CylinderEnv.step {lat['env']:.0f} ns "
           f"({lat['env'] / lat['plant']:.2f}x), hand-written env {lat['hand']:.0f} ns", flush=True)
-    section = render(cfg, res, lat, floor, msg, time.perf_counter() - t_start, (load0, os.getloadavg()))
+    section = render(cfg, res, lat, (floor, floor_scalar), msg, time.perf_counter() - t_start, (load0, os.getloadavg()))
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         write_section(args.out / "gym.md", section)
