@@ -162,15 +162,13 @@ impl<const W: usize, I: Isa<W>> Walls<W, I> {
         if !self.any_moving {
             return Motion { x_w: self.x_w, v_w: zero };
         }
-        let mut x_w = self.x_w.to_array();
-        let mut v_w = [0.0; W];
-        for i in 0..W {
+        let mut times = [0.0; W];
+        for (i, ti) in times.iter_mut().enumerate() {
             if self.moving[i] {
-                let (s, c) = (self.omega[i] * t(i)).sin_cos();
-                x_w[i] += self.amplitude[i] * s;
-                v_w[i] = self.amplitude[i] * self.omega[i] * c;
+                *ti = t(i);
             }
         }
+        let (x_w, v_w) = moving_walls(self.x_w.to_array(), &self.moving, &self.amplitude, &self.omega, &times);
         let isa = zero.isa();
         Motion { x_w: F::from_array(isa, x_w), v_w: F::from_array(isa, v_w) }
     }
@@ -188,6 +186,41 @@ impl<const W: usize, I: Isa<W>> Walls<W, I> {
         let f = (self.k_env * d + self.b_env * (v - m.v_w) * (d / self.ramp).min(x.with(1.0))).max(zero);
         touch.select(f, zero)
     }
+}
+
+/// The moving lanes' wall positions and velocities at `t` (`Wall::motion`),
+/// out of line: scalar `sin_cos` calls that the kernel's hot loop is better
+/// without (they would clobber every vector register in its body).
+#[inline(never)]
+fn moving_walls<const W: usize>(
+    mut x_w: [f64; W],
+    moving: &[bool; W],
+    amplitude: &[f64; W],
+    omega: &[f64; W],
+    t: &[f64; W],
+) -> ([f64; W], [f64; W]) {
+    let mut v_w = [0.0; W];
+    for i in 0..W {
+        if moving[i] {
+            let (s, c) = (omega[i] * t[i]).sin_cos();
+            x_w[i] += amplitude[i] * s;
+            v_w[i] = amplitude[i] * omega[i] * c;
+        }
+    }
+    (x_w, v_w)
+}
+
+/// `F_coul tanh(v/v_c)` per lane (0 where F_coul = 0), out of line like
+/// [`moving_walls`].
+#[inline(never)]
+fn coulomb<const W: usize>(f_coulomb: &[f64; W], v_coulomb: &[f64; W], v: &[f64; W]) -> [f64; W] {
+    let mut f = [0.0; W];
+    for i in 0..W {
+        if f_coulomb[i] > 0.0 {
+            f[i] = f_coulomb[i] * (v[i] / v_coulomb[i]).tanh();
+        }
+    }
+    f
 }
 
 /// Each lane's valve lag (`plant::ValveLag`), if any.
@@ -446,18 +479,7 @@ fn rates<const W: usize, I: Isa<W>>(
     let f = p_a * c.a_a - p_b * c.a_b - c.f_atm;
     // resisting_force: B v + F_coul + F_ext + F_wall + F_stop, in that order
     let f_coul =
-        if c.coulomb {
-            let v = v.to_array();
-            F::from_fn(x.isa(), |i| {
-                if c.f_coulomb[i] > 0.0 {
-                    c.f_coulomb[i] * (v[i] / c.v_coulomb[i]).tanh()
-                } else {
-                    0.0
-                }
-            })
-        } else {
-            zero
-        };
+        if c.coulomb { F::from_array(x.isa(), coulomb(&c.f_coulomb, &c.v_coulomb, &v.to_array())) } else { zero };
     let f_wall = if g.walls.any { g.walls.force(x, v, m) } else { zero };
     let above = x.gt(c.half);
     let below = x.lt(-c.half);
@@ -535,7 +557,9 @@ pub fn period<const W: usize, I: Isa<W>, const MASS: bool>(
     let mut touching = u.f_env.gt(zero);
     let mut y = [s.x, s.v, s.p_a, s.p_b];
     let (mut area_a, mut area_b) = (s.area_a, s.area_b);
-    let (mut mass_a, mut mass_b) = (s.mass_a, s.mass_b);
+    // Without MASS the masses are not touched at all: nothing held live
+    // across the loop (two vectors more would spill in the paired kernels).
+    let (mut mass_a, mut mass_b) = if MASS { (s.mass_a, s.mass_b) } else { (zero, zero) };
     let dt = g.dt;
     let mut m_now = walls.motion(|i| clock.t(i, 0, dt));
     for k in 0..g.substeps as u64 {
@@ -573,6 +597,9 @@ pub fn period<const W: usize, I: Isa<W>, const MASS: bool>(
             touching = f.gt(zero);
         }
     }
-    *s = State { x: y[0], v: y[1], p_a: y[2], p_b: y[3], area_a, area_b, mass_a, mass_b };
+    (s.x, s.v, s.p_a, s.p_b, s.area_a, s.area_b) = (y[0], y[1], y[2], y[3], area_a, area_b);
+    if MASS {
+        (s.mass_a, s.mass_b) = (mass_a, mass_b);
+    }
     Period { peak, losses, failed }
 }
