@@ -1315,8 +1315,9 @@ mod tests {
         let mut diverged = 0;
         for (c, s) in cases.iter().enumerate() {
             for mode in [Autoreset::NextStep, Autoreset::SameStep] {
-                // 5 environments: serial, one lane group; 37: through rayon, groups and a remainder.
-                for n in [5, 37] {
+                // 17 environments: serial, lane groups and a last environment alone
+                // (17 = 1 mod 4, 8, 16); 37: through rayon, groups and a remainder group.
+                for n in [17, 37] {
                     let mut v = VecEnv::new(s.clone(), n, mode).unwrap();
                     v.set_simd(Path::Scalar).unwrap();
                     let want = trace(&mut v, 130);
@@ -1342,6 +1343,23 @@ mod tests {
             }
         }
         assert!(diverged > 0, "no episode diverged: the lanes' fallback went untested");
+    }
+
+    #[test]
+    fn a_batch_without_a_tabulated_flow_steps_alone_on_every_path() {
+        let mut s = spec(Kind::Valves, Task::Position(Target::Random { amplitude: 0.03, freq: (0.2, 1.0) }));
+        // kappa far above any gas's: the flow is not tabulated, the lanes have no table
+        let mut values = *s.params.values();
+        values.k = 8.0;
+        s.params = Params::new(values).unwrap();
+        assert!(!s.params.flow.is_tabulated());
+        let mut v = VecEnv::new(s, 20, Autoreset::NextStep).unwrap();
+        #[cfg(target_arch = "x86_64")]
+        assert!(v.tables.tables.is_none());
+        v.set_simd(Path::Scalar).unwrap();
+        let want = trace(&mut v, 60);
+        v.set_simd(Path::best()).unwrap();
+        assert_eq!(want, trace(&mut v, 60));
     }
 
     #[test]
