@@ -266,6 +266,17 @@ def test_the_simd_path_is_chosen_checked_and_kept() -> None:
             pg.CylinderVectorEnv(2, simd=simd)
 
 
+def test_pneuctl_simd_sets_the_default_path_and_a_given_one_wins(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("PNEUCTL_SIMD", "scalar")
+    assert pg.CylinderVectorEnv(2).batch.simd == "scalar"
+    assert pg.CylinderVectorEnv(2, simd="sse2").batch.simd == "sse2"
+    # A bad variable is an error only where it is read: no simd given.
+    monkeypatch.setenv("PNEUCTL_SIMD", "neon")
+    with pytest.raises(pc.InputError, match="simd"):
+        pg.CylinderVectorEnv(2)
+    assert pg.CylinderVectorEnv(2, simd="scalar").batch.simd == "scalar"
+
+
 @pytest.mark.parametrize(("single", "vector"), KINDS)
 def test_envs_pickle_and_copy_and_continue_bitwise(single: type, vector: type) -> None:
     env = single(**RICH)

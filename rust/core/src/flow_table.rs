@@ -276,6 +276,11 @@ impl FlowTable {
         (self.inverse.lo, self.inverse.inv_h, &self.inverse.rows)
     }
 
+    /// The ratio of specific heats κ the table is for.
+    pub fn kappa(&self) -> f64 {
+        self.k
+    }
+
     /// Whether the polynomials are used (they passed verification).
     pub fn is_tabulated(&self) -> bool {
         self.tabulated
@@ -334,6 +339,24 @@ fn fit_segment(f: impl Fn(f64) -> f64, centre: f64, half: f64) -> Row {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_table_is_a_pure_function_of_kappa() {
+        // The vector env's lanes rely on it: a plant whose table the cache
+        // built anew (after other kappas pushed the first out) reads the same
+        // rows as the batch's copy of the first.
+        let bits = |t: &FlowTable| {
+            let (r, i) = (t.ratio_segments(), t.inverse_segments());
+            let rows = r.2.iter().chain(i.2).flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
+            (r.0.to_bits(), r.1.to_bits(), i.0.to_bits(), i.1.to_bits(), rows, t.is_tabulated())
+        };
+        // (Built here, not evicted from the shared cache: other tests rely on it.)
+        for k in [1.3, 1.4, 1.67] {
+            let first = FlowTable::build(k);
+            assert_eq!(bits(&first), bits(&FlowTable::build(k)), "k = {k}");
+            assert_eq!(bits(&first), bits(&FlowTable::for_kappa(k)), "k = {k}");
+        }
+    }
 
     #[test]
     fn tables_for_physical_kappa_are_used_and_accurate() {

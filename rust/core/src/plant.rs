@@ -392,6 +392,11 @@ impl TryFrom<PlantData> for Plant {
         full.t = 0.0;
         plant.set_full_state(&full)?;
         plant.t0 = crate::error::bounded("t", d.full.t, T_MAX, "s")?;
+        // The step count stays one a f64 counts exactly and the clock within
+        // T_MAX (so that adding steps to it never overflows).
+        if d.steps > 1 << 53 || !(plant.t0 + d.steps as f64 * plant.dt).abs().le(&T_MAX) {
+            return Err(CoreError::BadSnapshot { what: "Plant", why: "its clock is beyond t_max".into() });
+        }
         plant.steps = d.steps;
         Ok(plant)
     }
@@ -779,6 +784,25 @@ pub(crate) fn in_slices(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_saved_clock_beyond_t_max_is_refused() {
+        let p = Plant::new(Params::default(), 1e-4, None).unwrap();
+        let saved = |steps: u64| {
+            let mut d = PlantData::from(p.clone());
+            d.steps = steps;
+            Plant::try_from(d)
+        };
+        assert_eq!(saved(1000).unwrap().t().to_bits(), (1000.0 * 1e-4_f64).to_bits());
+        // 2^53 steps of 0.1 ms are ~9e11 s (< T_MAX): kept; more steps than a f64 counts, or past T_MAX: refused
+        assert!(saved(1 << 53).is_ok());
+        assert!(saved((1 << 53) + 1).is_err());
+        assert!(saved(u64::MAX).is_err());
+        let mut d = PlantData::from(p.clone());
+        d.full.t = 0.999e12;
+        d.steps = 1 << 52;
+        assert!(Plant::try_from(d).is_err(), "t0 + steps dt > T_MAX");
+    }
 
     fn run(dt: f64, t_end: f64) -> State {
         let p = Params::default();

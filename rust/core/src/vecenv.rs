@@ -841,11 +841,13 @@ impl From<VecEnv> for VecEnvData {
 
 impl VecEnv {
     /// `n` environments (none seeded yet: the first reset gives the seeds),
-    /// their plants stepped on the default SIMD path ([`Path::from_env`]).
+    /// their plants stepped on the default SIMD path: [`Path::from_env`]'s
+    /// if it names one this CPU has, else [`Path::best`] ([`VecEnv::set_simd`]
+    /// chooses another).
     pub fn new(spec: EnvSpec, n: usize, autoreset: Autoreset) -> Result<Self> {
         spec.check()?;
         count("num_envs", n, MAX_ENVS)?;
-        let simd = Path::from_env()?;
+        let simd = Path::from_env().unwrap_or_else(|_| Path::best());
         let envs = (0..n).map(|_| Env::new(&spec)).collect::<Result<Vec<_>>>()?;
         let tables = LaneTables::new(&spec);
         Ok(Self { spec, autoreset, envs, broken: false, simd, tables })
@@ -1061,9 +1063,12 @@ impl Context<'_> {
         #[cfg(target_arch = "x86_64")]
         if let Some(tables) = self.tables.tables.as_ref() {
             use crate::lanes::isa::{Avx2x2, Avx512x2, Sse2x2};
-            // Every plant on the table made for the batch (one kappa: one table).
-            let fits = envs.len() > 1
-                && envs.iter().all(|e| std::sync::Arc::ptr_eq(&e.plant.params().flow, &self.spec.params.flow));
+            // Every plant's table is the one made for the batch: kappa is not
+            // randomised, and a table is a pure function of kappa (compared by
+            // kappa, not by address: the tables' cache may have built a plant's
+            // anew after other kappas pushed the batch's out).
+            let k = self.spec.params.flow.kappa().to_bits();
+            let fits = envs.len() > 1 && envs.iter().all(|e| e.plant.params().flow.kappa().to_bits() == k);
             if fits {
                 let done = match self.simd {
                     Path::Scalar => None,
@@ -1085,6 +1090,8 @@ impl Context<'_> {
 
 impl crate::snapshot::Snapshot for VecEnv {
     const NAME: &'static str = "EnvBatch";
+    // the SIMD path joined the saved layout in version 4
+    const SINCE: u32 = 4;
 }
 
 type OutParts<'a> = (((&'a mut [f32], &'a mut [f32]), &'a mut [f64]), ((&'a mut [bool], &'a mut [bool]), &'a mut [u8]));
@@ -1328,7 +1335,8 @@ mod tests {
                     #[cfg(target_arch = "x86_64")]
                     {
                         assert!(v.tables.tables.is_some(), "case {c}: no lane tables");
-                        let on_it = |e: &Env| std::sync::Arc::ptr_eq(&e.plant.params().flow, &s.params.flow);
+                        let k = s.params.flow.kappa().to_bits();
+                        let on_it = |e: &Env| e.plant.params().flow.kappa().to_bits() == k;
                         assert!(v.envs.iter().all(on_it), "case {c}: a plant off the batch's table");
                     }
                     for path in Path::ALL.into_iter().filter(|p| p.available() && *p != Path::Scalar) {
@@ -1360,6 +1368,18 @@ mod tests {
         let want = trace(&mut v, 60);
         v.set_simd(Path::best()).unwrap();
         assert_eq!(want, trace(&mut v, 60));
+    }
+
+    #[test]
+    fn a_batch_saved_before_version_4_is_refused_by_name() {
+        let s = spec(Kind::Valves, Task::Position(Target::Random { amplitude: 0.03, freq: (0.2, 1.0) }));
+        let v = VecEnv::new(s, 3, Autoreset::NextStep).unwrap();
+        let mut bytes = crate::snapshot::save(&v).unwrap();
+        assert_eq!(crate::snapshot::load::<VecEnv>(&bytes).unwrap(), v);
+        // version 3's header on the same body: the layout changed, and the error says so
+        bytes[4..8].copy_from_slice(&3u32.to_le_bytes());
+        let e = crate::snapshot::load::<VecEnv>(&bytes).unwrap_err().to_string();
+        assert!(e.contains("from version 4"), "{e}");
     }
 
     #[test]
