@@ -188,8 +188,8 @@ impl<const W: usize, I: Isa<W>> Walls<W, I> {
     }
 }
 
-/// The moving lanes' wall positions and velocities at `t` (`Wall::motion`),
-/// out of line: scalar `sin_cos` calls that the kernel's hot loop is better
+/// The moving lanes' wall positions x_w (m) and velocities ẋ_w (m/s) at
+/// times `t` (s) (`Wall::motion`), out of line: scalar `sin_cos` calls that the kernel's hot loop is better
 /// without (they would clobber every vector register in its body).
 #[inline(never)]
 fn moving_walls<const W: usize>(
@@ -210,8 +210,8 @@ fn moving_walls<const W: usize>(
     (x_w, v_w)
 }
 
-/// `F_coul tanh(v/v_c)` per lane (0 where F_coul = 0), out of line like
-/// [`moving_walls`].
+/// The smoothed Coulomb friction `F_coul tanh(v/v_c)` per lane, N (0 where
+/// F_coul = 0; v in m/s), out of line like [`moving_walls`].
 #[inline(never)]
 fn coulomb<const W: usize>(f_coulomb: &[f64; W], v_coulomb: &[f64; W], v: &[f64; W]) -> [f64; W] {
     let mut f = [0.0; W];
@@ -234,18 +234,12 @@ pub struct Lags<const W: usize, I: Isa<W>> {
 
 impl<const W: usize, I: Isa<W>> Lags<W, I> {
     /// Lanes with valve time constants `tau` (s; `None`: ideal valves) and
-    /// plant step `dt` (s): e^(-dt/τ) and the mean factor as `ValveLag::new`
-    /// computes them.
+    /// plant step `dt` (s), the lags made as a plant makes them
+    /// (`ValveLag::new`; a τ a plant refuses, which no run reaching the
+    /// lanes has, counts as none).
     pub fn new(isa: I, tau: [Option<f64>; W], dt: f64) -> Self {
-        let decay = tau.map(|t| t.map_or(0.0, |t| (-dt / t).exp()));
-        let mean: [f64; W] = core::array::from_fn(|i| tau[i].map_or(0.0, |t| t / dt * (1.0 - decay[i])));
-        let on = tau.map(|t| t.is_some());
-        Self {
-            on: M::from_array(isa, on),
-            decay: F::from_array(isa, decay),
-            mean: F::from_array(isa, mean),
-            any: on.contains(&true),
-        }
+        let lags = tau.map(|t| t.and_then(|t| ValveLag::new(t, dt).ok()));
+        Self::of(isa, lags.each_ref().map(Option::as_ref))
     }
 
     /// Lanes with the plants' valve lags `lags` (`None`: ideal valves), their
