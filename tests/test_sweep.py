@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 import pneuctl as pc
-from pneuctl.sweep import auto_chunk_size, batch_metrics, chunk_bounds, run_seeds
+from pneuctl.sweep import METRIC_NAMES, auto_chunk_size, batch_metrics, chunk_bounds, run_seeds
 
 P = pc.ActuatorParams()
 X = pc.Reference.sine(0.04, 0.5)
@@ -213,6 +213,74 @@ def test_seed_arguments_are_checked() -> None:
         pc.sweep(P, c, seed=-1, n=2, sensors=pc.Sensors(), duration=0.01, x_ref=0.0, k_ref=6000.0)
 
 
+def test_run_seeds_checks_its_arguments_as_sweep_checks_seed() -> None:
+    """np.matrix as a seed crashed the process (SIGSEGV in numpy): in a subprocess, so that the old
+    crash fails this test instead of ending pytest."""
+    code = textwrap.dedent("""
+        import numpy as np, pneuctl as pc
+        from pneuctl.sweep import run_seeds
+        try:
+            run_seeds(np.matrix([[1.0, 2.0]]), 0, 4)
+        except pc.PneuctlTypeError as e:
+            print("REFUSED", e)
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0 and out.stdout.startswith("REFUSED argument 'seed'"), (out.returncode, out.stderr)
+    c = pc.SlidingModeController(P)
+    for bad, err in [(-1, pc.InputError), (2**64, pc.InputError), (1.5, pc.PneuctlTypeError),
+                     (True, pc.PneuctlTypeError), ("7", pc.PneuctlTypeError)]:
+        with pytest.raises(err, match="seed") as a:
+            run_seeds(bad, 0, 4)
+        with pytest.raises(err, match="seed") as b:
+            pc.sweep(P, c, seed=bad, n=2, sensors=pc.Sensors(), duration=0.01, x_ref=0.0, k_ref=6000.0)
+        assert str(a.value) == str(b.value)
+    assert run_seeds(np.uint64(5), np.int64(1), 3) == run_seeds(5, 1, 3)
+    for start, stop, word in [(3, 2, "stop = 2"), (-1, 2, "start = -1"), (0, 1.0, "'stop'")]:
+        with pytest.raises(pc.PneuctlError, match=word):
+            run_seeds(0, start, stop)
+
+
+def test_unbounded_work_is_refused_before_it_starts() -> None:
+    """run_seeds(0, 0, 1e9) ran for minutes, chunk_bounds(2**62, 1) for a minute, sweep(n=1e9,
+    reduce='final') for its first chunk before numpy's MemoryError: each is refused at once now,
+    with the bound."""
+    import time
+
+    c = pc.SlidingModeController(P)
+    t0 = time.perf_counter()
+    with pytest.raises(pc.InputError, match="at most 1000000 at once"):
+        run_seeds(0, 0, 10**9)
+    with pytest.raises(pc.PneuctlTypeError, match="'stop'"):
+        run_seeds(0, 0, 1e9)
+    with pytest.raises(pc.InputError, match=r"n_runs = 4611686018427387904 .* \[0, 10000000000\]"):
+        chunk_bounds(2**62, 1)
+    with pytest.raises(pc.InputError, match="more than 1e\\+06 chunks"):
+        chunk_bounds(10**9, 1)
+    for n in (10**9, 10**10):
+        with pytest.raises(pc.InputError, match=r"keeps 32 B per run .* at most 8 GiB"):
+            pc.sweep(P, c, n=n, duration=1.0, x_ref=0.0, k_ref=6000.0, reduce="final")
+    with pytest.raises(pc.InputError, match="keeps 104 B per run"):
+        pc.sweep(P, c, n=10**8, duration=1e-3, x_ref=0.0, k_ref=6000.0, reduce="metrics")
+    assert time.perf_counter() - t0 < 1.0
+
+
+def test_the_helpers_raise_the_projects_errors() -> None:
+    with pytest.raises(pc.InputError, match=r"chunk_size = 0 is invalid: must be within \[1, 1000000\]"):
+        chunk_bounds(10, 0)
+    with pytest.raises(pc.PneuctlTypeError, match="'n_runs'"):
+        chunk_bounds(10.0, 2)
+    assert chunk_bounds(0, 3) == []
+    c = pc.SlidingModeController(P)
+    for duration, word in [(None, "'duration': sweep.. needs the run length"), ("1", "'duration'")]:
+        with pytest.raises(pc.PneuctlTypeError, match=word):
+            pc.sweep(P, c, n=2, duration=duration, x_ref=0.0, k_ref=6000.0)
+
+
+def test_metric_names_are_batch_metrics_keys() -> None:
+    b = pc.simulate_batch(P, pc.SlidingModeController(P), n=2, duration=0.01, x_ref=0.0, k_ref=6000.0)
+    assert tuple(batch_metrics(b)) == METRIC_NAMES
+
+
 # ------------------------------------------------------------------------------------------------ size
 
 def test_more_than_a_million_runs_through_chunks() -> None:
@@ -302,7 +370,7 @@ def test_results_convert_pickle_and_show_short() -> None:
     ds = s.to_xarray()
     assert isinstance(ds, xr.Dataset) and ds["x"].dims == ("run", "time") and ds.sizes["time"] == 300
     np.testing.assert_array_equal(ds["x"].values, s.x)
-    np.testing.assert_array_equal(ds["plant.mass"].values, kw["plant"]["mass"])
+    np.testing.assert_array_equal(ds["mass"].values, kw["plant"]["mass"])
     np.testing.assert_array_equal(ds["time"].values, s.t[0])
     met = pc.sweep(P, c, reduce="metrics", **kw)
     assert list(met.to_pandas()["rms_x"]) == list(met.metrics["rms_x"])
@@ -454,3 +522,70 @@ def test_per_run_fidelity_through_chunks() -> None:
     s = pc.sweep(P, c, chunk_size=2, progress=False, **kw)
     np.testing.assert_array_equal(s.x, b.x)
     np.testing.assert_array_equal(s.final_state, b.final_state)
+
+
+def test_to_xarray_names_and_units_everything() -> None:
+    """Every variable and coordinate has units and a long_name (plots label their axes with them);
+    override coordinates have plain names (attribute access, keyword sel), the column in 'path'."""
+    xr = pytest.importorskip("xarray")
+    n = 4
+    kw = {"duration": 0.05, "x_ref": 0.0, "k_ref": 6000.0, "k": np.tile([5e3, 5e5], (n, 1)),
+          "plant": {"mass": np.linspace(9.0, 12.0, n), "area_a": np.full(n, 5.8e-4)},
+          "model": {"mass": np.full(n, 10.0)}, "sensors": pc.Sensors(force_noise=0.1)}
+    for reduce in ("trace", "metrics", "final"):
+        ds = pc.sweep(P, pc.SlidingModeController(P), reduce=reduce, seed=3, **kw).to_xarray()
+        assert isinstance(ds, xr.Dataset)
+        for name, v in {**ds.data_vars, **ds.coords}.items():
+            assert "units" in v.attrs and v.attrs.get("long_name"), (reduce, name, v.attrs)
+        assert ds.mass.attrs == {"units": "kg", "long_name": "moving mass", "path": "plant.mass"}
+        assert ds.model_mass.attrs["path"] == "model.mass" and ds.seed.attrs["units"] == "1"
+        np.testing.assert_array_equal(ds.sel(run=2).mass.values, kw["plant"]["mass"][2])
+        assert float(ds.swap_dims(run="mass").sel(mass=10.0).k1) == 5e3  # keyword sel on a plain name
+        assert {"mass", "model_mass", "k1", "k2", "seed"} <= set(ds.coords)
+        assert not [c for c in ds.coords if "." in str(c)]
+        if reduce == "trace":
+            assert ds.x.attrs == {"units": "m", "long_name": "piston position"}
+            assert ds.time.attrs["units"] == "s" and ds.rms_f.attrs["units"] == "N"
+            # the plant's piston area beside the trace channel area_a (a valve area): no clash
+            assert ds.area_a.attrs["units"] == "m^2" and ds.plant_area_a.attrs["path"] == "plant.area_a"
+        else:
+            assert ds.area_a.attrs["path"] == "plant.area_a"
+    s = pc.sweep(P, pc.SlidingModeController(P), n=3, duration=0.02, x_ref=0.0, k_ref=6000.0,
+                 reduce=_named_value)
+    ds = s.to_xarray()
+    assert ds["score"].attrs == {"long_name": "score"}  # a callable's own values: units unknown to pneuctl
+
+
+def _named_value(batch, runs):
+    return {"score": np.asarray(runs, dtype=float)}
+
+
+def test_results_type_check_under_mypy_strict(tmp_path) -> None:
+    """metrics after reduce="metrics" indexes without a None check, to_pandas and to_xarray return
+    pandas' and xarray's types (not Any)."""
+    pytest.importorskip("mypy")
+    pytest.importorskip("xarray")
+    import importlib.metadata
+
+    try:
+        importlib.metadata.version("pandas-stubs")
+    except importlib.metadata.PackageNotFoundError:
+        pytest.skip("pandas-stubs is not installed")
+    (tmp_path / "snippet.py").write_text(textwrap.dedent("""
+        import numpy as np
+        from numpy.typing import NDArray
+        import pneuctl as pc
+
+        P = pc.ActuatorParams()
+        r = pc.sweep(P, pc.SlidingModeController(P), n=2, duration=0.01, x_ref=0.0, k_ref=6000.0,
+                     reduce="metrics")
+        rms: NDArray[np.float64] = r.metrics["rms_f"]
+        print(float(rms[0]) + 1.0)
+        reveal_type(r.to_pandas())
+        reveal_type(r.to_xarray())
+    """))
+    out = subprocess.run([sys.executable, "-m", "mypy", "--strict", "--no-incremental", "snippet.py"],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert 'Revealed type is "pandas.core.frame.DataFrame"' in out.stdout, out.stdout
+    assert 'Revealed type is "xarray.core.dataset.Dataset"' in out.stdout, out.stdout

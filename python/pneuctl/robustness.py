@@ -255,7 +255,11 @@ def make_executor(spec: str) -> tuple[Any, Callable[[], None]]:
             distributed = importlib.import_module("distributed")
         except ImportError as e:
             raise _core.InputError('--executor dask://... needs dask.distributed: pip install "pneuctl[dask]"') from e
-        client = distributed.Client("tcp://" + spec.removeprefix("dask://"), timeout="10s")
+        try:
+            client = distributed.Client("tcp://" + spec.removeprefix("dask://"), timeout="10s")
+        except (OSError, TimeoutError) as e:  # refused, unreachable, no such host: the address is the user's
+            raise _core.InputError(f"argument executor = {spec!r}: no Dask scheduler answered there within 10 s "
+                                   f"({type(e).__name__}: {e})") from e
         return client, client.close
     raise _core.InputError(f"argument executor = {spec!r} is invalid: expected threads, processes or "
                            "dask://HOST:PORT")
@@ -281,7 +285,7 @@ def run_study(runs: int = DEFAULT_RUNS, seed: int = 0, executor: Any = None, qui
     t_con = time.perf_counter() - t0 - t_fig4
     say(f"  {t_con:.1f} s")
     cs = ContactSetup()
-    m = fig4.metrics or {}
+    m = fig4.metrics
     v = con.value
     per_run: dict[str, np.ndarray] = {
         "fig4.rms_x_mm": m["rms_x"] * 1e3, "fig4.rms_f_n": m["rms_f"], "fig4.rms_k_pct": m["rms_k_rel"] * 100,

@@ -36,13 +36,18 @@ import sys
 import time
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from . import _core
 from ._core import ActuatorParams
 from .sim import BatchResult, SimResult, simulate_batch
+
+if TYPE_CHECKING:  # the frames extra; pneuctl imports neither unless to_pandas/to_xarray is called
+    import pandas as pd
+    import xarray as xr
 
 __all__ = ["SweepResult", "auto_chunk_size", "batch_metrics", "chunk_bounds", "run_seeds", "sweep"]
 
@@ -74,6 +79,12 @@ CHUNK_RECORDED_MAX = 250_000
 MAX_SWEEP_RUNS = 10_000_000_000
 #: Most chunks one sweep cuts its runs into (each costs ~0.1-10 ms of overhead).
 MAX_CHUNKS = 1_000_000
+#: Most bytes of per-run results (final states, metrics, seeds) one sweep
+#: keeps in the caller's memory: a larger sweep is refused before any work.
+MAX_KEPT_BYTES = 8 * 2**30
+#: The keys of :func:`batch_metrics` (and of :meth:`SimResult.metrics`).
+METRIC_NAMES = ("rms_x", "max_x", "rms_f", "max_f", "rms_k", "max_k", "rms_k_rel", "time_saturated",
+                "time_infeasible")
 #: reduce="trace" keeps every trace in the caller's memory: at most this many
 #: recorded samples in all (~19 GB of the 24 channels).
 MAX_TRACE_SAMPLES = 100_000_000
@@ -94,8 +105,9 @@ class SweepResult(BatchResult):
             (N, 0)).
         dt_control: the spacing of the recorded samples, s.
         reduce: "trace", "final", "metrics" or "callable".
-        metrics: ``reduce="metrics"``: {name: (N,) array} as
-            :meth:`SimResult.metrics` gives per run; None otherwise.
+        metrics: ``reduce="metrics"``: {name: (N,) float64 array} as
+            :meth:`SimResult.metrics` gives per run (the keys of
+            :data:`METRIC_NAMES`); an empty dict otherwise.
         value: a callable reduction's results concatenated in run order.
         overrides: the numeric per-run arguments as {column: (N,) array}
             (``plant.mass``, ``model.damping``, ``k1``, ``phi2``, ``x0``,
@@ -109,7 +121,7 @@ class SweepResult(BatchResult):
     """
 
     reduce: str = "trace"
-    metrics: dict[str, np.ndarray] | None = None
+    metrics: dict[str, NDArray[np.float64]] = field(default_factory=dict)
     value: Any = None
     overrides: dict[str, np.ndarray] = field(default_factory=dict)
     chunks: tuple[tuple[int, int], ...] = ()
@@ -132,7 +144,7 @@ class SweepResult(BatchResult):
         """Metrics (kept, or computed from the traces), final states and a
         callable's dict of per-run columns: {column: (N,) array}."""
         cols: dict[str, np.ndarray] = {}
-        if self.metrics is not None:
+        if self.metrics:
             cols |= self.metrics
         elif "t" in self.arrays and self.arrays["t"].shape[1] > 0:
             cols |= batch_metrics(self, skip)
@@ -143,7 +155,7 @@ class SweepResult(BatchResult):
                      if np.ndim(v) == 1 and len(v) == len(self)}
         return cols
 
-    def to_pandas(self, skip: float | None = None) -> Any:
+    def to_pandas(self, skip: float | None = None) -> pd.DataFrame:
         """One row per run: the per-run overrides, then the metrics (kept by
         ``reduce="metrics"``, or computed from the traces after ``skip``
         seconds), the final state and a callable's dict of per-run values.
@@ -154,33 +166,145 @@ class SweepResult(BatchResult):
         Raises:
             PneuctlError (and ImportError): pandas is not installed.
         """
-        pd = _optional("pandas", "to_pandas")
-        df = pd.DataFrame({**self.overrides, **self._per_run(skip)})
+        pd_ = _optional("pandas", "to_pandas")
+        df: pd.DataFrame = pd_.DataFrame({**self.overrides, **self._per_run(skip)})
         df.index.name = "run"
         return df
 
-    def to_xarray(self, skip: float | None = None) -> Any:
+    def to_xarray(self, skip: float | None = None) -> xr.Dataset:
         """The sweep as an ``xarray.Dataset``: each trace channel a variable
         of dims (run, time) (time: the sample instants, s), the final state
         (run, state), metrics and a callable's per-run values (run,), every
         per-run override a coordinate along ``run``.
 
+        Every variable and coordinate pneuctl knows carries ``units`` (SI,
+        "1" for a ratio, a count or a flag, "" for a label) and a
+        ``long_name`` (so plots label their axes); a callable's own values
+        carry a ``long_name`` only. Override coordinates have plain names,
+        usable as attributes and as ``sel`` keywords: ``plant.mass`` is
+        ``mass``, ``model.mass`` is ``model_mass``; the original column name
+        is their ``path`` attribute (:meth:`to_pandas` keeps it as the
+        column name).
+
         Raises:
             PneuctlError (and ImportError): xarray is not installed.
         """
-        xr = _optional("xarray", "to_xarray")
+        xr_ = _optional("xarray", "to_xarray")
         data: dict[str, Any] = {}
-        coords: dict[str, Any] = {"run": np.arange(len(self))}
+        coords: dict[str, Any] = {"run": ("run", np.arange(len(self)), _attrs("run"))}
         if "t" in self.arrays:
-            coords["time"] = self.arrays["t"][0] if len(self) else np.zeros(0)
-            data |= {k: (("run", "time"), v) for k, v in self.arrays.items() if k != "t"}
+            coords["time"] = ("time", self.arrays["t"][0] if len(self) else np.zeros(0), _attrs("t"))
+            data |= {k: (("run", "time"), v, _attrs(k)) for k, v in self.arrays.items() if k != "t"}
         per_run = self._per_run(skip)
-        data |= {k: ("run", v) for k, v in per_run.items() if not k.endswith("_final")}
+        data |= {k: ("run", v, _attrs(k)) for k, v in per_run.items() if not k.endswith("_final")}
         if self.final_state.shape[1]:
-            data["final_state"] = (("run", "state"), self.final_state)
-            coords["state"] = list(_STATE)
-        coords |= {k: ("run", v) for k, v in self.overrides.items()}
-        return xr.Dataset(data, coords=coords, attrs={"dt_control": self.dt_control, "reduce": self.reduce})
+            data["final_state"] = (("run", "state"), self.final_state,
+                                   {"long_name": "final plant state", "units": "m, m/s, Pa, Pa (see state_units)"})
+            coords["state"] = ("state", list(_STATE), {"long_name": "plant state", "units": ""})
+            coords["state_units"] = ("state", [_attrs(k)["units"] for k in _STATE],
+                                     {"long_name": "unit of each plant state", "units": ""})
+        for k, v in self.overrides.items():
+            name = _coord_name(k)
+            if name in data or name in coords:  # plant.area_a beside the trace channel area_a
+                name = k.replace(".", "_")
+            coords[name] = ("run", v, {**_attrs(k), "path": k})
+        ds: xr.Dataset = xr_.Dataset(data, coords=coords, attrs={"dt_control": self.dt_control, "reduce": self.reduce})
+        return ds
+
+
+#: units and long_name of the result columns pneuctl makes (traces, metrics, overrides).
+_COLUMN_ATTRS: dict[str, tuple[str, str]] = {
+    "run": ("1", "run index"),
+    "t": ("s", "time"),
+    "x": ("m", "piston position"),
+    "v": ("m/s", "piston velocity"),
+    "p_a": ("Pa", "chamber a pressure (absolute)"),
+    "p_b": ("Pa", "chamber b pressure (absolute)"),
+    "x_d": ("m", "desired position"),
+    "f": ("N", "actuator force"),
+    "f_d": ("N", "desired force"),
+    "k": ("N/m", "actuator stiffness, Eq. (18)"),
+    "k_d": ("N/m", "desired stiffness"),
+    "k_min": ("N/m", "feasible stiffness band, lower edge"),
+    "k_max": ("N/m", "feasible stiffness band, upper edge"),
+    "area_a": ("m^2", "commanded signed valve area, chamber a"),
+    "area_b": ("m^2", "commanded signed valve area, chamber b"),
+    "mdot_a": ("kg/s", "allocated mass inflow, chamber a"),
+    "mdot_b": ("kg/s", "allocated mass inflow, chamber b"),
+    "f_env": ("N", "wall force"),
+    "x_meas": ("m", "measured position (encoder)"),
+    "v_meas": ("m/s", "measured velocity (estimate)"),
+    "f_meas": ("N", "measured force (load cell)"),
+    "f_env_peak": ("N", "peak wall force until the next sample"),
+    "contact_losses": ("1", "contact losses until the next sample"),
+    "saturated": ("1", "a valve saturated (flag)"),
+    "infeasible": ("1", "stiffness demand outside the feasible band (flag)"),
+    "t_a": ("K", "chamber a temperature"),
+    "t_b": ("K", "chamber b temperature"),
+    "z": ("m", "LuGre bristle deflection"),
+    "k_true": ("N/m", "true plant stiffness -dF/dx"),
+    "rms_x": ("m", "RMS position error"),
+    "max_x": ("m", "largest position error"),
+    "rms_f": ("N", "RMS force error"),
+    "max_f": ("N", "largest force error"),
+    "rms_k": ("N/m", "RMS stiffness error"),
+    "max_k": ("N/m", "largest stiffness error"),
+    "rms_k_rel": ("1", "RMS stiffness error / mean |K_d|"),
+    "time_saturated": ("s", "time with a valve saturated"),
+    "time_infeasible": ("s", "time with the stiffness demand infeasible"),
+    "x0": ("m", "initial position"),
+    "v0": ("m/s", "initial velocity"),
+    "p_a0": ("Pa", "initial chamber a pressure (absolute)"),
+    "p_b0": ("Pa", "initial chamber b pressure (absolute)"),
+    "k1": ("N/s", "robustness gain k1 (force)"),
+    "k2": ("N/(m s)", "robustness gain k2 (stiffness)"),
+    "phi1": ("N", "boundary layer phi1 (force)"),
+    "phi2": ("N/m", "boundary layer phi2 (stiffness)"),
+    "wall_x": ("m", "wall position"),
+    "wall_k_env": ("N/m", "wall stiffness K_env"),
+    "wall_b_env": ("N s/m", "wall damping B_env"),
+    "wall_amplitude": ("m", "wall motion amplitude"),
+    "wall_freq": ("Hz", "wall motion frequency"),
+    "valve_time_constant": ("s", "valve spool time constant"),
+    "seed": ("1", "sensor noise seed"),
+    "controller": ("", "controller (class and mode)"),
+    "force_law": ("", "contact force law (class)"),
+}
+
+
+def _param_attrs() -> dict[str, tuple[str, str]]:
+    """units and long_name of every ActuatorParams keyword, from its declaration."""
+    out: dict[str, tuple[str, str]] = {}
+    for f in ActuatorParams.fields():
+        unit = str(f.get("unit", ""))
+        out[str(f["name"])] = ("1" if unit in ("", "-", "1") else unit, str(f.get("doc", f["name"])))
+    return out
+
+
+def _attrs(column: str) -> dict[str, str]:
+    """{"units", "long_name"} of a result column; a column pneuctl does not
+    know (a callable's) gets its name as long_name and no units."""
+    if column in _COLUMN_ATTRS:
+        unit, name = _COLUMN_ATTRS[column]
+        return {"units": unit, "long_name": name}
+    if column.endswith("_final") and column[:-6] in _STATE:
+        unit, name = _COLUMN_ATTRS[column[:-6]]
+        return {"units": unit, "long_name": f"final {name}"}
+    prefix, _, key = column.partition(".")
+    if prefix in _DICTS and key:
+        unit, name = _param_attrs().get(key, ("", key))
+        return {"units": unit, "long_name": name if prefix == "plant" else f"controller model's {name}"}
+    return {"long_name": column}
+
+
+def _coord_name(column: str) -> str:
+    """An override column as a plain coordinate name: ``plant.mass`` -> ``mass``, ``model.mass`` -> ``model_mass``."""
+    prefix, _, key = column.partition(".")
+    if prefix == "plant" and key:
+        return key
+    if prefix == "model" and key:
+        return f"model_{key}"
+    return column
 
 
 class _MissingDependency(_core.PneuctlError, ImportError):
@@ -245,17 +369,59 @@ def batch_metrics(batch: BatchResult, skip: float | None = None) -> dict[str, np
 
 # ------------------------------------------------------------------------------------------------ seeds, chunks
 
+def _integer(v: Any, name: str, lo: int, hi: int) -> int:
+    """``v`` as a Python int within [lo, hi], else the project's error naming ``name`` and the bound."""
+    if isinstance(v, (bool, np.bool_)):
+        raise _core.PneuctlTypeError(f"argument '{name}': expected an integer, got bool")
+    try:
+        i = operator.index(v)
+    except TypeError:
+        raise _core.PneuctlTypeError(f"argument '{name}': expected an integer, got {type(v).__name__}") from None
+    if not lo <= i <= hi:
+        raise _core.InputError(f"argument {name} = {i} is invalid: must be within [{lo}, {hi}]")
+    return i
+
+
+def _seed(seed: Any, name: str = "seed") -> int:
+    """A base noise seed: an integer in [0, 2**64) (what numpy's SeedSequence and the sensors take)."""
+    return _integer(seed, name, 0, 2**64 - 1)
+
+
 def run_seeds(seed: int, start: int, stop: int) -> list[int]:
     """The noise seeds of runs ``start .. stop - 1`` of a sweep with base
     seed ``seed``: run i gets ``SeedSequence(seed).spawn(N)[i]``'s first
     64-bit word (numpy's ``SeedSequence(seed, spawn_key=(i,))``), whatever
-    the chunk or worker it runs on. Python ints in [0, 2**64)."""
+    the chunk or worker it runs on. Python ints in [0, 2**64).
+
+    Raises:
+        PneuctlTypeError, InputError: ``seed`` not an integer in [0, 2**64),
+            ``start``/``stop`` not integers with 0 <= start <= stop <=
+            MAX_SWEEP_RUNS, or more than ``MAX_RUNS`` (1e6, a chunk's most)
+            seeds asked for at once (about 10 us each).
+    """
+    seed = _seed(seed)
+    start = _integer(start, "start", 0, MAX_SWEEP_RUNS)
+    stop = _integer(stop, "stop", start, MAX_SWEEP_RUNS)
+    if stop - start > _core.MAX_RUNS:
+        raise _core.InputError(f"arguments start = {start}, stop = {stop} ask for {stop - start} seeds: at most "
+                               f"{_core.MAX_RUNS} at once (one chunk's runs)")
     return [int(np.random.SeedSequence(seed, spawn_key=(i,)).generate_state(1, np.uint64)[0])
             for i in range(start, stop)]
 
 
 def chunk_bounds(n_runs: int, chunk_size: int) -> list[tuple[int, int]]:
-    """(start, stop) of each chunk of ``chunk_size`` runs (the last one shorter), in run order."""
+    """(start, stop) of each chunk of ``chunk_size`` runs (the last one shorter), in run order.
+
+    Raises:
+        PneuctlTypeError, InputError: ``n_runs`` not an integer in [0,
+            MAX_SWEEP_RUNS], ``chunk_size`` not one in [1, MAX_RUNS], or
+            more than MAX_CHUNKS chunks.
+    """
+    n_runs = _integer(n_runs, "n_runs", 0, MAX_SWEEP_RUNS)
+    chunk_size = _integer(chunk_size, "chunk_size", 1, _core.MAX_RUNS)
+    if math.ceil(n_runs / chunk_size) > MAX_CHUNKS:
+        raise _core.InputError(f"argument chunk_size = {chunk_size} cuts {n_runs} runs into more than "
+                               f"{MAX_CHUNKS:.0e} chunks: give a larger chunk_size")
     return [(a, min(a + chunk_size, n_runs)) for a in range(0, n_runs, chunk_size)]
 
 
@@ -300,6 +466,7 @@ class _Plan:
     """The runs: their count, which arguments are per run, how to slice them."""
 
     n: int
+    size_from: str                    # the argument that gave n
     per_run: dict[str, Any]           # name -> the per-run value (list, array, dict of arrays)
     shared: dict[str, Any]
     controller_per_run: bool
@@ -343,8 +510,9 @@ def _plan(controller: Any, kwargs: dict[str, Any]) -> _Plan:
     if unknown:
         raise _core.PneuctlTypeError(f"sweep() got unexpected keyword argument(s) {unknown}: the keywords are "
                                      "simulate_batch's")
-    if "duration" not in kwargs:
-        raise _core.PneuctlTypeError("sweep() needs the keyword argument 'duration' (s)")
+    if kwargs.get("duration") is None:
+        raise _core.PneuctlTypeError("argument 'duration': sweep() needs the run length, s (a number)")
+    _core._real(kwargs["duration"], "duration")  # its type here; simulate_batch checks its bounds
     sizes: list[tuple[str, int]] = []
     per_run: dict[str, Any] = {}
     shared: dict[str, Any] = {}
@@ -402,7 +570,7 @@ def _plan(controller: Any, kwargs: dict[str, Any]) -> _Plan:
     if "force_law" in per_run:
         overrides["force_law"] = np.array([_label(x) for x in per_run["force_law"]])
     shared.pop("threads", None)
-    return _Plan(count, per_run, shared, controller_per_run, overrides)
+    return _Plan(count, first, per_run, shared, controller_per_run, overrides)
 
 
 def _columns(name: str, v: Any) -> dict[str, np.ndarray]:
@@ -810,14 +978,7 @@ def sweep(
         raise _core.PneuctlTypeError(f"argument 'reduce': expected a str or a callable, got {type(reduce).__name__}")
     plan = _plan(controller, kwargs)
     if seed is not None:
-        if isinstance(seed, bool):
-            raise _core.PneuctlTypeError("argument 'seed': expected an integer, got bool")
-        try:
-            seed = operator.index(seed)
-        except TypeError:
-            raise _core.PneuctlTypeError(f"argument 'seed': expected an integer, got {type(seed).__name__}") from None
-        if seed < 0:
-            raise _core.InputError(f"argument seed = {seed} is invalid: must be >= 0")
+        seed = _seed(seed)
         if "seeds" in plan.per_run:
             raise _core.InputError("give seed (a base seed) or seeds (one per run), not both")
         sensors = kwargs.get("sensors")
@@ -833,20 +994,20 @@ def sweep(
             f"reduce='trace' would keep {plan.n} runs x {recorded} samples in memory: at most "
             f"{MAX_TRACE_SAMPLES:.0e} in all; raise record_every, or reduce in the workers ('metrics', 'final' or "
             "a callable)")
+    kept = _kept_bytes(plan.n, reduce, seed is not None)
+    if kept > MAX_KEPT_BYTES:
+        what = reduce if isinstance(reduce, str) else "callable"
+        raise _core.InputError(
+            f"argument {plan.size_from} gives {plan.n} runs: reduce={what!r} keeps {kept / plan.n:.0f} B per run in "
+            f"this process, {kept / 2**30:.1f} GiB for {plan.n} runs: at most {MAX_KEPT_BYTES / 2**30:.0f} GiB "
+            f"(<= {MAX_KEPT_BYTES // (kept // plan.n)} runs); split the sweep, or reduce to less per run with a "
+            "callable")
     workers = _workers(executor)
     if chunk_size is None:
         keeps = 0 if reduce == "final" else recorded
         size = auto_chunk_size(plan.n, steps, keeps, workers)
     else:
-        if isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)):
-            raise _core.PneuctlTypeError(f"argument 'chunk_size': expected an integer, got "
-                                         f"{type(chunk_size).__name__}")
-        size = int(chunk_size)
-        if not 1 <= size <= _core.MAX_RUNS:
-            raise _core.InputError(f"argument chunk_size = {size} is invalid: must be within [1, {_core.MAX_RUNS}]")
-    if math.ceil(plan.n / size) > MAX_CHUNKS:
-        raise _core.InputError(f"argument chunk_size = {size} cuts {plan.n} runs into more than {MAX_CHUNKS:.0e} "
-                               "chunks: give a larger chunk_size (or None)")
+        size = _integer(chunk_size, "chunk_size", 1, _core.MAX_RUNS)
     bounds = chunk_bounds(plan.n, size)
     threads = kwargs.get("threads")
     if threads is None:
@@ -888,10 +1049,22 @@ def sweep(
         overrides["seed"] = out.seeds
     return SweepResult(
         arrays=out.arrays or {}, final_state=out.final, dt_control=out.dt,
-        reduce=reduce if isinstance(reduce, str) else "callable", metrics=out.metrics, value=out.value,
+        reduce=reduce if isinstance(reduce, str) else "callable", metrics=out.metrics or {}, value=out.value,
         overrides=overrides, chunks=tuple(bounds),
         chunk_seconds=np.array([out.seconds[a] for a, _ in bounds]), elapsed=time.perf_counter() - t0,
         workers=workers)
+
+
+def _kept_bytes(n: int, reduce: Any, seeded: bool) -> int:
+    """What the results of n runs take in the caller's memory (traces apart:
+    MAX_TRACE_SAMPLES bounds them), B: final states (4 float64) unless a
+    callable reduces, the metrics, the seeds (a uint64)."""
+    per_run = 0 if callable(reduce) else 4 * 8
+    if reduce == "metrics":
+        per_run += len(METRIC_NAMES) * 8
+    if seeded:
+        per_run += 8
+    return n * per_run
 
 
 def _cost(kwargs: Mapping[str, Any]) -> tuple[int, int]:
