@@ -11,13 +11,16 @@ dask is not installed (CI installs the extra)."""
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import functools
 import multiprocessing as mp
 import os
 import pickle
+import signal
 import subprocess
 import sys
 import textwrap
+import time
 
 import numpy as np
 import pytest
@@ -417,7 +420,8 @@ def test_no_engine_is_imported_unless_passed() -> None:
 def test_ctrl_c_stops_a_sweep() -> None:
     """SIGINT 1 s into a sweep raises KeyboardInterrupt at once: in this
     process the running chunk stops (simulate_batch polls for it); on an
-    executor the pending chunks are cancelled (the two running finish)."""
+    executor the pending chunks are cancelled and the running ones stopped
+    (see test_ctrl_c_stops_the_work_on_executors)."""
     code = textwrap.dedent("""
         import concurrent.futures as cf, os, signal, threading, time
         import pneuctl as pc
@@ -448,6 +452,123 @@ def test_ctrl_c_stops_a_sweep() -> None:
         if line:
             name, _, lag = line.split()
             assert float(lag) < 0.5, f"{name}: KeyboardInterrupt {float(lag):.3f} s after SIGINT"
+
+
+STOP_SCRIPT = textwrap.dedent("""
+    import concurrent.futures as cf, multiprocessing as mp, os, signal, sys, threading, time
+    import pneuctl as pc
+
+    def cpu(pid):
+        with open(f"/proc/{pid}/stat") as f:
+            v = f.read().rsplit(")", 1)[1].split()
+        return (int(v[11]) + int(v[12])) / os.sysconf("SC_CLK_TCK")
+
+    def alive_cpu(pids):
+        out = 0.0
+        for p in pids:
+            try:
+                out += cpu(p)
+            except (FileNotFoundError, ProcessLookupError):
+                pass
+        return out
+
+    if __name__ == "__main__":
+        P = pc.ActuatorParams()
+        c = pc.SlidingModeController(P)
+        kind, use_with = sys.argv[1], sys.argv[2] == "with"
+        make = (lambda: cf.ThreadPoolExecutor(2)) if kind == "threads" else (
+            lambda: cf.ProcessPoolExecutor(2, mp_context=mp.get_context(kind)))
+        kw = dict(n=64, chunk_size=2, duration=200.0, x_ref=0.0, k_ref=6000.0, record_every=0, reduce="final",
+                  progress=False)
+        sent = []
+        def fire():
+            time.sleep(float(sys.argv[3]))
+            sent.append(time.perf_counter())
+            os.kill(os.getpid(), signal.SIGINT)
+        threading.Thread(target=fire, daemon=True).start()
+        pids = []
+        try:
+            if use_with:
+                with make() as ex:
+                    pc.sweep(P, c, executor=ex, **kw)
+            else:
+                ex = make()
+                pc.sweep(P, c, executor=ex, **kw)
+            print("FINISHED")
+        except KeyboardInterrupt:
+            lag = time.perf_counter() - sent[0]
+            pids = list(getattr(ex, "_processes", None) or {})
+            time.sleep(0.3)  # the work stops within ~0.05 s; then nothing may compute
+            a = time.process_time() + alive_cpu(pids)
+            time.sleep(1.0)
+            b = time.process_time() + alive_cpu(pids)
+            print(f"INTERRUPTED {lag:.4f} {b - a:.4f}")
+""")
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize(("kind", "use_with"), [("threads", "with"), ("threads", "bare"), ("spawn", "with"),
+                                                ("spawn", "bare"), ("fork", "bare")])
+def test_ctrl_c_stops_the_work_on_executors(tmp_path, kind, use_with) -> None:
+    """Ctrl-C stops the chunks in flight, not only the waiting: 0.3 s after
+    the KeyboardInterrupt this process and the pool's workers use less than
+    0.05 s of CPU over a second (before: the running chunks went on for
+    ~2.6 s on threads and >= 10 s on processes; a ``with`` block delayed the
+    interrupt by 2.3-3.3 s, waiting for them)."""
+    (tmp_path / "stop.py").write_text(STOP_SCRIPT)
+    delay = "1.0" if kind == "threads" else "4.0"  # spawned workers import pneuctl first
+    out = subprocess.run([sys.executable, str(tmp_path / "stop.py"), kind, use_with, delay], capture_output=True,
+                         text=True, timeout=180)
+    line = out.stdout.strip().splitlines()[-1] if out.stdout.strip() else ""
+    assert line.startswith("INTERRUPTED"), out.stdout + out.stderr
+    _, lag, busy = line.split()
+    assert float(lag) < 0.5, f"{kind} {use_with}: KeyboardInterrupt {float(lag):.3f} s after SIGINT"
+    assert float(busy) < 0.05, f"{kind} {use_with}: {float(busy):.3f} s of CPU in the second after"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc, signals a process group")
+def test_a_terminals_ctrl_c_stops_the_workers_batches(tmp_path) -> None:
+    """A terminal's Ctrl-C reaches the whole process group: each worker stops
+    its batch and the chunks still queued on it return at once."""
+    code = STOP_SCRIPT.replace("threading.Thread(target=fire, daemon=True).start()",
+                               "sent.append(time.perf_counter())")
+    (tmp_path / "stop.py").write_text(code)
+    p = subprocess.Popen([sys.executable, str(tmp_path / "stop.py"), "spawn", "bare", "0"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, start_new_session=True)
+    time.sleep(5.0)
+    os.killpg(p.pid, signal.SIGINT)
+    out, err = p.communicate(timeout=60)
+    line = out.strip().splitlines()[-1] if out.strip() else ""
+    assert line.startswith("INTERRUPTED"), out + err
+    assert float(line.split()[2]) < 0.05, line
+
+
+def test_a_stopped_sweeps_queued_chunk_returns_at_once() -> None:
+    from pneuctl.sweep import SweepStopped, _run_chunk, _Stop, _Task
+
+    stop = _Stop()
+    kw = {"duration": 3000.0, "x_ref": 0.0, "k_ref": 6000.0, "record_every": 0, "n": 1, "threads": 1}
+    task = _Task(4, 6, P, pc.SlidingModeController(P), kw, "final", None, stop.path)
+    stop.set()
+    try:
+        with pytest.raises(SweepStopped, match="runs 4-5: not run"):
+            _run_chunk(task)
+        with cf.ThreadPoolExecutor(1) as ex:  # a chunk running when the flag appears stops within ~20 ms
+            other = _Stop()
+            f = ex.submit(_run_chunk, _Task(0, 1, P, pc.SlidingModeController(P), kw, "final", None, other.path))
+            time.sleep(0.3)
+            t0 = time.perf_counter()
+            other.set()
+            with pytest.raises(SweepStopped, match="stopped, the sweep was stopped"):
+                f.result(timeout=5)
+            assert time.perf_counter() - t0 < 0.2
+            # the thread runs later work as usual: its stop request was cleared
+            assert len(ex.submit(pc.simulate, P, pc.SlidingModeController(P), duration=0.01, x_ref=0.0,
+                                 k_ref=6000.0).result()) == 10
+    finally:
+        for s in (stop, other):
+            with contextlib.suppress(OSError):
+                os.remove(s.path)
 
 
 def test_progress_bar_is_tqdm_where_installed(monkeypatch, capsys) -> None:

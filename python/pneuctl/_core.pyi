@@ -47,8 +47,10 @@ __all__ = [
     "__version__",
     "_real",
     "_real_array",
+    "_request_stop",
     "_restore",
     "_restore_env_batch",
+    "_stop_token",
     "control_matrices",
     "derivative",
     "flow_bounds",
@@ -400,6 +402,18 @@ class ActuatorParams:
 def _restore(name: str, data: bytes) -> object:
     """Rebuild a pickled pneuctl object (what `__reduce__` names); raises InputError for a foreign, newer or
     corrupted pickle.
+    """
+
+def _stop_token() -> int:
+    """The calling thread's stop token, for :func:`_request_stop`: a number
+    unique in the process.
+    """
+
+def _request_stop(token: int, stop: bool) -> None:
+    """Ask the long calls (simulate, simulate_batch, Plant.step, ...) of the
+    thread with this token to stop, ``stop=True``: the running one raises
+    KeyboardInterrupt within its next poll (~20 ms), and so does every later
+    one on that thread until the request is cleared (``stop=False``).
     """
 
 def _real(obj: object, name: str) -> float:

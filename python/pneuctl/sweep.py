@@ -26,6 +26,7 @@ ships to a worker.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import importlib
 import inspect
 import math
@@ -33,7 +34,10 @@ import operator
 import os
 import re
 import sys
+import tempfile
+import threading
 import time
+import uuid
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -459,6 +463,8 @@ class _Task:
     kwargs: dict[str, Any]
     reduce: Any
     seed: int | None
+    #: The sweep's stop flag: a file that appears when the sweep is interrupted or fails (see _Stop).
+    flag: str = ""
 
 
 @dataclass
@@ -473,12 +479,13 @@ class _Plan:
     overrides: dict[str, np.ndarray]
 
     def task(self, params: ActuatorParams, controller: Any, a: int, b: int, reduce: Any,
-             seed: int | None) -> _Task:
+             seed: int | None, flag: str) -> _Task:
         kw = dict(self.shared)
         for name, v in self.per_run.items():
             kw[name] = {k: x[a:b] for k, x in v.items()} if name in _DICTS else v[a:b]
         kw["n"] = b - a
-        return _Task(a, b, params, controller[a:b] if self.controller_per_run else controller, kw, reduce, seed)
+        return _Task(a, b, params, controller[a:b] if self.controller_per_run else controller, kw, reduce, seed,
+                     flag)
 
 
 def _length(v: Any, name: str) -> tuple[Any, int]:
@@ -595,8 +602,108 @@ def _columns(name: str, v: Any) -> dict[str, np.ndarray]:
 
 # ------------------------------------------------------------------------------------------------ the worker
 
+class SweepStopped(_core.PneuctlError):
+    """A chunk stopped (or not begun) because its sweep was interrupted or
+    failed; what a worker reports for it (the sweep raises its own error)."""
+
+
+#: How often a chunk looks for its sweep's stop flag, s.
+STOP_POLL = 0.01
+#: Stop flags older than this are removed by the next sweep that stops, s.
+STOP_FLAG_AGE = 3600.0
+_STOP_DIR = "pneuctl-stop"
+#: The stop flags seen in this process (a worker's own Ctrl-C, or the flag's file).
+_STOPPED: set[str] = set()
+_STOPPED_LOCK = threading.Lock()
+
+
+class _Stop:
+    """A sweep's stop flag, visible to its chunks wherever they run on this
+    machine: in this process (threads) a set entry, in other processes (a
+    process pool, a multiprocessing or Ray pool, a local Dask cluster) a
+    file in the temporary directory that appears when the sweep stops.
+    Each chunk watches it from a thread of its own and asks the batch it
+    runs to stop (``_core._request_stop``: the batch raises within ~20 ms);
+    a chunk that begins after the flag returns at once."""
+
+    def __init__(self) -> None:
+        self.path = os.path.join(tempfile.gettempdir(), _STOP_DIR, f"{uuid.uuid4().hex}.stop")
+
+    def set(self) -> None:
+        with _STOPPED_LOCK:
+            _STOPPED.add(self.path)
+        folder = os.path.dirname(self.path)
+        try:
+            os.makedirs(folder, exist_ok=True)
+            with open(self.path, "wb"):
+                pass
+            now = time.time()
+            for f in os.scandir(folder):  # the flags of sweeps long over
+                if f.name.endswith(".stop") and now - f.stat().st_mtime > STOP_FLAG_AGE:
+                    os.remove(f.path)
+        except OSError:  # no temporary directory: chunks in other processes run to their end
+            pass
+
+
+def _stopped(flag: str) -> bool:
+    if not flag:
+        return False
+    with _STOPPED_LOCK:
+        if flag in _STOPPED:
+            return True
+    if os.path.exists(flag):
+        with _STOPPED_LOCK:
+            _STOPPED.add(flag)
+        return True
+    return False
+
+
+@contextlib.contextmanager
+def _stoppable(task: _Task) -> Iterator[None]:
+    """Run a chunk so that its sweep's stop flag stops it; a Ctrl-C that
+    reaches the worker (a terminal's SIGINT goes to the whole process group)
+    stops this chunk and marks the sweep stopped here, so that its chunks
+    still queued on this worker return at once."""
+    if not task.flag:  # in the sweep's own thread: Ctrl-C reaches the batch itself
+        yield
+        return
+    if _stopped(task.flag):
+        raise SweepStopped(f"runs {task.start}-{task.stop - 1}: not run, the sweep was stopped")
+    token = _core._stop_token()
+    done = threading.Event()
+    fired = threading.Event()
+
+    def watch() -> None:
+        while not done.wait(STOP_POLL):
+            if _stopped(task.flag):
+                fired.set()
+                _core._request_stop(token, True)
+                return
+
+    watcher = threading.Thread(target=watch, name="pneuctl-sweep-stop", daemon=True)
+    watcher.start()
+    try:
+        yield
+    except KeyboardInterrupt as e:
+        if fired.is_set():
+            raise SweepStopped(f"runs {task.start}-{task.stop - 1}: stopped, the sweep was stopped") from e
+        if task.flag:
+            with _STOPPED_LOCK:
+                _STOPPED.add(task.flag)
+        raise
+    finally:
+        done.set()
+        watcher.join()
+        _core._request_stop(token, False)
+
+
 def _run_chunk(task: _Task) -> dict[str, Any]:
-    """Run one chunk with simulate_batch and reduce it (on the worker)."""
+    """Run one chunk with simulate_batch and reduce it (on the worker); its sweep's stop flag stops it."""
+    with _stoppable(task):
+        return _run_chunk_now(task)
+
+
+def _run_chunk_now(task: _Task) -> dict[str, Any]:
     t0 = time.perf_counter()
     kw = dict(task.kwargs)
     if task.seed is not None:
@@ -1016,7 +1123,10 @@ def sweep(
         # pool made for the call in ~0.19 ms, measured here).
         threads = 1 if executor is not None else None
     plan.shared["threads"] = threads
-    tasks = (plan.task(params, controller, a, b, reduce, seed) for a, b in bounds)
+    # On an executor the chunks in flight watch this flag: an error or Ctrl-C here stops them, not only the
+    # waiting (in this process the running chunk sees Ctrl-C itself).
+    stop = _Stop() if executor is not None else None
+    tasks = (plan.task(params, controller, a, b, reduce, seed, stop.path if stop else "") for a, b in bounds)
     out = _Collector(plan.n)
     bar = _Progress(plan.n, progress)
 
@@ -1032,16 +1142,21 @@ def sweep(
                 except Exception as e:
                     raise _tagged(e, t.start, t.stop) from e
                 consume(t, part)
-        elif _is_map(executor):
-            _run_mapped(executor, tasks, consume)
         else:
-            submit, finish = _submitter(executor)
+            assert stop is not None
+            submit, finish = (None, None) if _is_map(executor) else _submitter(executor)
             failed = True
             try:
-                _drive(submit, tasks, 2 * workers + 2, consume)
+                if submit is None:
+                    _run_mapped(executor, tasks, consume)
+                else:
+                    _drive(submit, tasks, 2 * workers + 2, consume)
                 failed = False
             finally:
-                finish(failed)
+                if failed:
+                    stop.set()
+                if finish is not None:
+                    finish(failed)
     finally:
         bar.close()
     overrides = dict(plan.overrides)

@@ -57,6 +57,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(functions::derivative, m)?)?;
     m.add_function(wrap_pyfunction!(functions::wall_force, m)?)?;
     m.add_function(wrap_pyfunction!(sim::simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(plant::_stop_token, m)?)?;
+    m.add_function(wrap_pyfunction!(plant::_request_stop, m)?)?;
     m.add_function(wrap_pyfunction!(sim::simulate_batch, m)?)?;
     m.add_class::<vecenv::PyEnvBatch>()?;
     m.add_function(wrap_pyfunction!(vecenv::_restore_env_batch, m)?)?;

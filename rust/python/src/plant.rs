@@ -1,11 +1,12 @@
 //! `pneuctl.Plant`: the RK4 plant, stepped from Python.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Mutex;
 use std::time::Duration;
 
 use pneuctl_core::plant::{FullState, Input, Plant, POLL_STEPS};
 use pneuctl_core::State;
+use pyo3::exceptions::PyKeyboardInterrupt;
 use pyo3::prelude::*;
 
 use crate::convert::{arg_class, arg_int, arg_opt_real, arg_opt_wall, arg_real, lock, real_vec, state_tuple};
@@ -63,16 +64,67 @@ impl Persist for PyPlant {
 
 persist_methods!(PyPlant);
 
+/// Stop requests for long calls on threads Ctrl-C never reaches (Python
+/// runs signal handlers on the main thread only): the tokens of the threads
+/// asked to stop. `pneuctl.sweep` asks this of the threads of a thread pool
+/// that run its chunks when it is interrupted or fails.
+static STOP_REQUESTS: Mutex<Vec<u64>> = Mutex::new(Vec::new());
+/// The next thread's token.
+static NEXT_TOKEN: AtomicU64 = AtomicU64::new(1);
+thread_local! {
+    /// This thread's token: a number no other thread of the process gets.
+    static TOKEN: u64 = NEXT_TOKEN.fetch_add(1, Ordering::Relaxed);
+}
+
+/// Whether a stop was requested for the calling thread.
+fn stop_requested() -> bool {
+    let me = TOKEN.with(|t| *t);
+    STOP_REQUESTS.lock().is_ok_and(|s| s.contains(&me))
+}
+
+/// The calling thread's stop token, for :func:`_request_stop`: a number
+/// unique in the process.
+#[pyfunction]
+pub fn _stop_token() -> u64 {
+    TOKEN.with(|t| *t)
+}
+
+/// Ask the long calls (simulate, simulate_batch, Plant.step, ...) of the
+/// thread with this token to stop, ``stop=True``: the running one raises
+/// KeyboardInterrupt within its next poll (~20 ms), and so does every later
+/// one on that thread until the request is cleared (``stop=False``).
+#[pyfunction]
+pub fn _request_stop(
+    #[pyo3(from_py_with = crate::convert::arg_seed)] token: u64,
+    #[pyo3(from_py_with = crate::convert::arg_bool)] stop: bool,
+) {
+    let mut s = STOP_REQUESTS.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    s.retain(|&t| t != token);
+    if stop {
+        s.push(token);
+    }
+}
+
 /// Poll Python for signals from inside a detached section: false (and the
-/// exception kept in `slot`) when a handler raised, e.g. KeyboardInterrupt.
+/// exception kept in `slot`) when a handler raised, e.g. KeyboardInterrupt,
+/// or when a stop was requested for this thread (`_request_stop`).
 pub fn signals_ok(slot: &Mutex<Option<PyErr>>) -> bool {
-    Python::attach(|py| match py.check_signals() {
-        Ok(()) => true,
-        Err(e) => {
-            if let Ok(mut s) = slot.lock() {
-                *s = Some(e);
+    Python::attach(|py| {
+        let polled = if stop_requested() {
+            Err(PyKeyboardInterrupt::new_err(
+                "stopped on request: pneuctl.sweep stops the chunks in flight when it is interrupted or fails",
+            ))
+        } else {
+            py.check_signals()
+        };
+        match polled {
+            Ok(()) => true,
+            Err(e) => {
+                if let Ok(mut s) = slot.lock() {
+                    *s = Some(e);
+                }
+                false
             }
-            false
         }
     })
 }
