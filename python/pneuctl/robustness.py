@@ -258,7 +258,7 @@ def make_executor(spec: str) -> tuple[Any, Callable[[], None]]:
         try:
             client = distributed.Client("tcp://" + spec.removeprefix("dask://"), timeout="10s")
         except (OSError, TimeoutError) as e:  # refused, unreachable, no such host: the address is the user's
-            raise _core.InputError(f"argument executor = {spec!r}: no Dask scheduler answered there within 10 s "
+            raise _core.InputError(f"argument --executor {spec}: no Dask scheduler answered there within 10 s "
                                    f"({type(e).__name__}: {e})") from e
         return client, client.close
     raise _core.InputError(f"argument executor = {spec!r} is invalid: expected threads, processes or "

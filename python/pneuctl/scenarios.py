@@ -221,16 +221,35 @@ def write_summary(rows: list[tuple[Scenario, dict[str, Any]]], out: Path, extra_
     (out / "summary.md").write_text("\n".join(lines) + "\n" + extra_md)
 
 
-def write_index(out: Path, rows: list[tuple[Scenario, dict[str, Any]]], plots: bool = True) -> Path:
+#: Results the studies write into the output folder, as index.html shows or lists them.
+_STUDY_FILES = ("contact.md", "fidelity.md", "robustness.md")
+
+
+def write_index(out: Path, rows: list[tuple[Scenario, dict[str, Any]]], plots: bool = True,
+                since: float | None = None) -> Path:
     """``index.html``: one page with the summary table, every figure of the
     run and the contact study's findings, so a reader can look instead of
-    opening files."""
+    opening files.
+
+    It shows this run's results only: with ``since`` (a ``time.time()``,
+    when the run began), a file older than that is an earlier run's and is
+    not embedded but listed apart, under "Older results in this folder",
+    with its date (a partial run, ``--only fig4``, over a full one leaves
+    the full run's plots and studies there). Without ``since`` every file
+    counts as this run's."""
     import html
+
+    def fresh(path: Path) -> bool:
+        return path.exists() and (since is None or path.stat().st_mtime >= since)
 
     def table(headers: Sequence[str], body: Sequence[Sequence[str]]) -> str:
         head = "".join(f"<th>{html.escape(h)}</th>" for h in headers)
         cells = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in body)
         return f"<table><thead><tr>{head}</tr></thead><tbody>{cells}</tbody></table>"
+
+    def figure(png: str, caption: str) -> str:
+        return (f"<figure><img src='{html.escape(png)}' alt='{html.escape(caption)}'><figcaption>"
+                f"{html.escape(caption)}</figcaption></figure>")
 
     cols = [("rms_x", 1e3, 3), ("max_x", 1e3, 3), ("rms_f", 1.0, 3), ("max_f", 1.0, 3), ("rms_k_rel", 100.0, 2),
             ("rms_k_model_rel", 100.0, 2)]
@@ -244,23 +263,43 @@ def write_index(out: Path, rows: list[tuple[Scenario, dict[str, Any]]], plots: b
              "<h1>pneuctl: the paper's experiments in simulation</h1>",
              f"<p>Metrics after the first {SKIP:g} s; the full tables are in <a href='summary.md'>summary.md</a> and "
              "<a href='summary.json'>summary.json</a>.</p>", summary]
+    shown: set[str] = {"index.html", "summary.md", "summary.json"}
     if plots:
         for sc, _ in rows:
-            if (out / f"{sc.name}.png").exists():
-                parts.append(f"<figure><img src='{sc.name}.png' alt='{html.escape(sc.title)}'><figcaption>"
-                             f"{html.escape(sc.title)}</figcaption></figure>")
+            if fresh(out / f"{sc.name}.png"):
+                parts.append(figure(f"{sc.name}.png", sc.title))
+                shown.add(f"{sc.name}.png")
     contact = out / "contact.md"
-    if contact.exists():
+    if fresh(contact):
         text = contact.read_text()
         findings = text.split("## Findings", 1)[-1].split("\n## ", 1)[0].strip().splitlines()
         items = "".join(f"<li>{html.escape(f.split('. ', 1)[-1]).replace('**', '')}</li>" for f in findings if f)
         parts += ["<h2>Contact stability (details: <a href='contact.md'>contact.md</a>)</h2>", f"<ol>{items}</ol>"]
+        shown |= {"contact.md", "contact.json"}
         for png in sorted(out.glob("contact_*.png")):
-            parts.append(f"<figure><img src='{png.name}' alt='{png.stem}'><figcaption>{png.stem}</figcaption>"
-                         "</figure>")
-    for extra in ("fidelity.md", "robustness.md"):
-        if (out / extra).exists():
-            parts.append(f"<p>See also <a href='{extra}'>{extra}</a>.</p>")
+            if fresh(png):
+                parts.append(figure(png.name, png.stem))
+                shown.add(png.name)
+    if fresh(out / "fidelity.md"):
+        parts.append("<h2>The paper's tasks on the full plant (details: <a href='fidelity.md'>fidelity.md</a>)</h2>")
+        shown |= {"fidelity.md", "fidelity.json"}
+        if fresh(out / "fidelity.png"):
+            parts.append(figure("fidelity.png", "The paper's tasks on the full plant"))
+            shown.add("fidelity.png")
+    if fresh(out / "robustness.md"):
+        parts.append("<p>See also <a href='robustness.md'>robustness.md</a>.</p>")
+        shown.add("robustness.md")
+    older = sorted(f for f in out.iterdir()
+                   if f.is_file() and f.name not in shown and not fresh(f)
+                   and (f.suffix == ".png" or f.name in _STUDY_FILES or f.suffix == ".json"))
+    if older:
+        def date(f: Path) -> str:
+            return time.strftime("%Y-%m-%d %H:%M", time.localtime(f.stat().st_mtime))
+
+        parts += ["<h2>Older results in this folder (not from this run)</h2>",
+                  "<p>Written by an earlier run, before this one began; not shown above.</p>",
+                  "<ul>" + "".join(f"<li><a href='{html.escape(f.name)}'>{html.escape(f.name)}</a>, "
+                                   f"{date(f)}</li>" for f in older) + "</ul>"]
     parts.append("</body></html>")
     path = out / "index.html"
     path.write_text("\n".join(parts) + "\n")
@@ -287,9 +326,13 @@ def reproduce(out: str | Path = "pneuctl-results", only: Sequence[str] | None = 
     names = [n for n in only if n != "fidelity"] if only else list(SCENARIOS)
     unknown = [n for n in names if n not in SCENARIOS]
     if unknown:
-        raise _core.InputError(f"unknown scenario(s) {unknown}; known: {', '.join(SCENARIOS)}")
+        raise _core.InputError(f"argument only: unknown scenario(s) {unknown}; known: "
+                               f"{', '.join([*SCENARIOS, 'fidelity'])}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    # Files older than this are an earlier run's: index.html does not show them as this run's. (Whole
+    # seconds down: a file system with coarse times never dates this run's files before it.)
+    started = math.floor(time.time())
     say = _progress(quiet)
     rows = []
     for i, name in enumerate(names, 1):
@@ -321,7 +364,7 @@ def reproduce(out: str | Path = "pneuctl-results", only: Sequence[str] | None = 
         extra += ("\n## The paper's tasks on the full plant (details: fidelity.md)\n\n"
                   + "\n".join(f"- {f}" for f in fidelity_findings(fid)) + "\n")
     write_summary(rows, out, extra)
-    write_index(out, [(sc, m) for sc, m in rows], plots=plots)
+    write_index(out, [(sc, m) for sc, m in rows], plots=plots, since=started)
     say(f"wrote {out / 'summary.md'}, {out / 'summary.json'}, {out / 'index.html'}"
         + (f" and one PNG per scenario in {out}" if plots else ""))
     if not quiet:
