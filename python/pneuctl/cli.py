@@ -108,8 +108,8 @@ def executor_spec(text: str) -> str:
         return text
     m = _HOST_PORT.match(text)
     if m is None or not 1 <= int(m.group(2)) <= 65535:
-        raise argparse.ArgumentTypeError(f"expected threads, processes or dask://HOST:PORT (port 1-65535), "
-                                         f"got {text!r}")
+        raise argparse.ArgumentTypeError(f"executor = {text!r} is invalid: expected threads, processes or "
+                                         "dask://HOST:PORT (port 1-65535)")
     return text
 
 
@@ -296,19 +296,23 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``pneuctl`` command."""
     ap = parser()
-    args = ap.parse_args(argv)
-    if args.cmd is None:
-        ap.print_help()
-        return 0
-    sub: argparse.ArgumentParser = args.parser
-    if args.cmd == "demo":
-        _check_demo(sub, args)
-    if args.cmd in ("reproduce", "contact") and not args.no_plots:
-        _need_matplotlib(sub, f"pneuctl {args.cmd}")
-    out: _OutDir | None = getattr(args, "out", None)
-    if out is not None:
-        out.prepare(sub)
-        args.out = out.path
+    out: _OutDir | None = None
+    try:
+        args = ap.parse_args(argv)
+        if args.cmd is None:
+            ap.print_help()
+            return 0
+        sub: argparse.ArgumentParser = args.parser
+        if args.cmd == "demo":
+            _check_demo(sub, args)
+        if args.cmd in ("reproduce", "contact") and not args.no_plots:
+            _need_matplotlib(sub, f"pneuctl {args.cmd}")
+        out = getattr(args, "out", None)
+        if out is not None:
+            out.prepare(sub)
+            args.out = out.path
+    except SystemExit as e:  # a bad option (2, its error line printed), or --help / --version (0)
+        return e.code if isinstance(e.code, int) else 2
     try:
         with _keep_if_written(out) if out is not None else contextlib.nullcontext():
             code = int(args.func(args))

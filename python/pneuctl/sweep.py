@@ -1071,8 +1071,14 @@ def sweep(
         PneuctlError: bad arguments, named; an error inside a chunk is
             re-raised with its class and the chunk's runs leading the
             message ("runs 2000-2999: run 2001: parameter mass ..."), the
-            other chunks cancelled. Ctrl-C cancels the pending chunks (and,
-            without an executor, stops the running one).
+            other chunks cancelled. Ctrl-C (KeyboardInterrupt) or such an
+            error cancels the pending chunks and stops the running ones
+            within ~20-40 ms wherever they run on this machine (threads,
+            process pools, a local Dask cluster: they watch the sweep's
+            stop flag); chunks running on other machines run to their end
+            (docs/sweep.md).
+        InputError: results that would take more than MAX_KEPT_BYTES
+            (8 GiB) in this process, before any work.
     """
     t0 = time.perf_counter()
     if not isinstance(progress, (bool, np.bool_)):
