@@ -95,6 +95,14 @@ def test_an_unreachable_dask_scheduler_is_an_error_naming_the_option(tmp_path) -
     assert list(tmp_path.iterdir()) == []
 
 
+def test_a_bad_executor_leaves_no_folder_from_python_either(tmp_path) -> None:
+    from pneuctl import robustness
+
+    with pytest.raises(pc.InputError, match="executor = 'bogus'"):
+        robustness.write_study(out=tmp_path / "results", runs=10, executor="bogus", quiet=True)
+    assert not (tmp_path / "results").exists()
+
+
 def test_a_missing_matplotlib_is_refused_before_the_study(tmp_path) -> None:
     code = textwrap.dedent("""
         import sys

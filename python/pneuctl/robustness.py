@@ -570,9 +570,9 @@ def write_study(out: str | Path = "pneuctl-results", runs: int = DEFAULT_RUNS, s
     robustness.json, robustness_runs.npz (every run's draws and metrics)
     and the plots into ``out``."""
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    ex, close = make_executor(executor)
+    ex, close = make_executor(executor)  # a bad or unreachable executor: an error before the folder is made
     try:
+        out.mkdir(parents=True, exist_ok=True)
         study = run_study(runs, seed, ex, quiet)
     finally:
         close()
