@@ -11,19 +11,22 @@ dask is not installed (CI installs the extra)."""
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import functools
 import multiprocessing as mp
 import os
 import pickle
+import signal
 import subprocess
 import sys
 import textwrap
+import time
 
 import numpy as np
 import pytest
 
 import pneuctl as pc
-from pneuctl.sweep import auto_chunk_size, batch_metrics, chunk_bounds, run_seeds
+from pneuctl.sweep import METRIC_NAMES, auto_chunk_size, batch_metrics, chunk_bounds, run_seeds
 
 P = pc.ActuatorParams()
 X = pc.Reference.sine(0.04, 0.5)
@@ -213,6 +216,74 @@ def test_seed_arguments_are_checked() -> None:
         pc.sweep(P, c, seed=-1, n=2, sensors=pc.Sensors(), duration=0.01, x_ref=0.0, k_ref=6000.0)
 
 
+def test_run_seeds_checks_its_arguments_as_sweep_checks_seed() -> None:
+    """np.matrix as a seed crashed the process (SIGSEGV in numpy): in a subprocess, so that the old
+    crash fails this test instead of ending pytest."""
+    code = textwrap.dedent("""
+        import numpy as np, pneuctl as pc
+        from pneuctl.sweep import run_seeds
+        try:
+            run_seeds(np.matrix([[1.0, 2.0]]), 0, 4)
+        except pc.PneuctlTypeError as e:
+            print("REFUSED", e)
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0 and out.stdout.startswith("REFUSED argument 'seed'"), (out.returncode, out.stderr)
+    c = pc.SlidingModeController(P)
+    for bad, err in [(-1, pc.InputError), (2**64, pc.InputError), (1.5, pc.PneuctlTypeError),
+                     (True, pc.PneuctlTypeError), ("7", pc.PneuctlTypeError)]:
+        with pytest.raises(err, match="seed") as a:
+            run_seeds(bad, 0, 4)
+        with pytest.raises(err, match="seed") as b:
+            pc.sweep(P, c, seed=bad, n=2, sensors=pc.Sensors(), duration=0.01, x_ref=0.0, k_ref=6000.0)
+        assert str(a.value) == str(b.value)
+    assert run_seeds(np.uint64(5), np.int64(1), 3) == run_seeds(5, 1, 3)
+    for start, stop, word in [(3, 2, "stop = 2"), (-1, 2, "start = -1"), (0, 1.0, "'stop'")]:
+        with pytest.raises(pc.PneuctlError, match=word):
+            run_seeds(0, start, stop)
+
+
+def test_unbounded_work_is_refused_before_it_starts() -> None:
+    """run_seeds(0, 0, 1e9) ran for minutes, chunk_bounds(2**62, 1) for a minute, sweep(n=1e9,
+    reduce='final') for its first chunk before numpy's MemoryError: each is refused at once now,
+    with the bound."""
+    import time
+
+    c = pc.SlidingModeController(P)
+    t0 = time.perf_counter()
+    with pytest.raises(pc.InputError, match="at most 1000000 at once"):
+        run_seeds(0, 0, 10**9)
+    with pytest.raises(pc.PneuctlTypeError, match="'stop'"):
+        run_seeds(0, 0, 1e9)
+    with pytest.raises(pc.InputError, match=r"n_runs = 4611686018427387904 .* \[0, 10000000000\]"):
+        chunk_bounds(2**62, 1)
+    with pytest.raises(pc.InputError, match="more than 1e\\+06 chunks"):
+        chunk_bounds(10**9, 1)
+    for n in (10**9, 10**10):
+        with pytest.raises(pc.InputError, match=r"keeps 32 B per run .* at most 8 GiB"):
+            pc.sweep(P, c, n=n, duration=1.0, x_ref=0.0, k_ref=6000.0, reduce="final")
+    with pytest.raises(pc.InputError, match="keeps 104 B per run"):
+        pc.sweep(P, c, n=10**8, duration=1e-3, x_ref=0.0, k_ref=6000.0, reduce="metrics")
+    assert time.perf_counter() - t0 < 1.0
+
+
+def test_the_helpers_raise_the_projects_errors() -> None:
+    with pytest.raises(pc.InputError, match=r"chunk_size = 0 is invalid: must be within \[1, 1000000\]"):
+        chunk_bounds(10, 0)
+    with pytest.raises(pc.PneuctlTypeError, match="'n_runs'"):
+        chunk_bounds(10.0, 2)
+    assert chunk_bounds(0, 3) == []
+    c = pc.SlidingModeController(P)
+    for duration, word in [(None, "'duration': sweep.. needs the run length"), ("1", "'duration'")]:
+        with pytest.raises(pc.PneuctlTypeError, match=word):
+            pc.sweep(P, c, n=2, duration=duration, x_ref=0.0, k_ref=6000.0)
+
+
+def test_metric_names_are_batch_metrics_keys() -> None:
+    b = pc.simulate_batch(P, pc.SlidingModeController(P), n=2, duration=0.01, x_ref=0.0, k_ref=6000.0)
+    assert tuple(batch_metrics(b)) == METRIC_NAMES
+
+
 # ------------------------------------------------------------------------------------------------ size
 
 def test_more_than_a_million_runs_through_chunks() -> None:
@@ -302,7 +373,7 @@ def test_results_convert_pickle_and_show_short() -> None:
     ds = s.to_xarray()
     assert isinstance(ds, xr.Dataset) and ds["x"].dims == ("run", "time") and ds.sizes["time"] == 300
     np.testing.assert_array_equal(ds["x"].values, s.x)
-    np.testing.assert_array_equal(ds["plant.mass"].values, kw["plant"]["mass"])
+    np.testing.assert_array_equal(ds["mass"].values, kw["plant"]["mass"])
     np.testing.assert_array_equal(ds["time"].values, s.t[0])
     met = pc.sweep(P, c, reduce="metrics", **kw)
     assert list(met.to_pandas()["rms_x"]) == list(met.metrics["rms_x"])
@@ -349,7 +420,8 @@ def test_no_engine_is_imported_unless_passed() -> None:
 def test_ctrl_c_stops_a_sweep() -> None:
     """SIGINT 1 s into a sweep raises KeyboardInterrupt at once: in this
     process the running chunk stops (simulate_batch polls for it); on an
-    executor the pending chunks are cancelled (the two running finish)."""
+    executor the pending chunks are cancelled and the running ones stopped
+    (see test_ctrl_c_stops_the_work_on_executors)."""
     code = textwrap.dedent("""
         import concurrent.futures as cf, os, signal, threading, time
         import pneuctl as pc
@@ -380,6 +452,123 @@ def test_ctrl_c_stops_a_sweep() -> None:
         if line:
             name, _, lag = line.split()
             assert float(lag) < 0.5, f"{name}: KeyboardInterrupt {float(lag):.3f} s after SIGINT"
+
+
+STOP_SCRIPT = textwrap.dedent("""
+    import concurrent.futures as cf, multiprocessing as mp, os, signal, sys, threading, time
+    import pneuctl as pc
+
+    def cpu(pid):
+        with open(f"/proc/{pid}/stat") as f:
+            v = f.read().rsplit(")", 1)[1].split()
+        return (int(v[11]) + int(v[12])) / os.sysconf("SC_CLK_TCK")
+
+    def alive_cpu(pids):
+        out = 0.0
+        for p in pids:
+            try:
+                out += cpu(p)
+            except (FileNotFoundError, ProcessLookupError):
+                pass
+        return out
+
+    if __name__ == "__main__":
+        P = pc.ActuatorParams()
+        c = pc.SlidingModeController(P)
+        kind, use_with = sys.argv[1], sys.argv[2] == "with"
+        make = (lambda: cf.ThreadPoolExecutor(2)) if kind == "threads" else (
+            lambda: cf.ProcessPoolExecutor(2, mp_context=mp.get_context(kind)))
+        kw = dict(n=64, chunk_size=2, duration=200.0, x_ref=0.0, k_ref=6000.0, record_every=0, reduce="final",
+                  progress=False)
+        sent = []
+        def fire():
+            time.sleep(float(sys.argv[3]))
+            sent.append(time.perf_counter())
+            os.kill(os.getpid(), signal.SIGINT)
+        threading.Thread(target=fire, daemon=True).start()
+        pids = []
+        try:
+            if use_with:
+                with make() as ex:
+                    pc.sweep(P, c, executor=ex, **kw)
+            else:
+                ex = make()
+                pc.sweep(P, c, executor=ex, **kw)
+            print("FINISHED")
+        except KeyboardInterrupt:
+            lag = time.perf_counter() - sent[0]
+            pids = list(getattr(ex, "_processes", None) or {})
+            time.sleep(0.3)  # the work stops within ~0.05 s; then nothing may compute
+            a = time.process_time() + alive_cpu(pids)
+            time.sleep(1.0)
+            b = time.process_time() + alive_cpu(pids)
+            print(f"INTERRUPTED {lag:.4f} {b - a:.4f}")
+""")
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize(("kind", "use_with"), [("threads", "with"), ("threads", "bare"), ("spawn", "with"),
+                                                ("spawn", "bare"), ("fork", "bare")])
+def test_ctrl_c_stops_the_work_on_executors(tmp_path, kind, use_with) -> None:
+    """Ctrl-C stops the chunks in flight, not only the waiting: 0.3 s after
+    the KeyboardInterrupt this process and the pool's workers use less than
+    0.05 s of CPU over a second (before: the running chunks went on for
+    ~2.6 s on threads and >= 10 s on processes; a ``with`` block delayed the
+    interrupt by 2.3-3.3 s, waiting for them)."""
+    (tmp_path / "stop.py").write_text(STOP_SCRIPT)
+    delay = "1.0" if kind == "threads" else "4.0"  # spawned workers import pneuctl first
+    out = subprocess.run([sys.executable, str(tmp_path / "stop.py"), kind, use_with, delay], capture_output=True,
+                         text=True, timeout=180)
+    line = out.stdout.strip().splitlines()[-1] if out.stdout.strip() else ""
+    assert line.startswith("INTERRUPTED"), out.stdout + out.stderr
+    _, lag, busy = line.split()
+    assert float(lag) < 0.5, f"{kind} {use_with}: KeyboardInterrupt {float(lag):.3f} s after SIGINT"
+    assert float(busy) < 0.05, f"{kind} {use_with}: {float(busy):.3f} s of CPU in the second after"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc, signals a process group")
+def test_a_terminals_ctrl_c_stops_the_workers_batches(tmp_path) -> None:
+    """A terminal's Ctrl-C reaches the whole process group: each worker stops
+    its batch and the chunks still queued on it return at once."""
+    code = STOP_SCRIPT.replace("threading.Thread(target=fire, daemon=True).start()",
+                               "sent.append(time.perf_counter())")
+    (tmp_path / "stop.py").write_text(code)
+    p = subprocess.Popen([sys.executable, str(tmp_path / "stop.py"), "spawn", "bare", "0"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, start_new_session=True)
+    time.sleep(5.0)
+    os.killpg(p.pid, signal.SIGINT)
+    out, err = p.communicate(timeout=60)
+    line = out.strip().splitlines()[-1] if out.strip() else ""
+    assert line.startswith("INTERRUPTED"), out + err
+    assert float(line.split()[2]) < 0.05, line
+
+
+def test_a_stopped_sweeps_queued_chunk_returns_at_once() -> None:
+    from pneuctl.sweep import SweepStopped, _run_chunk, _Stop, _Task
+
+    stop = _Stop()
+    kw = {"duration": 3000.0, "x_ref": 0.0, "k_ref": 6000.0, "record_every": 0, "n": 1, "threads": 1}
+    task = _Task(4, 6, P, pc.SlidingModeController(P), kw, "final", None, stop.path)
+    stop.set()
+    try:
+        with pytest.raises(SweepStopped, match="runs 4-5: not run"):
+            _run_chunk(task)
+        with cf.ThreadPoolExecutor(1) as ex:  # a chunk running when the flag appears stops within ~20 ms
+            other = _Stop()
+            f = ex.submit(_run_chunk, _Task(0, 1, P, pc.SlidingModeController(P), kw, "final", None, other.path))
+            time.sleep(0.3)
+            t0 = time.perf_counter()
+            other.set()
+            with pytest.raises(SweepStopped, match="stopped, the sweep was stopped"):
+                f.result(timeout=5)
+            assert time.perf_counter() - t0 < 0.2
+            # the thread runs later work as usual: its stop request was cleared
+            assert len(ex.submit(pc.simulate, P, pc.SlidingModeController(P), duration=0.01, x_ref=0.0,
+                                 k_ref=6000.0).result()) == 10
+    finally:
+        for s in (stop, other):
+            with contextlib.suppress(OSError):
+                os.remove(s.path)
 
 
 def test_progress_bar_is_tqdm_where_installed(monkeypatch, capsys) -> None:
@@ -454,3 +643,70 @@ def test_per_run_fidelity_through_chunks() -> None:
     s = pc.sweep(P, c, chunk_size=2, progress=False, **kw)
     np.testing.assert_array_equal(s.x, b.x)
     np.testing.assert_array_equal(s.final_state, b.final_state)
+
+
+def test_to_xarray_names_and_units_everything() -> None:
+    """Every variable and coordinate has units and a long_name (plots label their axes with them);
+    override coordinates have plain names (attribute access, keyword sel), the column in 'path'."""
+    xr = pytest.importorskip("xarray")
+    n = 4
+    kw = {"duration": 0.05, "x_ref": 0.0, "k_ref": 6000.0, "k": np.tile([5e3, 5e5], (n, 1)),
+          "plant": {"mass": np.linspace(9.0, 12.0, n), "area_a": np.full(n, 5.8e-4)},
+          "model": {"mass": np.full(n, 10.0)}, "sensors": pc.Sensors(force_noise=0.1)}
+    for reduce in ("trace", "metrics", "final"):
+        ds = pc.sweep(P, pc.SlidingModeController(P), reduce=reduce, seed=3, **kw).to_xarray()
+        assert isinstance(ds, xr.Dataset)
+        for name, v in {**ds.data_vars, **ds.coords}.items():
+            assert "units" in v.attrs and v.attrs.get("long_name"), (reduce, name, v.attrs)
+        assert ds.mass.attrs == {"units": "kg", "long_name": "moving mass", "path": "plant.mass"}
+        assert ds.model_mass.attrs["path"] == "model.mass" and ds.seed.attrs["units"] == "1"
+        np.testing.assert_array_equal(ds.sel(run=2).mass.values, kw["plant"]["mass"][2])
+        assert float(ds.swap_dims(run="mass").sel(mass=10.0).k1) == 5e3  # keyword sel on a plain name
+        assert {"mass", "model_mass", "k1", "k2", "seed"} <= set(ds.coords)
+        assert not [c for c in ds.coords if "." in str(c)]
+        if reduce == "trace":
+            assert ds.x.attrs == {"units": "m", "long_name": "piston position"}
+            assert ds.time.attrs["units"] == "s" and ds.rms_f.attrs["units"] == "N"
+            # the plant's piston area beside the trace channel area_a (a valve area): no clash
+            assert ds.area_a.attrs["units"] == "m^2" and ds.plant_area_a.attrs["path"] == "plant.area_a"
+        else:
+            assert ds.area_a.attrs["path"] == "plant.area_a"
+    s = pc.sweep(P, pc.SlidingModeController(P), n=3, duration=0.02, x_ref=0.0, k_ref=6000.0,
+                 reduce=_named_value)
+    ds = s.to_xarray()
+    assert ds["score"].attrs == {"long_name": "score"}  # a callable's own values: units unknown to pneuctl
+
+
+def _named_value(batch, runs):
+    return {"score": np.asarray(runs, dtype=float)}
+
+
+def test_results_type_check_under_mypy_strict(tmp_path) -> None:
+    """metrics after reduce="metrics" indexes without a None check, to_pandas and to_xarray return
+    pandas' and xarray's types (not Any)."""
+    pytest.importorskip("mypy")
+    pytest.importorskip("xarray")
+    import importlib.metadata
+
+    try:
+        importlib.metadata.version("pandas-stubs")
+    except importlib.metadata.PackageNotFoundError:
+        pytest.skip("pandas-stubs is not installed")
+    (tmp_path / "snippet.py").write_text(textwrap.dedent("""
+        import numpy as np
+        from numpy.typing import NDArray
+        import pneuctl as pc
+
+        P = pc.ActuatorParams()
+        r = pc.sweep(P, pc.SlidingModeController(P), n=2, duration=0.01, x_ref=0.0, k_ref=6000.0,
+                     reduce="metrics")
+        rms: NDArray[np.float64] = r.metrics["rms_f"]
+        print(float(rms[0]) + 1.0)
+        reveal_type(r.to_pandas())
+        reveal_type(r.to_xarray())
+    """))
+    out = subprocess.run([sys.executable, "-m", "mypy", "--strict", "--no-incremental", "snippet.py"],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert 'Revealed type is "pandas.core.frame.DataFrame"' in out.stdout, out.stdout
+    assert 'Revealed type is "xarray.core.dataset.Dataset"' in out.stdout, out.stdout
