@@ -141,11 +141,11 @@ def test_disabled_autoreset_needs_a_masked_reset() -> None:
     v.step(np.zeros((2, 2)))
     _, _, _, tr, _ = v.step(np.zeros((2, 2)))
     assert tr.all()
-    with pytest.raises(pc.InputError, match="env"):
+    with pytest.raises(pc.InputError, match=r"episode of environment 0 has ended .*call reset\(\)"):
         v.step(np.zeros((2, 2)))
     obs, _ = v.reset(options={"reset_mask": np.array([True, False])})
     assert obs.shape == (2, 7)
-    with pytest.raises(pc.InputError, match=r"env\[1\]"):
+    with pytest.raises(pc.InputError, match=r"episode of environment 1 has ended .*call reset\(\)"):
         v.step(np.zeros((2, 2)))
     v.reset(options={"reset_mask": np.array([False, True])})
     v.step(np.zeros((2, 2)))
@@ -283,18 +283,25 @@ def test_envs_pickle_and_copy_and_continue_bitwise(single: type, vector: type) -
     env.reset(seed=3)
     for a in actions(1, 5)[:, 0]:
         env.step(a)
-    twins = [pickle.loads(pickle.dumps(env)), copy.deepcopy(env), copy.copy(env.batch)]
+    # copy.copy too is a whole copy: a shallow one shared the engine, so the
+    # original and the copy stepped one plant and diverged at once.
+    twins = [pickle.loads(pickle.dumps(env)), copy.deepcopy(env), copy.copy(env), copy.copy(env.batch)]
+    assert all(twin.batch is not env.batch for twin in twins[:3])
     for a in actions(1, 10, seed=1)[:, 0]:
         x = env.step(a)
-        for twin in twins[:2]:
+        for twin in twins[:3]:
             y = twin.step(a)
             assert np.array_equal(x[0], y[0]) and x[1:4] == y[1:4]
-        assert np.array_equal(x[0], twins[2].step_one(a)[0])
+        assert np.array_equal(x[0], twins[3].step_one(a)[0])
     v = vector(4, **RICH)
     v.reset(seed=0)
-    w = pickle.loads(pickle.dumps(v))
-    a = actions(4, 1)[0]
-    assert np.array_equal(v.step(a)[0], w.step(a)[0])
+    vtwins = [pickle.loads(pickle.dumps(v)), copy.copy(v), copy.deepcopy(v)]
+    assert all(w.batch is not v.batch for w in vtwins)
+    for a in actions(4, 3, seed=2):
+        x = v.step(a)
+        for w in vtwins:
+            y = w.step(a)
+            assert all(np.array_equal(p, q) for p, q in zip(x[:4], y[:4], strict=True))
     with pytest.raises(pc.InputError, match="EnvBatch"):
         pc._core._restore_env_batch(b"PNEU garbage")
 
@@ -432,3 +439,109 @@ def test_ctrl_c_stops_a_long_vector_step_and_reset_recovers() -> None:
     words = r.stdout.split()
     assert words[0] == "INTERRUPTED", r.stdout
     assert float(words[1]) < 0.5, "stopped within a few environments' work of the signal"
+
+
+def steps_to_truncation(env: Any, limit: int) -> int:
+    """Step ``env`` (single or vector, zero actions: the piston stays at
+    rest) until it truncates; the steps taken (or limit + 1 if it did not)."""
+    env.reset(seed=0)
+    shape = env.action_space.shape
+    for i in range(1, limit + 2):
+        _, _, te, tr, _ = env.step(np.zeros(shape, np.float32))
+        assert not np.any(te)
+        if np.any(tr):
+            assert np.all(tr)
+            return i
+    return limit + 1
+
+
+@pytest.mark.parametrize(("env_id", "default"), [("pneuctl/Cylinder-v0", 2000), ("pneuctl/ForceStiffness-v0", 200)])
+def test_the_registered_limit_is_the_one_make_make_vec_and_the_env_keep(env_id: str, default: int) -> None:
+    # gymnasium.make(id, max_episode_steps=n) truncated at the env's own 2000 (200): the
+    # spec had no limit and the env kept its own. Now the id carries it, and every
+    # way of making the env truncates where its spec says.
+    assert gymnasium.spec(env_id).max_episode_steps == default
+    longer = default + 300
+    single = pg.CylinderEnv if "Cylinder" in env_id else pg.ForceStiffnessEnv
+    cases: list[tuple[Any, int]] = [
+        (gymnasium.make(env_id), default),
+        (gymnasium.make(env_id, max_episode_steps=longer), longer),
+        (gymnasium.make(env_id, max_episode_steps=7), 7),
+        (gymnasium.make_vec(env_id, 2, vectorization_mode="vector_entry_point"), default),
+        (gymnasium.make_vec(env_id, 2, vectorization_mode="vector_entry_point", max_episode_steps=longer), longer),
+        (gymnasium.make_vec(env_id, 2, vectorization_mode="sync", max_episode_steps=longer), longer),
+        (single(), default),
+        (single(max_episode_steps=longer), longer),
+    ]
+    for env, limit in cases:
+        if not isinstance(env, gymnasium.vector.VectorEnv):
+            assert env.spec is None or env.spec.max_episode_steps == limit
+        assert steps_to_truncation(env, longer) == limit, (env, limit)
+    # Without a limit of its own (what make's entry point builds) the env runs on.
+    assert steps_to_truncation(single(max_episode_steps=None), longer) == longer + 1
+
+
+@pytest.mark.parametrize(("single", "vector"), KINDS)
+def test_render_fps_is_the_step_rate(single: type, vector: type) -> None:
+    # render_fps was 30 while a step is 1 ms: videos played 33x slow. Now one
+    # frame per step at the step rate: frame k shows the plant at t = k / fps.
+    fs = single is pg.ForceStiffnessEnv
+    for options, step in [({}, 1e-2 if fs else 1e-3), ({"dt_control": 2e-3}, 2e-2 if fs else 2e-3),
+                          ({"control_per_step": 4} if fs else {"substeps": 4}, 4e-3 if fs else 1e-3)]:
+        env = single(render_mode="rgb_array", **options)
+        assert env.metadata["render_fps"] == pytest.approx(1.0 / step)
+        assert vector(2, **options).metadata["render_fps"] == env.metadata["render_fps"]
+        env.reset(seed=0)
+        frames = [env.render()]
+        for _ in range(5):
+            env.step(np.zeros(2, np.float32))
+            frames.append(env.render())
+        assert len(frames) == 6
+        assert env.batch.plant_state(0)[4] == pytest.approx(5 / env.metadata["render_fps"])
+    assert single.metadata["render_fps"] == (100.0 if fs else 1000.0), "the class's is the default step's"
+
+
+def test_stepping_an_ended_episode_says_it_ended_and_reset_is_needed() -> None:
+    env = pg.CylinderEnv(max_episode_steps=1)
+    with pytest.raises(pc.InputError, match=r"no episode yet: call reset\(\)"):
+        env.step(np.zeros(2))
+    env.reset(seed=0)
+    assert env.step(np.zeros(2))[3]
+    with pytest.raises(pc.InputError, match=r"^the episode of the environment has ended \(terminated or truncated"
+                                            r"; autoreset is disabled\): call reset\(\)"):
+        env.step(np.zeros(2))
+    env.reset()
+    env.step(np.zeros(2))
+
+
+def test_env_batch_is_exported() -> None:
+    assert pc.EnvBatch is pc._core.EnvBatch and "EnvBatch" in pc.__all__
+    assert isinstance(pg.CylinderEnv().batch, pc.EnvBatch)
+    from pneuctl import EnvBatch
+
+    # The class says it lives in pneuctl; it does now, so it pickles by name.
+    assert EnvBatch.__module__ == "pneuctl" and pickle.loads(pickle.dumps(EnvBatch)) is EnvBatch
+
+
+@pytest.mark.parametrize("scale", [1e-300, 5e-324, 1e-10, 0.0, -1.0])
+@pytest.mark.parametrize("task", ["position", "contact"])
+def test_tiny_error_scales_are_refused(scale: float, task: str) -> None:
+    # error_scale=1e-300 gave reward -inf (the error divided by it, squared).
+    for make in (lambda: pg.CylinderEnv(task=task, error_scale=scale),
+                 lambda: pg.ForceStiffnessVectorEnv(2, task=task, error_scale=scale)):
+        with pytest.raises(pc.InputError, match=r"argument error_scale = .* must be finite and within \[1e-09"):
+            make()
+    env = pg.CylinderEnv(task=task, error_scale=1e-9)
+    env.reset(seed=0)
+    assert np.isfinite(env.step(np.ones(2, np.float32))[1])
+
+
+@pytest.mark.parametrize("make", [pg.CylinderEnv, pg.ForceStiffnessEnv,
+                                  lambda **o: pg.CylinderVectorEnv(2, **o),
+                                  lambda **o: pg.ForceStiffnessVectorEnv(2, **o)])
+def test_an_unknown_option_is_named_with_the_env_and_its_options(make: Any) -> None:
+    # It named the internal make_batch (a TypeError not the project's).
+    with pytest.raises(pc.PneuctlTypeError, match=r"Env\(\) got an unexpected keyword argument 'bogus'; its "
+                                                 r"options: params, task") as e:
+        make(bogus=1)
+    assert "make_batch" not in str(e.value)

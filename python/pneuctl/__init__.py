@@ -14,6 +14,7 @@ on Ctrl-C; bad input raises a subclass of :class:`PneuctlError`.
 from ._core import (
     ActuatorParams,
     ContactForceLaw,
+    EnvBatch,
     Fidelity,
     FidelityPlant,
     FourWayForceController,
@@ -59,6 +60,7 @@ __all__ = [
     "ActuatorParams",
     "BatchResult",
     "ContactForceLaw",
+    "EnvBatch",
     "Fidelity",
     "FidelityPlant",
     "FourWayForceController",

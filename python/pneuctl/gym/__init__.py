@@ -25,6 +25,7 @@ try:
 except ImportError as e:  # pragma: no cover - exercised without the extra only
     raise ImportError("pneuctl.gym needs gymnasium >= 1.0: pip install 'pneuctl[gym]'") from e
 
+from ._config import DEFAULT_STEPS
 from .envs import CylinderEnv, ForceStiffnessEnv
 from .vector import CylinderVectorEnv, ForceStiffnessVectorEnv
 
@@ -32,10 +33,17 @@ __all__ = ["ENV_IDS", "CylinderEnv", "CylinderVectorEnv", "ForceStiffnessEnv", "
 
 #: The registered ids, with their single and vector entry points.
 ENV_IDS: dict[str, tuple[str, str]] = {
-    "pneuctl/Cylinder-v0": ("pneuctl.gym.envs:CylinderEnv", "pneuctl.gym.vector:CylinderVectorEnv"),
-    "pneuctl/ForceStiffness-v0": ("pneuctl.gym.envs:ForceStiffnessEnv", "pneuctl.gym.vector:ForceStiffnessVectorEnv"),
+    "pneuctl/Cylinder-v0": ("pneuctl.gym.envs:registered_cylinder", "pneuctl.gym.vector:CylinderVectorEnv"),
+    "pneuctl/ForceStiffness-v0": ("pneuctl.gym.envs:registered_force_stiffness",
+                                  "pneuctl.gym.vector:ForceStiffnessVectorEnv"),
 }
 
+# Each id is registered with its default episode length (2 s), so that
+# gymnasium's TimeLimit wrapper (make), the vector environment (make_vec,
+# which passes the limit on) and the spec agree; make's entry points build
+# environments without a limit of their own (the wrapper's is the one).
+_KINDS = {"pneuctl/Cylinder-v0": "valves", "pneuctl/ForceStiffness-v0": "force_stiffness"}
 for _id, (_single, _vector) in ENV_IDS.items():
     if _id not in gymnasium.registry:
-        gymnasium.register(id=_id, entry_point=_single, vector_entry_point=_vector)
+        gymnasium.register(id=_id, entry_point=_single, vector_entry_point=_vector,
+                           max_episode_steps=DEFAULT_STEPS[_KINDS[_id]])

@@ -1,9 +1,11 @@
 """The options every pneuctl environment shares, turned into the Rust batch
-(``pneuctl._core.EnvBatch``) that steps it. The single environments are a
+(:class:`pneuctl.EnvBatch`) that steps it. The single environments are a
 batch of one; the vector environments a batch of ``num_envs``."""
 
 from __future__ import annotations
 
+import enum
+import inspect
 from typing import Any, Literal
 
 import numpy as np
@@ -20,8 +22,23 @@ Task = Literal["position", "contact"]
 #: commands; 100 Hz force/stiffness demands with the default control_per_step).
 DEFAULT_STEPS: dict[str, int] = {"valves": 2000, "force_stiffness": 200}
 
+#: ``max_episode_steps=None``: no limit of the environment's own, only the
+#: engine's bound (1e9 steps: 11.6 days at 1 kHz); gymnasium's TimeLimit
+#: wrapper truncates the environments ``gymnasium.make`` builds.
+NO_LIMIT = 1_000_000_000
+
 #: The Fig. 4 position reference: x_d = 0.04 sin(2 pi 0.5 t), m.
 FIG4 = Reference.sine(0.04, 0.5)
+
+
+class _Default(enum.Enum):
+    """The marker of an option not given (``None`` means something else)."""
+
+    TOKEN = 0
+
+
+#: ``max_episode_steps`` not given: the kind's default (:data:`DEFAULT_STEPS`).
+DEFAULT = _Default.TOKEN
 
 
 def make_batch(
@@ -41,7 +58,7 @@ def make_batch(
     initial_x: float | tuple[float, float] | None = None,
     dt_control: float = 1e-3,
     substeps: int = 10,
-    max_episode_steps: int | None = None,
+    max_episode_steps: int | _Default | None = DEFAULT,
     sensors: Sensors | None = None,
     valve_time_constant: float | None = None,
     randomize: dict[str, float | tuple[float, float]] | None = None,
@@ -66,8 +83,10 @@ def make_batch(
         initial_x = -0.02 if contact else 0.0
     if error_scale is None:
         error_scale = 10.0 if contact else 0.01
-    if max_episode_steps is None:
+    if max_episode_steps is DEFAULT:
         max_episode_steps = DEFAULT_STEPS.get(kind, 2000)
+    elif max_episode_steps is None:
+        max_episode_steps = NO_LIMIT
     return EnvBatch(
         params if params is not None else ActuatorParams(),
         num_envs,
@@ -100,6 +119,31 @@ def make_batch(
         autoreset_mode=autoreset_mode,
         simd=simd,
     )
+
+
+#: The options (keywords) of every environment, with their defaults.
+OPTIONS: dict[str, Any] = {
+    name: p.default for name, p in inspect.signature(make_batch).parameters.items()
+    if p.kind is inspect.Parameter.KEYWORD_ONLY
+}
+
+
+def check_option_names(options: dict[str, Any], owner: str) -> None:
+    """Refuse a keyword that is no option (PneuctlTypeError naming it, as
+    Python names an unexpected keyword, with the options there are)."""
+    unknown = sorted(set(options) - set(OPTIONS))
+    if unknown:
+        raise _core.PneuctlTypeError(
+            f"{owner}() got an unexpected keyword argument {unknown[0]!r}; its options: {', '.join(OPTIONS)}")
+
+
+def agent_step(kind: Kind, options: dict[str, Any]) -> float:
+    """The simulated time one agent step covers, s: the controller period
+    (valves), or ``control_per_step`` of them (force_stiffness)."""
+    dt = float(options.get("dt_control", OPTIONS["dt_control"]))
+    if kind == "force_stiffness":
+        dt *= int(options.get("control_per_step", OPTIONS["control_per_step"]))
+    return dt
 
 
 def check_seed(seed: Any, name: str = "seed") -> int | None:

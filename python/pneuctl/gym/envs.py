@@ -1,14 +1,15 @@
 """The single environments: ``CylinderEnv`` ("pneuctl/Cylinder-v0") and
 ``ForceStiffnessEnv`` ("pneuctl/ForceStiffness-v0").
 
-Each is a batch of one of the Rust engine (``pneuctl._core.EnvBatch``),
+Each is a batch of one of the Rust engine (:class:`pneuctl.EnvBatch`),
 so a step is one call into Rust, and a vector environment of N steps bitwise
 like N of these.
 """
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, SupportsFloat
+import copy
+from typing import Any, ClassVar, Self, SupportsFloat
 
 import gymnasium
 import numpy as np
@@ -16,6 +17,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from .. import _core
+from .._core import EnvBatch
 from . import _config
 from ._render import History, frame, record
 
@@ -38,7 +40,14 @@ _OPTIONS_DOC = """
             episode (default 0; -0.02 for contact).
         dt_control: controller period, s (1e-3); substeps: RK4 steps per
             period (10).
-        max_episode_steps: truncation, in agent steps (2 s by default).
+        max_episode_steps: truncation, in agent steps (default 2 s: 2000
+            steps, 200 for ForceStiffness); None: no limit of its own.
+            ``gymnasium.make`` registers the default as the id's
+            ``max_episode_steps``: its TimeLimit wrapper truncates (at
+            ``make(id, max_episode_steps=n)``'s n if given) and the
+            environment it builds has no limit of its own, so the two
+            never disagree; ``gymnasium.make_vec`` passes the limit to the
+            vector environment.
         sensors (pneuctl.Sensors): measure through them (noise seeded per
             episode from the environment's generator); default exact.
         valve_time_constant: valve spool lag tau, s (default ideal valves).
@@ -46,7 +55,9 @@ _OPTIONS_DOC = """
             episode, names "mass", "damping", "coulomb_friction",
             "discharge_coeff", "valve_time_constant" and (contact) "k_env"
             (log-uniform).
-        error_scale: e_s of the reward, m (0.01) or N for contact (10).
+        error_scale: e_s of the reward, m (0.01) or N for contact (10),
+            within [1e-9, 1e9] (1 nm or 1 nN at least: the error is
+            divided by it).
         action_cost: c of the reward (1e-3); termination_penalty: taken off
             at a termination (100).
         simd: how a vector environment steps its plants: "scalar" (one at
@@ -77,21 +88,32 @@ _OPTIONS_DOC = """
     ``render()`` (render_mode="rgb_array") draws the cylinder (chambers
     shaded by pressure, the reference, the wall) over the traces of the
     tracked quantity and its reference, as a (360, 480, 3) uint8 image.
+    One frame per step: ``metadata["render_fps"]`` is the step rate (1000
+    frames per simulated second at the default 1 ms step, 100 for
+    ForceStiffness), so a video recorded with it (gymnasium's
+    RecordVideo) plays in real time.
+
+    ``copy.copy`` and ``copy.deepcopy`` both give an independent copy (its
+    own engine, generator and render history) that continues bitwise like
+    the original; so does pickling.
 """
 
 
 class _PneuctlEnv(gymnasium.Env[ObsType, ActType]):
     """What both single environments share."""
 
-    # gymnasium declares metadata an instance attribute (not a ClassVar) on Env.
-    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 30}  # noqa: RUF012
+    # gymnasium declares metadata an instance attribute (not a ClassVar) on
+    # Env; each instance sets its own render_fps (its step rate).
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 1000.0}  # noqa: RUF012
     _kind: ClassVar[_config.Kind]
 
     def __init__(self, render_mode: str | None = None, **options: Any) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise _core.InputError(f"argument render_mode = {render_mode!r} is invalid: must be None or 'rgb_array'")
+        _config.check_option_names(options, type(self).__name__)
         self._contact = options.get("task", "position") == "contact"
         self._core = _config.make_batch(self._kind, 1, "disabled", **options)
+        self.metadata = {**self.metadata, "render_fps": 1.0 / _config.agent_step(self._kind, options)}
         low, high = _config.obs_box(self._core.obs_dim)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
@@ -128,6 +150,11 @@ class _PneuctlEnv(gymnasium.Env[ObsType, ActType]):
         assert self._history is not None
         record(self._history, self._core, 0, self._contact)
 
+    def __copy__(self) -> Self:
+        """An independent copy (as ``copy.deepcopy``): a shallow one would
+        share the Rust engine, and the two would step one plant."""
+        return copy.deepcopy(self)
+
     def render(self) -> NDArray[np.uint8] | None:
         """The frame (render_mode "rgb_array"), or None without a render mode."""
         if self.render_mode is None or self._history is None:
@@ -135,7 +162,7 @@ class _PneuctlEnv(gymnasium.Env[ObsType, ActType]):
         return frame(self._history, self._core, 0, self._contact)
 
     @property
-    def batch(self) -> _core.EnvBatch:
+    def batch(self) -> EnvBatch:
         """The Rust engine (a batch of one): its ``plant_state(0)``,
         ``reference(0)``, ``demand(0)`` and ``episode(0)`` show the true state."""
         return self._core
@@ -177,4 +204,19 @@ class ForceStiffnessEnv(_PneuctlEnv):
         + _OPTIONS_DOC
     )
 
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 100.0}  # noqa: RUF012
     _kind = "force_stiffness"
+
+
+def registered_cylinder(**options: Any) -> CylinderEnv:
+    """``gymnasium.make("pneuctl/Cylinder-v0")``'s entry point: a
+    :class:`CylinderEnv` with no step limit of its own (``make``'s
+    TimeLimit wrapper truncates)."""
+    return CylinderEnv(**{"max_episode_steps": None, **options})
+
+
+def registered_force_stiffness(**options: Any) -> ForceStiffnessEnv:
+    """``gymnasium.make("pneuctl/ForceStiffness-v0")``'s entry point: a
+    :class:`ForceStiffnessEnv` with no step limit of its own (``make``'s
+    TimeLimit wrapper truncates)."""
+    return ForceStiffnessEnv(**{"max_episode_steps": None, **options})

@@ -5,7 +5,8 @@ is one Rust call over all environments (GIL released, rayon across cores).
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+import copy
+from typing import Any, ClassVar, Self
 
 import gymnasium
 import numpy as np
@@ -15,6 +16,7 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
 from .. import _core
+from .._core import EnvBatch
 from . import _config
 from ._render import History, frame, record
 
@@ -48,10 +50,12 @@ class _PneuctlVectorEnv(gymnasium.vector.VectorEnv[NDArray[np.float32], NDArray[
         mode = _mode(autoreset_mode)
         if render_mode is not None and render_mode != "rgb_array":
             raise _core.InputError(f"argument render_mode = {render_mode!r} is invalid: must be None or 'rgb_array'")
+        _config.check_option_names(options, type(self).__name__)
         self._core = _config.make_batch(self._kind, num_envs, _MODES[mode], **options)
         self._contact = options.get("task", "position") == "contact"
         self.num_envs = self._core.num_envs
-        self.metadata = {"autoreset_mode": mode, "render_modes": ["rgb_array"], "render_fps": 30}
+        self.metadata = {"autoreset_mode": mode, "render_modes": ["rgb_array"],
+                         "render_fps": 1.0 / _config.agent_step(self._kind, options)}
         self.render_mode = render_mode
         low, high = _config.obs_box(self._core.obs_dim)
         self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
@@ -145,6 +149,11 @@ class _PneuctlVectorEnv(gymnasium.vector.VectorEnv[NDArray[np.float32], NDArray[
         assert self._history is not None
         record(self._history, self._core, 0, self._contact)
 
+    def __copy__(self) -> Self:
+        """An independent copy (as ``copy.deepcopy``): a shallow one would
+        share the Rust engine, and the two would step the same plants."""
+        return copy.deepcopy(self)
+
     def render(self) -> tuple[NDArray[np.uint8], ...] | None:
         """Environment 0's frame (as the single environment draws it), in a
         1-tuple; None without a render mode."""
@@ -153,7 +162,7 @@ class _PneuctlVectorEnv(gymnasium.vector.VectorEnv[NDArray[np.float32], NDArray[
         return (frame(self._history, self._core, 0, self._contact),)
 
     @property
-    def batch(self) -> _core.EnvBatch:
+    def batch(self) -> EnvBatch:
         """The Rust engine: ``plant_state(i)``, ``reference(i)``,
         ``demand(i)``, ``episode(i)`` show environment i's true state."""
         return self._core

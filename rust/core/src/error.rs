@@ -61,6 +61,11 @@ pub enum CoreError {
         /// Why not.
         why: String,
     },
+    /// An environment of a batch asked to step with no episode to step: never
+    /// reset, or its episode ended while autoreset is disabled. The message
+    /// says which and that `reset()` comes first.
+    #[error("{0}")]
+    NeedsReset(String),
     /// The caller's stop check asked a long call to stop (Ctrl-C from Python).
     #[error("interrupted")]
     Interrupted,

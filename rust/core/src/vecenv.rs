@@ -67,6 +67,11 @@ pub const OBS_DEMAND: usize = 9;
 pub const MAX_ENVS: usize = 1 << 20;
 /// Most RK4 steps one agent step may take (substeps x control_per_step).
 pub const MAX_WORK: usize = 100_000;
+/// Smallest tracking error scale e_s of the reward: 1 nm (position task, m)
+/// or 1 nN (contact task, N), far below any encoder's or load cell's
+/// resolution. The reward divides the error by e_s and squares it; a
+/// smaller (subnormal) e_s made it -inf.
+pub const ERROR_SCALE_MIN: f64 = 1.0e-9;
 /// Parameters the domain randomisation may draw: each is bounded on its
 /// own, so any draw inside its bounds is a valid parameter set.
 pub const RANDOMIZABLE: [&str; 4] = ["mass", "damping", "coulomb_friction", "discharge_coeff"];
@@ -202,7 +207,8 @@ pub struct EnvSpec {
     pub initial_x: (f64, f64),
     /// domain randomisation
     pub randomize: Randomize,
-    /// tracking error scale e_s of the reward (m, or N for contact)
+    /// tracking error scale e_s of the reward (m, or N for contact), within
+    /// [`ERROR_SCALE_MIN`, 1e9]
     pub error_scale: f64,
     /// weight c of the action cost c ‖a‖²/2
     pub action_cost: f64,
@@ -246,7 +252,7 @@ impl EnvSpec {
         }
         let h = self.params.half_stroke();
         range("initial_x", self.initial_x, -h, h, "m")?;
-        positive_at_most("error_scale", self.error_scale, 1.0e9, "")?;
+        crate::error::within("error_scale", self.error_scale, ERROR_SCALE_MIN, 1.0e9, "")?;
         at_most("action_cost", self.action_cost, 1.0e9, "")?;
         at_most("termination_penalty", self.termination_penalty, 1.0e12, "")?;
         match &self.task {
@@ -985,8 +991,15 @@ impl VecEnv {
         }
         for (i, e) in self.envs.iter().enumerate() {
             if !e.started || (e.done && self.autoreset == Autoreset::Disabled) {
-                let why = if e.started { "finished: reset it first (autoreset is disabled)" } else { "reset first" };
-                return Err(CoreError::arg(format!("env[{i}]"), i as f64, why));
+                let which = if n == 1 { "the environment".to_string() } else { format!("environment {i}") };
+                return Err(CoreError::NeedsReset(if e.started {
+                    format!(
+                        "the episode of {which} has ended (terminated or truncated; autoreset is disabled): \
+                         call reset() before stepping it again"
+                    )
+                } else {
+                    format!("{which} has no episode yet: call reset() before the first step")
+                }));
             }
         }
         Ok(())

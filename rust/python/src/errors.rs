@@ -140,9 +140,10 @@ pub fn to_py(e: CoreError) -> PyErr {
     let msg = e.to_string();
     match e {
         CoreError::InvalidParameter { .. } | CoreError::UnknownParameter { .. } => raise(&PARAMETER, msg),
-        CoreError::InvalidArgument { .. } | CoreError::InvalidChoice { .. } | CoreError::BadSnapshot { .. } => {
-            raise(&INPUT, msg)
-        }
+        CoreError::InvalidArgument { .. }
+        | CoreError::InvalidChoice { .. }
+        | CoreError::BadSnapshot { .. }
+        | CoreError::NeedsReset(_) => raise(&INPUT, msg),
         CoreError::Infeasible(_) => raise(&INFEASIBLE, msg),
         CoreError::Interrupted => PyKeyboardInterrupt::new_err(()),
     }
