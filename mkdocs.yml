@@ -62,6 +62,7 @@ plugins:
           options:
             extensions:
               - docs/griffe_new_as_init.py:NewAsInit
+              - docs/griffe_composed_docs.py:ComposedDocs
             merge_init_into_class: true
             docstring_style: google
             show_root_heading: true

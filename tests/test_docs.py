@@ -70,17 +70,40 @@ def test_page_code_runs(page: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPa
         exec(compile(code, f"{page.relative_to(ROOT)} (python block {i + 1})", "exec"), namespace)
 
 
+#: The modules the API page documents by a members list (``::: pneuctl.gym``).
+MODULE_ENTRIES = ("plotting", "scenarios", "contact", "gym", "interop")
+#: Modules every one of whose public names (``__all__``) the page lists.
+WHOLE_MODULES = ("gym", "interop")
+
+
+def documented_members(module: str) -> list[str]:
+    """The ``members: [...]`` list of api.md's ``::: pneuctl.<module>`` entry."""
+    m = re.search(rf"^:::[ \t]+pneuctl\.{module}[ \t]*\n(?:[ \t]+.*\n)*?[ \t]+members:[ \t]*\[([^\]]*)\]",
+                  (DOCS / "api.md").read_text(), re.M)
+    assert m, f"api.md has no members list for pneuctl.{module}"
+    return [n.strip() for n in m.group(1).split(",") if n.strip()]
+
+
+@pytest.mark.parametrize("module", WHOLE_MODULES)
+def test_api_page_lists_every_public_name_of_gym_and_interop(module: str) -> None:
+    import importlib
+
+    pytest.importorskip({"gym": "gymnasium", "interop": "control"}[module])
+    exported = importlib.import_module(f"pneuctl.{module}").__all__
+    assert sorted(documented_members(module)) == sorted(exported)
+
+
 def test_api_page_names_every_public_name_and_nothing_else() -> None:
     entries = API_ENTRY.findall((DOCS / "api.md").read_text())
     # Entries of the pure-Python modules (pneuctl.plotting.plot_result,
     # pneuctl.contact with a members list) name what those modules export.
     import importlib
 
-    for e in (e for e in entries if "." in e or e in ("plotting", "scenarios", "contact")):
+    for e in (e for e in entries if "." in e or e in MODULE_ENTRIES):
         mod, _, name = e.partition(".")
         m = importlib.import_module(f"pneuctl.{mod}")
         assert not name or name in m.__all__, f"api.md documents {e}, which pneuctl.{mod} does not export"
-    named = [e for e in entries if "." not in e and e not in ("plotting", "scenarios", "contact")]
+    named = [e for e in entries if "." not in e and e not in MODULE_ENTRIES]
     assert len(named) == len(set(named)), f"named twice: {sorted({n for n in named if named.count(n) > 1})}"
     missing = sorted(set(pneuctl.__all__) - set(named))
     unknown = sorted(n for n in named if n not in pneuctl.__all__ or not hasattr(pneuctl, n))
@@ -99,6 +122,11 @@ def test_site_builds_strict(tmp_path: Path) -> None:
     api = (site / "api" / "index.html").read_text()
     for name in pneuctl.__all__:
         assert f'id="pneuctl.{name}"' in api, f"{name} has no entry in the built API page"
+    for module in WHOLE_MODULES:
+        for name in documented_members(module):
+            assert f'id="pneuctl.{module}.{name}"' in api, f"pneuctl.{module}.{name} has no entry in the API page"
+    # A docstring composed from shared parts (docs/griffe_composed_docs.py) is shown whole.
+    assert "The cylinder driven through its two 3-way valves" in api and "Options (keywords; SI units)" in api
     # Docstrings and constructor signatures come from the stub of the compiled module.
     assert "Advance <code>n</code> RK4 steps with the valve areas and load held" in api
     text = re.sub(r"<[^>]+>", "", api)
