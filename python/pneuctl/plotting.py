@@ -10,15 +10,18 @@ leaves them is shaded and labelled. Legends sit outside the data.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from . import _core
 from ._core import PneuctlTypeError
 
 if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
     from .sim import SimResult
 
 __all__ = ["plot_result"]
@@ -52,9 +55,40 @@ def _limits(sel: np.ndarray, *ys: np.ndarray, pad: float = 0.08) -> tuple[float,
     return lo - pad * span, hi + pad * span
 
 
-def plot_result(r: SimResult, title: str = "", path: str | Path | None = None, stiffness_demand: bool = True,
-                band_edge: str | None = None, k_model: np.ndarray | None = None, measured: bool = False,
-                notes: Sequence[str] = (), steady_from: float = 0.3) -> Any:
+def _check_arguments(r: Any, title: Any, path: Any, stiffness_demand: Any, band_edge: Any, k_model: Any,
+                     measured: Any, notes: Any, steady_from: Any) -> tuple[np.ndarray | None, float]:
+    """The arguments of :func:`plot_result` checked at its entry, as the
+    binding checks its own (PneuctlTypeError / InputError naming the
+    argument); returns k_model as a float64 array (or None) and steady_from."""
+    from .sim import SimResult
+
+    if not isinstance(r, SimResult):
+        raise PneuctlTypeError(f"argument 'r': expected a SimResult, got {type(r).__name__}")
+    if not isinstance(title, str):
+        raise PneuctlTypeError(f"argument 'title': expected a str, got {type(title).__name__}")
+    if path is not None and not isinstance(path, (str, os.PathLike)):
+        raise PneuctlTypeError(f"argument 'path': expected a str, a path or None, got {type(path).__name__}")
+    for name, flag in (("stiffness_demand", stiffness_demand), ("measured", measured)):
+        if not isinstance(flag, (bool, np.bool_)):
+            raise PneuctlTypeError(f"argument '{name}': expected a bool, got {type(flag).__name__}")
+    if band_edge is not None and (not isinstance(band_edge, str) or band_edge not in ("min", "max")):
+        raise _core.InputError(f"argument band_edge = {band_edge!r} is invalid: must be None, 'min' or 'max'")
+    if isinstance(notes, str) or not isinstance(notes, Sequence) or not all(isinstance(n, str) for n in notes):
+        raise PneuctlTypeError("argument 'notes': expected a sequence of str (lines under the figure)")
+    if k_model is not None:
+        k_model = np.asarray(_core._real_array(k_model, "k_model"), dtype=np.float64)
+        if k_model.shape != r.t.shape:
+            raise _core.InputError(f"argument 'k_model': expected {len(r.t)} values (one per sample), got shape "
+                                   f"{k_model.shape}")
+    steady = _core._real(steady_from, "steady_from")
+    if not np.isfinite(steady):
+        raise _core.InputError(f"argument steady_from = {steady} is invalid: must be finite (s)")
+    return k_model, steady
+
+
+def plot_result(r: SimResult, title: str = "", path: str | os.PathLike[str] | None = None,
+                stiffness_demand: bool = True, band_edge: str | None = None, k_model: np.ndarray | None = None,
+                measured: bool = False, notes: Sequence[str] = (), steady_from: float = 0.3) -> Figure | None:
     """Six panels: position (mm), force (N), stiffness (kN/m), each above
     its tracking error; desired dashed, actual solid, the feasible band
     shaded on the stiffness panel (and the wall force, if any, on the force
@@ -79,10 +113,12 @@ def plot_result(r: SimResult, title: str = "", path: str | Path | None = None, s
     Returns:
         the matplotlib Figure (None when written to ``path``).
     """
+    k_model, steady_from = _check_arguments(r, title, path, stiffness_demand, band_edge, k_model, measured, notes,
+                                            steady_from)
     plt = _pyplot()
     t = r.t
     steady = t >= min(steady_from, float(t[-1]) / 2) if len(t) else t.astype(bool)
-    fig = plt.figure(figsize=(11, 10.5), constrained_layout=True)
+    fig: Figure = plt.figure(figsize=(11, 10.5), constrained_layout=True)
     grid = fig.add_gridspec(6, 1, height_ratios=[3, 1.2, 3, 1.2, 3, 1.2])
     ax = [fig.add_subplot(grid[0])]
     for i in range(1, 6):
@@ -135,7 +171,7 @@ def plot_result(r: SimResult, title: str = "", path: str | Path | None = None, s
     ax[5].set_ylabel("error [N/m]")
     ax[5].set_xlabel("time [s]")
     # axes scaled to the run after its start-up; a start-up outside them is shaded
-    series = [(0, [r.x * 1e3, r.x_d * 1e3]), (1, [ax_line for ax_line in (
+    series: list[tuple[int, list[np.ndarray | None]]] = [(0, [r.x * 1e3, r.x_d * 1e3]), (1, [ax_line for ax_line in (
         err_x * scale, (r.x_meas - r.x_d) * scale if measured else None) if ax_line is not None]),
         (2, [r.f, r.f_d, r.f_env]), (3, [r.f - r.f_d]),
         (4, [r.k / 1e3, r.k_d / 1e3 if stiffness_demand else None, edge / 1e3 if edge is not None else None,
@@ -144,8 +180,8 @@ def plot_result(r: SimResult, title: str = "", path: str | Path | None = None, s
         (5, [r.k - r.k_d if stiffness_demand else (r.k - edge if edge is not None else None),
              k_model - r.k_d if k_model is not None and stiffness_demand else None])]
     clipped = False
-    for i, ys in series:
-        ys = [y for y in ys if y is not None]
+    for i, maybe in series:
+        ys = [y for y in maybe if y is not None]
         lim = _limits(steady, *ys) if ys and np.any(steady) else None
         if lim is None:
             continue

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import operator
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from . import _core
 from ._core import (
@@ -22,7 +24,15 @@ from ._core import (
     SlidingModeController,
 )
 
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
 __all__ = ["BatchResult", "SimResult", "simulate", "simulate_batch"]
+
+#: A trace: float64 samples.
+F64 = NDArray[np.float64]
+#: A trace of flags (``saturated``, ``infeasible``).
+Flags = NDArray[np.bool_]
 
 _ARRAYS = (
     "t", "x", "v", "p_a", "p_b", "x_d", "f", "f_d", "k", "k_d", "k_min", "k_max",
@@ -62,37 +72,37 @@ class SimResult:
     Results pickle and copy like any dataclass of numpy arrays.
     """
 
-    t: np.ndarray
-    x: np.ndarray
-    v: np.ndarray
-    p_a: np.ndarray
-    p_b: np.ndarray
-    x_d: np.ndarray
-    f: np.ndarray
-    f_d: np.ndarray
-    k: np.ndarray
-    k_d: np.ndarray
-    k_min: np.ndarray
-    k_max: np.ndarray
-    area_a: np.ndarray
-    area_b: np.ndarray
-    mdot_a: np.ndarray
-    mdot_b: np.ndarray
-    f_env: np.ndarray
-    x_meas: np.ndarray
-    v_meas: np.ndarray
-    f_meas: np.ndarray
-    f_env_peak: np.ndarray
-    contact_losses: np.ndarray
-    saturated: np.ndarray
-    infeasible: np.ndarray
+    t: F64
+    x: F64
+    v: F64
+    p_a: F64
+    p_b: F64
+    x_d: F64
+    f: F64
+    f_d: F64
+    k: F64
+    k_d: F64
+    k_min: F64
+    k_max: F64
+    area_a: F64
+    area_b: F64
+    mdot_a: F64
+    mdot_b: F64
+    f_env: F64
+    x_meas: F64
+    v_meas: F64
+    f_meas: F64
+    f_env_peak: F64
+    contact_losses: F64
+    saturated: Flags
+    infeasible: Flags
     final_state: tuple[float, float, float, float]
     dt_control: float
     meta: dict[str, Any] = field(default_factory=dict)
-    t_a: np.ndarray | None = None
-    t_b: np.ndarray | None = None
-    z: np.ndarray | None = None
-    k_true: np.ndarray | None = None
+    t_a: F64 | None = None
+    t_b: F64 | None = None
+    z: F64 | None = None
+    k_true: F64 | None = None
 
     @classmethod
     def _from_core(cls, d: Mapping[str, Any], dt_control: float, meta: dict[str, Any] | None = None) -> SimResult:
@@ -141,7 +151,7 @@ class SimResult:
             raise _core.InputError(f"argument skip = {skip:.6g} is invalid: must be < the run length "
                                    f"{float(self.t[-1]):.6g} s")
 
-        def rms(e: np.ndarray) -> float:
+        def rms(e: F64) -> float:
             return float(np.sqrt(np.mean(e * e)))
 
         ex = (self.x - self.x_d)[sel]
@@ -161,14 +171,14 @@ class SimResult:
             "time_infeasible": float(np.count_nonzero(self.infeasible)) * self.dt_control,
         } | self._true_stiffness_metrics(sel, mean_kd)
 
-    def _true_stiffness_metrics(self, sel: np.ndarray, mean_kd: float) -> dict[str, float]:
+    def _true_stiffness_metrics(self, sel: Flags, mean_kd: float) -> dict[str, float]:
         if self.k_true is None:
             return {}
         e = (self.k_true - self.k_d)[sel]
         rms = float(np.sqrt(np.mean(e * e)))
         return {"rms_k_true": rms, "rms_k_true_rel": rms / mean_kd if mean_kd > 0 else float("nan")}
 
-    def plot(self, title: str = "", path: str | Path | None = None, **options: Any) -> Any:
+    def plot(self, title: str = "", path: str | os.PathLike[str] | None = None, **options: Any) -> Figure | None:
         """Position, force and stiffness panels like the paper's figures
         (desired dashed, actual solid, feasible band shaded), each above its
         tracking error; written to ``path`` if given, else the matplotlib
@@ -179,7 +189,7 @@ class SimResult:
 
         return plot_result(self, title, path, **options)
 
-    def arrays(self) -> dict[str, np.ndarray]:
+    def arrays(self) -> dict[str, NDArray[Any]]:
         """The trajectory as a dict of arrays (for numpy.savez, pandas, ...),
         with the fidelity columns when the run has them."""
         out = {k: getattr(self, k) for k in _ARRAYS}
@@ -260,6 +270,11 @@ def simulate(
     return SimResult._from_core(d, float(d["dt_sample"]))
 
 
+class RunIndexError(_core.InputError, IndexError):
+    """A run index outside the batch: an InputError, and an IndexError so
+    that iterating a batch by index stops there."""
+
+
 @dataclass(frozen=True)
 class BatchResult:
     """N closed-loop runs stacked: every trajectory attribute of
@@ -267,9 +282,17 @@ class BatchResult:
     (N, 4). ``batch[i]`` is run i as a :class:`SimResult`.
     """
 
-    arrays: dict[str, np.ndarray]
-    final_state: np.ndarray
+    arrays: dict[str, NDArray[Any]]
+    final_state: F64
     dt_control: float
+
+    if TYPE_CHECKING:
+        # Typed for mypy: __getattr__ gives these (N, T) flags, the other
+        # traces are float64.
+        @property
+        def saturated(self) -> Flags: ...
+        @property
+        def infeasible(self) -> Flags: ...
 
     def __len__(self) -> int:
         return int(self.final_state.shape[0])
@@ -279,13 +302,22 @@ class BatchResult:
         samples = 0 if t is None else t.shape[1]
         return f"BatchResult({len(self)} runs x {samples} samples, every {self.dt_control:g} s)"
 
-    def __getattr__(self, name: str) -> np.ndarray:
-        arrays: dict[str, np.ndarray] = self.__dict__.get("arrays", {})
+    def __getattr__(self, name: str) -> F64:
+        arrays: dict[str, F64] = self.__dict__.get("arrays", {})
         if name in arrays:
             return arrays[name]
         raise AttributeError(name)
 
     def __getitem__(self, i: int) -> SimResult:
+        """Run ``i`` (an integer, negative from the end) as a SimResult;
+        PneuctlTypeError for anything else, IndexError (also an
+        InputError) outside [-N, N)."""
+        if isinstance(i, (bool, np.bool_)) or not hasattr(i, "__index__"):
+            raise _core.PneuctlTypeError(f"argument 'i': expected an integer run index, got {type(i).__name__}")
+        n = len(self)
+        i = operator.index(i)
+        if not -n <= i < n:
+            raise RunIndexError(f"argument i = {i} is invalid: must be within [-{n}, {n}) (the batch has {n} runs)")
         d = {k: v[i] for k, v in self.arrays.items()}
         d["final_state"] = tuple(float(x) for x in self.final_state[i])
         return SimResult._from_core(d, self.dt_control)

@@ -1,0 +1,80 @@
+"""The Python layers check their arguments at their entry as the binding
+does: the project's errors (PneuctlTypeError / InputError) naming the
+argument, never an AttributeError, a numpy IndexError or a bare TypeError
+from somewhere inside."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import pneuctl as pc
+
+P = pc.ActuatorParams()
+C = pc.SlidingModeController(P)
+
+
+@pytest.fixture(scope="module")
+def batch() -> pc.BatchResult:
+    return pc.simulate_batch(P, C, duration=0.01, x_ref=0.0, k_ref=5000.0, n=3)
+
+
+@pytest.mark.parametrize("bad", [1.0, "0", True, np.bool_(False), None, slice(0, 2), [0], np.float64(1.0)])
+def test_a_run_index_that_is_no_integer_is_a_type_error(batch: pc.BatchResult, bad: Any) -> None:
+    # batch[1.0] raised numpy's IndexError ("only integers, slices ...").
+    with pytest.raises(pc.PneuctlTypeError, match=r"argument 'i': expected an integer run index"):
+        batch[bad]
+
+
+@pytest.mark.parametrize("bad", [3, -4, 2**70])
+def test_a_run_index_outside_the_batch_is_an_input_error_and_an_index_error(batch: pc.BatchResult, bad: int) -> None:
+    with pytest.raises(pc.InputError, match=rf"argument i = {bad} is invalid: must be within \[-3, 3\)") as e:
+        batch[bad]
+    assert isinstance(e.value, IndexError), "iteration by index stops at it"
+
+
+def test_runs_index_and_iterate(batch: pc.BatchResult) -> None:
+    runs = list(batch)
+    assert len(runs) == 3 and all(isinstance(r, pc.SimResult) for r in runs)
+    assert np.array_equal(batch[-1].x, batch.x[2]) and np.array_equal(batch[np.int64(1)].x, batch.x[1])
+    assert batch[np.array(0)].final_state == tuple(batch.final_state[0])
+
+
+@pytest.mark.parametrize(("options", "error", "name"), [
+    ({"path": 3}, pc.PneuctlTypeError, "path"),
+    ({"path": [b"x.png"]}, pc.PneuctlTypeError, "path"),
+    ({"title": 5}, pc.PneuctlTypeError, "title"),
+    ({"band_edge": "middle"}, pc.InputError, "band_edge"),
+    ({"band_edge": np.array(["min"])}, pc.InputError, "band_edge"),
+    ({"stiffness_demand": "yes"}, pc.PneuctlTypeError, "stiffness_demand"),
+    ({"measured": 1}, pc.PneuctlTypeError, "measured"),
+    ({"notes": "one line"}, pc.PneuctlTypeError, "notes"),
+    ({"notes": [1, 2]}, pc.PneuctlTypeError, "notes"),
+    ({"k_model": np.zeros(3)}, pc.InputError, "k_model"),
+    ({"k_model": "k"}, pc.PneuctlError, "k_model"),
+    ({"steady_from": "soon"}, pc.PneuctlError, "steady_from"),
+    ({"steady_from": float("nan")}, pc.InputError, "steady_from"),
+])
+def test_plot_checks_its_arguments_first(batch: pc.BatchResult, options: dict[str, Any], error: type,
+                                         name: str) -> None:
+    pytest.importorskip("matplotlib")
+    # plot(path=3) got as far as savefig: AttributeError, after drawing the figure.
+    with pytest.raises(error, match=name):
+        batch[0].plot(**options)
+
+
+def test_plot_refuses_what_is_no_result() -> None:
+    pytest.importorskip("matplotlib")
+    from pneuctl.plotting import plot_result
+
+    with pytest.raises(pc.PneuctlTypeError, match="argument 'r': expected a SimResult"):
+        plot_result({"t": np.zeros(3)})  # type: ignore[arg-type]
+
+
+def test_plot_takes_a_path_like(batch: pc.BatchResult, tmp_path: Path) -> None:
+    pytest.importorskip("matplotlib")
+    batch[0].plot(path=tmp_path / "run.png", notes=("a note",), k_model=batch[0].k)
+    assert (tmp_path / "run.png").stat().st_size > 0
