@@ -4,6 +4,9 @@ the control-affine form (21)-(29)."""
 
 from __future__ import annotations
 
+import re
+from collections.abc import Callable
+
 import numpy as np
 import pytest
 
@@ -135,5 +138,92 @@ def test_bad_arguments_raise_pneuctl_errors() -> None:
         interop.plant_dsys(p, dt=-1.0)
     with pytest.raises(pc.InputError, match="substeps"):
         interop.plant_dsys(p, substeps=0)
-    with pytest.raises(pc.InputError, match="outer"):
-        interop.closed_loop_nlsys(p, ctrl, f_ref=10.0, k_ref=8000.0, outer=pc.PositionController(p))
+    with pytest.raises(pc.InputError, match="position"):
+        interop.closed_loop_nlsys(p, ctrl, f_ref=10.0, k_ref=8000.0, position=pc.PositionController(p))
+
+
+def test_the_closed_loops_input_is_named_f_ext_and_connects_by_that_name() -> None:
+    # Its input was named u[0]: interconnect(..., connections=[["closed_loop.f_ext", ...]]) failed.
+    p = pc.ActuatorParams()
+    ctrl = pc.SlidingModeController(p)
+    loop = interop.closed_loop_nlsys(p, ctrl, x_ref=0.0, k_ref=8000.0)
+    assert list(loop.input_labels) == ["f_ext"]
+    load = control.nlsys(None, lambda t, x, u, params: np.array([5.0]), inputs=0, outputs=["f"], dt=1e-3,
+                         name="load")
+    joined = control.interconnect([loop, load], connections=[["closed_loop.f_ext", "load.f"]],
+                                  outlist=["closed_loop.x"], outputs=["x"], dt=1e-3, check_unused=False)
+    T = np.arange(50) * 1e-3
+    x0 = list(interop_start(p))
+    got = np.asarray(control.input_output_response(joined, T, 0.0, X0=x0).outputs).reshape(-1)
+    want = control.input_output_response(loop, T, 5.0, X0=x0).outputs[0]
+    assert np.array_equal(got, want) and np.any(want != 0.0), "the load reached the plant"
+    assert not np.array_equal(want, control.input_output_response(loop, T, 0.0, X0=x0).outputs[0])
+
+
+def interop_start(p: pc.ActuatorParams) -> tuple[float, float, float, float]:
+    """At rest at x = 0 with F = 0: the plant's default start."""
+    return pc.Plant(p).state
+
+
+def test_position_names_the_outer_loop_and_outer_is_deprecated() -> None:
+    # simulate and simulate_batch take the loop as position=, the adapters took outer=.
+    p = pc.ActuatorParams()
+    ctrl = pc.SlidingModeController(p)
+    loop = pc.PositionController(p, lam=15.0)
+    u = np.array([0.01, 0.02, 3.4e5, 3.2e5, 0.02, 0.01, 0.0, 0.0, 8000.0, 10.0])
+    want = interop.controller_nlsys(ctrl, position=loop)._out(0.0, [], u)
+    assert np.array_equal(interop.controller_nlsys(ctrl, loop)._out(0.0, [], u), want)
+    with pytest.warns(DeprecationWarning, match=r"controller_nlsys\(outer=...\) is deprecated .* position="):
+        old = interop.controller_nlsys(ctrl, outer=loop)
+    assert np.array_equal(old._out(0.0, [], u), want)
+    T = np.arange(20) * 1e-3
+    x0 = list(interop_start(p))
+    new = interop.closed_loop_nlsys(p, ctrl, x_ref=0.01, k_ref=8000.0, position=loop)
+    with pytest.warns(DeprecationWarning, match=r"closed_loop_nlsys\(outer=...\) is deprecated"):
+        dep = interop.closed_loop_nlsys(p, ctrl, x_ref=0.01, k_ref=8000.0, outer=loop)
+    assert np.array_equal(control.input_output_response(new, T, 0.0, X0=x0).outputs,
+                          control.input_output_response(dep, T, 0.0, X0=x0).outputs)
+    with pytest.warns(DeprecationWarning, match="outer"), pytest.raises(pc.InputError, match="once"):
+        interop.closed_loop_nlsys(p, ctrl, x_ref=0.0, k_ref=8000.0, position=loop, outer=loop)
+
+
+def test_every_adapter_is_typed_with_its_python_control_class() -> None:
+    import typing
+
+    for f, cls in ((interop.plant_nlsys, control.NonlinearIOSystem), (interop.plant_dsys, control.NonlinearIOSystem),
+                   (interop.controller_nlsys, control.NonlinearIOSystem),
+                   (interop.closed_loop_nlsys, control.InterconnectedSystem)):
+        assert typing.get_type_hints(f)["return"] is cls, f.__name__
+    p = pc.ActuatorParams()
+    assert isinstance(interop.plant_nlsys(p), control.NonlinearIOSystem)
+    assert isinstance(interop.closed_loop_nlsys(p, pc.SlidingModeController(p), f_ref=1.0, k_ref=8000.0),
+                      control.InterconnectedSystem)
+
+
+def test_bad_arguments_are_refused_at_the_entry_with_pneuctl_errors() -> None:
+    p = pc.ActuatorParams()
+    ctrl = pc.SlidingModeController(p)
+    cases: list[tuple[Callable[[], object], type, str]] = [
+        (lambda: interop.controller_nlsys(3.0), pc.PneuctlTypeError, "argument 'controller': expected a "
+                                                                     "SlidingModeController, got float"),
+        (lambda: interop.controller_nlsys(ctrl, position=3), pc.PneuctlTypeError, "argument 'position'"),
+        (lambda: interop.controller_nlsys(ctrl, dt=0.0), pc.InputError, "argument dt = 0 is invalid"),
+        (lambda: interop.controller_nlsys(ctrl, dt="1ms"), pc.PneuctlTypeError, "dt"),
+        (lambda: interop.controller_nlsys(ctrl, name=None), pc.PneuctlTypeError, "argument 'name'"),
+        (lambda: interop.plant_nlsys(p, name=1), pc.PneuctlTypeError, "argument 'name': expected a str"),
+        (lambda: interop.plant_nlsys(3.0), pc.PneuctlTypeError, "argument 'params': expected ActuatorParams"),
+        (lambda: interop.plant_nlsys(p, valve_input=np.array(["area", "area"])), pc.InputError,
+         "argument valve_input = 'ndarray' is invalid: must be 'area' or 'fraction'"),
+        (lambda: interop.plant_nlsys(p, wall="wall"), pc.PneuctlError, "wall"),
+        (lambda: interop.plant_nlsys(p, valve_time_constant=-1.0), pc.PneuctlError, "valve_time_constant"),
+        (lambda: interop.plant_dsys(p, substeps=2.5), pc.PneuctlTypeError, "argument 'substeps'"),
+        (lambda: interop.plant_dsys(p, substeps=True), pc.PneuctlTypeError, "argument 'substeps'"),
+        (lambda: interop.plant_dsys(p, wall=(0.0, -1.0, 0.0)), pc.PneuctlError, "k_env"),
+        (lambda: interop.closed_loop_nlsys(p, 3.0, f_ref=1.0, k_ref=8000.0), pc.PneuctlTypeError,
+         "argument 'controller'"),
+        (lambda: interop.closed_loop_nlsys(1, ctrl, f_ref=1.0, k_ref=8000.0), pc.PneuctlTypeError,
+         "argument 'params'"),
+    ]
+    for make, error, message in cases:
+        with pytest.raises(error, match=re.escape(message)):
+            make()

@@ -27,6 +27,7 @@ and stiffness (18) they give).
 from __future__ import annotations
 
 import copy
+import warnings
 from typing import Any, Literal
 
 import numpy as np
@@ -42,6 +43,9 @@ from ._core import ActuatorParams, Plant, PositionController, Reference, Sliding
 
 __all__ = ["closed_loop_nlsys", "controller_nlsys", "plant_dsys", "plant_nlsys"]
 
+#: ``outer=`` not given (it is deprecated; ``position=`` names the loop).
+_UNSET: Any = object()
+
 _STATES = ["x", "v", "p_a", "p_b"]
 _LAG_STATES = ["area_a_actual", "area_b_actual"]
 _OUTPUTS = ["x", "v", "p_a", "p_b", "F", "K"]
@@ -52,12 +56,53 @@ def _names(valve_time_constant: float | None) -> list[str]:
     return _STATES + (_LAG_STATES if valve_time_constant is not None else [])
 
 
+def _instance(obj: Any, cls: type | tuple[type, ...], name: str, what: str, optional: bool = False) -> None:
+    """PneuctlTypeError naming the argument unless ``obj`` is a ``cls`` (or None when optional)."""
+    if not (isinstance(obj, cls) or (optional and obj is None)):
+        raise _core.PneuctlTypeError(f"argument '{name}': expected {what}{' or None' if optional else ''}, "
+                                     f"got {type(obj).__name__}")
+
+
 def _scale(params: ActuatorParams, valve_input: ValveInput) -> float:
-    if valve_input == "area":
+    if isinstance(valve_input, str) and valve_input == "area":
         return 1.0
-    if valve_input == "fraction":
+    if isinstance(valve_input, str) and valve_input == "fraction":
         return params.valve_area_max
-    raise _core.InputError(f"argument valve_input = {valve_input!r} is invalid: must be 'area' or 'fraction'")
+    shown = valve_input if isinstance(valve_input, str) else type(valve_input).__name__
+    raise _core.InputError(f"argument valve_input = {shown!r} is invalid: must be 'area' or 'fraction'")
+
+
+def _check_plant(params: Any, wall: Any, valve_time_constant: Any, valve_input: Any, name: Any) -> float:
+    """The plant adapters' arguments, checked at their entry by the
+    binding's own intake (a scratch Plant takes the wall and the valve
+    lag); returns the input scale (1, or valve_area_max for "fraction")."""
+    _instance(params, ActuatorParams, "params", "ActuatorParams")
+    _instance(name, str, "name", "a str (the system's name)")
+    scratch = Plant(params)
+    scratch.wall = wall
+    scratch.valve_time_constant = valve_time_constant
+    return _scale(params, valve_input)
+
+
+def _check_dt(dt: Any, name: str) -> float:
+    """A sample period, s: finite, within (0, 1]."""
+    value = _core._real(dt, name)
+    if not 0.0 < value <= 1.0:
+        raise _core.InputError(f"argument {name} = {value:g} is invalid: must be finite and within (0, 1] s")
+    return value
+
+
+def _position_loop(position: PositionController | None, outer: Any, owner: str) -> PositionController | None:
+    """``position=``, or the deprecated ``outer=`` (DeprecationWarning)."""
+    if outer is not _UNSET:
+        warnings.warn(f"{owner}(outer=...) is deprecated and goes in the next release: pass position=... (the "
+                      "name pneuctl.simulate and simulate_batch give the position loop)", DeprecationWarning,
+                      stacklevel=3)
+        if position is not None:
+            raise _core.InputError("give the position loop once: as position= (outer= is its deprecated name)")
+        position = outer
+    _instance(position, PositionController, "position", "a PositionController", optional=True)
+    return position
 
 
 def _measured(params: ActuatorParams, s: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -73,7 +118,7 @@ def plant_nlsys(
     valve_time_constant: float | None = None,
     valve_input: ValveInput = "area",
     name: str = "plant",
-) -> Any:
+) -> control.NonlinearIOSystem:
     """The continuous plant as a ``control.NonlinearIOSystem``.
 
     The update is the whole right-hand side, :func:`pneuctl.derivative`:
@@ -97,7 +142,7 @@ def plant_nlsys(
         area_b_actual), inputs area_a, area_b, f_ext, outputs x, v, p_a,
         p_b, F, K.
     """
-    scale = _scale(params, valve_input)
+    scale = _check_plant(params, wall, valve_time_constant, valve_input, name)
     if valve_time_constant is not None:
         valve_time_constant = _core._real(valve_time_constant, "valve_time_constant")
 
@@ -124,7 +169,7 @@ def plant_dsys(
     valve_time_constant: float | None = None,
     valve_input: ValveInput = "area",
     name: str = "plant",
-) -> Any:
+) -> control.NonlinearIOSystem:
     """The plant sampled every ``dt`` s: a discrete-time
     ``control.NonlinearIOSystem`` whose update is ``substeps`` RK4 steps of
     :class:`pneuctl.Plant` (step dt/substeps) with the inputs held, the
@@ -132,11 +177,13 @@ def plant_dsys(
     bitwise as :func:`pneuctl.simulate`'s plant). Signals as
     :func:`plant_nlsys`'s; the plant's clock is set to t at each update
     (it matters only for a moving wall)."""
-    scale = _scale(params, valve_input)
-    dt = _core._real(dt, "dt")
-    if not dt > 0.0 or isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
-        raise _core.InputError(f"argument dt = {dt:g} or substeps = {substeps!r} is invalid: must be dt > 0 s and "
-                               "substeps an integer >= 1")
+    scale = _check_plant(params, wall, valve_time_constant, valve_input, name)
+    dt = _check_dt(dt, "dt")
+    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)):
+        raise _core.PneuctlTypeError(f"argument 'substeps': expected an integer, got {type(substeps).__name__}")
+    if not 1 <= substeps <= 100_000:
+        raise _core.InputError(f"argument substeps = {substeps} is invalid: must be within [1, 100000]")
+    substeps = int(substeps)
     plant = Plant(params, dt=dt / substeps)
     plant.wall = wall
     plant.valve_time_constant = valve_time_constant
@@ -158,17 +205,20 @@ def plant_dsys(
 
 def controller_nlsys(
     controller: SlidingModeController,
-    outer: PositionController | None = None,
+    position: PositionController | None = None,
     dt: float = 1e-3,
     *,
     name: str = "controller",
-) -> Any:
+    outer: PositionController | None = _UNSET,
+) -> control.NonlinearIOSystem:
     """The sliding-mode controller (30)-(32) as a discrete-time system of
-    sample period ``dt``, with the PD position loop ``outer`` (Sec. VII) in
-    front when given. Memoryless: each sample's output depends on that
-    sample's inputs alone (the controller works on its own copy).
+    sample period ``dt``, with the PD position loop ``position`` (Sec. VII)
+    in front when given (``outer=``, its former name, still works for one
+    release, with a DeprecationWarning). Memoryless: each sample's output
+    depends on that sample's inputs alone (the controller works on its own
+    copy).
 
-    Inputs: the measured x, v, p_a, p_b, then with ``outer`` the position
+    Inputs: the measured x, v, p_a, p_b, then with ``position`` the position
     reference x_d, dx_d, ddx_d, dddx_d (m, m/s, m/s^2, m/s^3), else the
     force demand f_d, df_d (N, N/s), then k_d, dk_d (N/m, N/(m s)).
     Outputs: area_a, area_b (m^2), and F_d, dF_d (the force demand used,
@@ -181,8 +231,12 @@ def controller_nlsys(
     the controller (NaN would spread through its connection matrix). No
     plant state has such a pressure (the plant refuses them).
     """
+    _instance(controller, SlidingModeController, "controller", "a SlidingModeController")
+    position = _position_loop(position, outer, "controller_nlsys")
+    dt = _check_dt(dt, "dt")
+    _instance(name, str, "name", "a str (the system's name)")
     ctrl = copy.copy(controller)
-    loop = None if outer is None else copy.copy(outer)
+    loop = None if position is None else copy.copy(position)
     refs = ["x_d", "dx_d", "ddx_d", "dddx_d"] if loop is not None else ["f_d", "df_d"]
 
     def output(_t: float, _x: NDArray[np.float64], u: NDArray[np.float64], _p: Any) -> NDArray[np.float64]:
@@ -201,7 +255,8 @@ def controller_nlsys(
                          outputs=["area_a", "area_b", "F_d", "dF_d"], dt=dt, name=name)
 
 
-def _reference_source(x_ref: Reference | None, f_ref: Reference | None, k_ref: Reference, dt: float) -> Any:
+def _reference_source(x_ref: Reference | None, f_ref: Reference | None, k_ref: Reference,
+                      dt: float) -> control.NonlinearIOSystem:
     """The references as a discrete-time system with no input."""
     if x_ref is not None:
         names = ["x_d", "dx_d", "ddx_d", "dddx_d"]
@@ -232,13 +287,14 @@ def closed_loop_nlsys(
     x_ref: Reference | float | None = None,
     f_ref: Reference | float | None = None,
     k_ref: Reference | float | None = None,
-    outer: PositionController | None = None,
+    position: PositionController | None = None,
     dt_control: float = 1e-3,
     substeps: int = 10,
     wall: Any = None,
     valve_time_constant: float | None = None,
     name: str = "closed_loop",
-) -> Any:
+    outer: PositionController | None = _UNSET,
+) -> control.InterconnectedSystem:
     """Plant (:func:`plant_dsys`), controller (:func:`controller_nlsys`)
     and references joined with ``control.interconnect``: the loop
     :func:`pneuctl.simulate` runs, ready for
@@ -248,8 +304,10 @@ def closed_loop_nlsys(
     initial plant state (x, v, p_a, p_b (+ 0, 0 for a valve lag)).
 
     Args:
-        x_ref: position reference (m) through the PD loop ``outer``
-            (default ``PositionController(controller.params, lam=20)``), or
+        x_ref: position reference (m) through the PD loop ``position``
+            (default ``PositionController(controller.params, lam=20)``, as
+            :func:`pneuctl.simulate` takes it; ``outer=``, its former name,
+            still works for one release, with a DeprecationWarning), or
         f_ref: force reference (N) given directly; exactly one of the two.
         k_ref: stiffness reference (N/m; required in mode "track"; the
             min/max modes ignore it).
@@ -257,25 +315,31 @@ def closed_loop_nlsys(
         wall, valve_time_constant: as for :func:`pneuctl.simulate`.
 
     Returns:
-        control.InterconnectedSystem: input f_ext; outputs x, v, p_a, p_b,
+        control.InterconnectedSystem: input f_ext (named so: connect it as
+            ``"closed_loop.f_ext"``); outputs x, v, p_a, p_b,
         F, K, area_a, area_b (the command applied over each sample), F_d,
         dF_d (the force demand); states the plant's.
     """
+    _instance(params, ActuatorParams, "params", "ActuatorParams")
+    _instance(controller, SlidingModeController, "controller", "a SlidingModeController")
+    position = _position_loop(position, outer, "closed_loop_nlsys")
+    _instance(name, str, "name", "a str (the system's name)")
     x_r, f_r = _as_reference(x_ref, "x_ref"), _as_reference(f_ref, "f_ref")
     if (x_r is None) == (f_r is None):
         raise _core.InputError("give exactly one of x_ref (position control) and f_ref (force control)")
-    if f_r is not None and outer is not None:
-        raise _core.InputError("argument outer is the position loop: give it with x_ref, not with f_ref")
+    if f_r is not None and position is not None:
+        raise _core.InputError("argument position is the position loop: give it with x_ref, not with f_ref")
     k_r = _as_reference(k_ref, "k_ref")
     if k_r is None:
         if controller.mode == "track":
             raise _core.InputError('k_ref is required in mode "track" (a stiffness demand, N/m)')
         k_r = Reference.constant(0.0)
-    if x_r is not None and outer is None:
-        outer = PositionController(controller.params, lam=20.0)
+    if x_r is not None and position is None:
+        position = PositionController(controller.params, lam=20.0)
     plant = plant_dsys(params, dt_control, substeps, wall=wall, valve_time_constant=valve_time_constant)
-    ctrl = controller_nlsys(controller, outer if x_r is not None else None, dt_control)
+    dt_control = plant.dt
+    ctrl = controller_nlsys(controller, position if x_r is not None else None, dt_control)
     refs = _reference_source(x_r, f_r, k_r, dt_control)
     outputs = [*_OUTPUTS, "area_a", "area_b", "F_d", "dF_d"]
-    return control.interconnect([plant, refs, ctrl], inplist=["f_ext"], outlist=outputs, outputs=outputs,
-                                states=plant.state_labels, name=name, dt=dt_control)
+    return control.interconnect([plant, refs, ctrl], inplist=["f_ext"], inputs=["f_ext"], outlist=outputs,
+                                outputs=outputs, states=plant.state_labels, name=name, dt=dt_control)
