@@ -1256,6 +1256,39 @@ mod tests {
         }
     }
 
+    #[test]
+    fn a_step_without_an_episode_says_reset_comes_first() {
+        let mut s = spec(Kind::Valves, Task::Position(Target::Given(Reference::Constant(0.0))));
+        s.max_episode_steps = 1;
+        let mut v = VecEnv::new(s, 2, Autoreset::Disabled).unwrap();
+        let (d, go) = (v.obs_dim(), AtomicBool::new(true));
+        let mut b = StepBuffers::new(2, d);
+        let msg = |e: Result<()>| match e {
+            Err(CoreError::NeedsReset(m)) => m,
+            other => panic!("{other:?}"),
+        };
+        let a = [0.0; 4];
+        assert_eq!(
+            msg(v.step(&a, b.out(), &go)),
+            "environment 0 has no episode yet: call reset() before the first step"
+        );
+        v.reset(&[Some(1), Some(2)], None, &mut b.obs).unwrap();
+        v.step(&a, b.out(), &go).unwrap();
+        assert!(b.truncated.iter().all(|&t| t));
+        assert!(msg(v.step(&a, b.out(), &go)).starts_with("the episode of environment 0 has ended"));
+        v.reset(&[None, None], Some(&[true, false]), &mut b.obs).unwrap();
+        assert!(msg(v.step(&a, b.out(), &go)).starts_with("the episode of environment 1 has ended"));
+    }
+
+    #[test]
+    fn an_error_scale_below_a_nanometre_is_refused() {
+        for (e_s, ok) in [(ERROR_SCALE_MIN, true), (1e-10, false), (1e-300, false), (5e-324, false), (0.0, false)] {
+            let mut s = spec(Kind::Valves, Task::Position(Target::Given(Reference::Constant(0.0))));
+            s.error_scale = e_s;
+            assert_eq!(s.check().is_ok(), ok, "{e_s}");
+        }
+    }
+
     /// Everything a step gives, bit for bit, over `steps` steps of `v` from
     /// seeds 100 + i with pseudo-random actions (some beyond ±1; every
     /// third environment pushes toward +x all along), then the plants'
