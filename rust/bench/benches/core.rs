@@ -18,7 +18,7 @@ use pneuctl_core::model::{mass_flow, State};
 use pneuctl_core::plant::{derivative, rk4_step, Input, Plant};
 use pneuctl_core::reference::Reference;
 use pneuctl_core::sim::{simulate, simulate_batch_into_with, ForceDemand, Inner, Setup};
-use pneuctl_core::{Mode, Params, Path, PositionController, SlidingModeController};
+use pneuctl_core::{Mode, Params, PositionController, SimdPath, SlidingModeController};
 
 /// A state inside the stroke, moving, with both chambers between exhaust and supply.
 fn moving_state() -> State {
@@ -236,7 +236,7 @@ fn bench_batch(c: &mut Criterion) {
         .collect();
     let mut g = c.benchmark_group("batch");
     g.sample_size(10);
-    for path in Path::ALL.into_iter().filter(|p| p.available()) {
+    for path in SimdPath::ALL.into_iter().filter(|p| p.available()) {
         g.bench_function(format!("256 x fig4 0.2s, 1 thread, {}", path.name()), |b| {
             let go = std::sync::atomic::AtomicBool::new(true);
             let mut out = vec![(); setups.len()];

@@ -34,7 +34,7 @@ pub use control::{
     SlidingModeController,
 };
 pub use error::{CoreError, Result};
-pub use lanes::Path;
+pub use lanes::SimdPath;
 pub use model::State;
 pub use params::{ParamValues, Params};
 pub use plant::{FullState, Input, Plant, Wall};

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use crate::control::{ContactLaw, FourWayController, ImpedanceLaw, PositionController, SlidingModeController};
 use crate::error::{g, positive_at_most, CoreError, Result};
 use crate::fidelity::{ExtState, Fidelity, FidelityPlant};
-use crate::lanes::{Path, Workers};
+use crate::lanes::{SimdPath, Workers};
 use crate::model::{valve_flow, State};
 use crate::params::Params;
 use crate::plant::{Actuator, Input, Plant, Wall, MAX_STEPS, POLL_STEPS};
@@ -862,7 +862,7 @@ where
     S: Send,
     F: Fn(Trace, &mut S) -> Result<()> + Sync,
 {
-    simulate_batch_into_with(setups, sinks, threads, sink, go, Path::from_env()?)
+    simulate_batch_into_with(setups, sinks, threads, sink, go, SimdPath::from_env()?)
 }
 
 /// [`simulate_batch_into`] on SIMD path `path` (see [`crate::lanes`]):
@@ -873,7 +873,7 @@ pub fn simulate_batch_into_with<S, F>(
     threads: Option<usize>,
     sink: F,
     go: &AtomicBool,
-    path: Path,
+    path: SimdPath,
 ) -> Result<Vec<Result<()>>>
 where
     S: Send,
@@ -901,7 +901,7 @@ pub fn simulate_batch_record<R: Record + Send>(
     recs: &mut [R],
     threads: Option<usize>,
     go: &AtomicBool,
-    path: Path,
+    path: SimdPath,
 ) -> Result<Vec<Result<()>>> {
     record_on(setups, recs, Workers::Pool(threads), go, path)
 }
@@ -913,7 +913,7 @@ pub fn simulate_batch_here<R: Record + Send>(
     setups: &[Setup],
     recs: &mut [R],
     go: &AtomicBool,
-    path: Path,
+    path: SimdPath,
 ) -> Result<Vec<Result<()>>> {
     record_on(setups, recs, Workers::Here, go, path)
 }
@@ -924,7 +924,7 @@ fn record_on<R: Record + Send>(
     recs: &mut [R],
     workers: Workers,
     go: &AtomicBool,
-    path: Path,
+    path: SimdPath,
 ) -> Result<Vec<Result<()>>> {
     if recs.len() != setups.len() {
         return Err(CoreError::arg("recs", recs.len() as f64, format!("one per setup ({})", setups.len())));
@@ -1176,7 +1176,7 @@ mod tests {
             })
             .collect();
         let go = AtomicBool::new(true);
-        for path in Path::ALL.into_iter().filter(|p| p.available()) {
+        for path in SimdPath::ALL.into_iter().filter(|p| p.available()) {
             let mut out: Vec<Option<Trace>> = vec![None; setups.len()];
             let done = simulate_batch_into_with(
                 &setups,

@@ -46,7 +46,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::control::SlidingModeController;
 use crate::error::{at_most, bounded, g, positive_at_most, CoreError, Result};
-use crate::lanes::Path;
+use crate::lanes::SimdPath;
 use crate::model::{check_initial_state, State};
 use crate::params::Params;
 use crate::plant::{Input, Plant, ValveLag, Wall};
@@ -753,7 +753,7 @@ pub struct VecEnv {
     /// a step was interrupted part way: every environment must be reset
     broken: bool,
     /// how the plants step: one at a time, or groups in SIMD lanes
-    simd: Path,
+    simd: SimdPath,
     /// the flow table's rows as the lane kernel reads them
     tables: LaneTables,
 }
@@ -765,7 +765,7 @@ struct VecEnvData {
     autoreset: Autoreset,
     envs: Vec<Env>,
     broken: bool,
-    simd: Path,
+    simd: SimdPath,
 }
 
 /// The rows of the batch's flow table laid out for the lane kernel
@@ -827,7 +827,7 @@ impl TryFrom<VecEnvData> for VecEnv {
         }
         // A path this CPU lacks (saved on another machine): the best it has,
         // which steps the plants to the same bits.
-        let simd = if d.simd.available() { d.simd } else { Path::best() };
+        let simd = if d.simd.available() { d.simd } else { SimdPath::best() };
         let tables = LaneTables::new(&d.spec);
         Ok(Self { spec: d.spec, autoreset: d.autoreset, envs: d.envs, broken: d.broken, simd, tables })
     }
@@ -841,27 +841,27 @@ impl From<VecEnv> for VecEnvData {
 
 impl VecEnv {
     /// `n` environments (none seeded yet: the first reset gives the seeds),
-    /// their plants stepped on the default SIMD path: [`Path::from_env`]'s
-    /// if it names one this CPU has, else [`Path::best`] ([`VecEnv::set_simd`]
+    /// their plants stepped on the default SIMD path: [`SimdPath::from_env`]'s
+    /// if it names one this CPU has, else [`SimdPath::best`] ([`VecEnv::set_simd`]
     /// chooses another).
     pub fn new(spec: EnvSpec, n: usize, autoreset: Autoreset) -> Result<Self> {
         spec.check()?;
         count("num_envs", n, MAX_ENVS)?;
-        let simd = Path::from_env().unwrap_or_else(|_| Path::best());
+        let simd = SimdPath::from_env().unwrap_or_else(|_| SimdPath::best());
         let envs = (0..n).map(|_| Env::new(&spec)).collect::<Result<Vec<_>>>()?;
         let tables = LaneTables::new(&spec);
         Ok(Self { spec, autoreset, envs, broken: false, simd, tables })
     }
 
-    /// How the plants step: [`Path::Scalar`] one environment at a time,
-    /// else groups of [`Path::group`] environments side by side in SIMD
+    /// How the plants step: [`SimdPath::Scalar`] one environment at a time,
+    /// else groups of [`SimdPath::group`] environments side by side in SIMD
     /// lanes. Every path gives the same results, bit for bit.
-    pub fn simd(&self) -> Path {
+    pub fn simd(&self) -> SimdPath {
         self.simd
     }
 
     /// Step on `path` from now on (an error if this CPU lacks it).
-    pub fn set_simd(&mut self, path: Path) -> Result<()> {
+    pub fn set_simd(&mut self, path: SimdPath) -> Result<()> {
         self.simd = path.checked()?;
         Ok(())
     }
@@ -1048,7 +1048,7 @@ impl VecEnv {
 struct Context<'a> {
     spec: &'a EnvSpec,
     mode: Autoreset,
-    simd: Path,
+    simd: SimdPath,
     tables: &'a LaneTables,
     /// entries of an observation
     d: usize,
@@ -1071,10 +1071,12 @@ impl Context<'_> {
             let fits = envs.len() > 1 && envs.iter().all(|e| e.plant.params().flow.kappa().to_bits() == k);
             if fits {
                 let done = match self.simd {
-                    Path::Scalar => None,
-                    Path::Sse2 => Sse2x2::new().map(|i| lanes::step::<4, _>(i, self, tables, envs, actions, o)),
-                    Path::Avx2 => Avx2x2::new().map(|i| lanes::step::<8, _>(i, self, tables, envs, actions, o)),
-                    Path::Avx512 => Avx512x2::new().map(|i| lanes::step::<16, _>(i, self, tables, envs, actions, o)),
+                    SimdPath::Scalar => None,
+                    SimdPath::Sse2 => Sse2x2::new().map(|i| lanes::step::<4, _>(i, self, tables, envs, actions, o)),
+                    SimdPath::Avx2 => Avx2x2::new().map(|i| lanes::step::<8, _>(i, self, tables, envs, actions, o)),
+                    SimdPath::Avx512 => {
+                        Avx512x2::new().map(|i| lanes::step::<16, _>(i, self, tables, envs, actions, o))
+                    }
                 };
                 if let Some(done) = done {
                     return done;
@@ -1326,7 +1328,7 @@ mod tests {
                 // (17 = 1 mod 4, 8, 16); 37: through rayon, groups and a remainder group.
                 for n in [17, 37] {
                     let mut v = VecEnv::new(s.clone(), n, mode).unwrap();
-                    v.set_simd(Path::Scalar).unwrap();
+                    v.set_simd(SimdPath::Scalar).unwrap();
                     let want = trace(&mut v, 130);
                     let flags = want.0.iter().flat_map(|r| r[r.len() - n..].iter().copied());
                     diverged += flags.filter(|f| f & u64::from(flag::DIVERGED) != 0).count();
@@ -1339,7 +1341,7 @@ mod tests {
                         let on_it = |e: &Env| e.plant.params().flow.kappa().to_bits() == k;
                         assert!(v.envs.iter().all(on_it), "case {c}: a plant off the batch's table");
                     }
-                    for path in Path::ALL.into_iter().filter(|p| p.available() && *p != Path::Scalar) {
+                    for path in SimdPath::ALL.into_iter().filter(|p| p.available() && *p != SimdPath::Scalar) {
                         v.set_simd(path).unwrap();
                         let got = trace(&mut v, 130);
                         for (k, (a, b)) in want.0.iter().zip(&got.0).enumerate() {
@@ -1364,9 +1366,9 @@ mod tests {
         let mut v = VecEnv::new(s, 20, Autoreset::NextStep).unwrap();
         #[cfg(target_arch = "x86_64")]
         assert!(v.tables.tables.is_none());
-        v.set_simd(Path::Scalar).unwrap();
+        v.set_simd(SimdPath::Scalar).unwrap();
         let want = trace(&mut v, 60);
-        v.set_simd(Path::best()).unwrap();
+        v.set_simd(SimdPath::best()).unwrap();
         assert_eq!(want, trace(&mut v, 60));
     }
 

@@ -13,7 +13,7 @@ use pneuctl_core::plant::Wall;
 use pneuctl_core::reference::{Reference, Spline};
 use pneuctl_core::sim::{simulate, simulate_batch_into_with, ForceDemand, Inner, Setup, Trace};
 use pneuctl_core::{
-    ContactLaw, CoreError, FourWayController, ImpedanceLaw, Mode, Params, Path, PositionController, SensorSpec,
+    ContactLaw, CoreError, FourWayController, ImpedanceLaw, Mode, Params, PositionController, SensorSpec, SimdPath,
     SlidingModeController,
 };
 
@@ -173,7 +173,7 @@ fn random_setup(r: &mut Rng, duration: f64) -> Setup {
 }
 
 /// The batch's outcomes on `path`, one per run.
-fn batch(setups: &[Setup], path: Path, threads: usize) -> Vec<Result<Vec<Vec<u64>>, String>> {
+fn batch(setups: &[Setup], path: SimdPath, threads: usize) -> Vec<Result<Vec<Vec<u64>>, String>> {
     let mut out: Vec<Option<Trace>> = vec![None; setups.len()];
     let go = AtomicBool::new(true);
     let done = simulate_batch_into_with(
@@ -194,7 +194,7 @@ fn batch(setups: &[Setup], path: Path, threads: usize) -> Vec<Result<Vec<Vec<u64
 /// Every path this CPU has gives every run of `setups` what it gives alone.
 fn assert_paths_equal_alone(setups: &[Setup], what: &str) {
     let alone: Vec<_> = setups.iter().map(|s| outcome(&simulate(s))).collect();
-    for path in Path::ALL.into_iter().filter(|p| p.available()) {
+    for path in SimdPath::ALL.into_iter().filter(|p| p.available()) {
         for threads in [1, 2] {
             let got = batch(setups, path, threads);
             for (i, (a, b)) in alone.iter().zip(&got).enumerate() {
@@ -318,7 +318,7 @@ fn failing_runs_fail_as_alone_and_do_not_disturb_their_lanes() {
 fn a_cleared_flag_interrupts_every_path() {
     let mut r = Rng(5);
     let setups: Vec<Setup> = (0..20).map(|_| random_setup(&mut r, 0.2)).collect();
-    for path in Path::ALL.into_iter().filter(|p| p.available()) {
+    for path in SimdPath::ALL.into_iter().filter(|p| p.available()) {
         let mut out: Vec<Option<Trace>> = vec![None; setups.len()];
         let stop = AtomicBool::new(false);
         let done = simulate_batch_into_with(&setups, &mut out, Some(2), |_, _| Ok(()), &stop, path).expect("valid");
@@ -328,15 +328,15 @@ fn a_cleared_flag_interrupts_every_path() {
 
 #[test]
 fn paths_are_named_and_checked() {
-    for p in Path::ALL {
-        assert_eq!(Path::parse(p.name()).expect("a name"), p);
+    for p in SimdPath::ALL {
+        assert_eq!(SimdPath::parse(p.name()).expect("a name"), p);
         assert!(p.group() >= p.lanes());
     }
-    assert!(Path::Scalar.available() && Path::Sse2.available());
-    assert!(Path::parse("auto").expect("auto").available());
-    assert!(Path::parse("neon").is_err());
-    assert_eq!(Path::best(), Path::ALL.into_iter().rev().find(|p| p.available()).expect("scalar at least"));
-    for p in Path::ALL.into_iter().filter(|p| !p.available()) {
+    assert!(SimdPath::Scalar.available() && SimdPath::Sse2.available());
+    assert!(SimdPath::parse("auto").expect("auto").available());
+    assert!(SimdPath::parse("neon").is_err());
+    assert_eq!(SimdPath::best(), SimdPath::ALL.into_iter().rev().find(|p| p.available()).expect("scalar at least"));
+    for p in SimdPath::ALL.into_iter().filter(|p| !p.available()) {
         assert!(p.checked().is_err(), "{}", p.name());
     }
 }

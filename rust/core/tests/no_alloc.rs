@@ -30,7 +30,7 @@ use pneuctl_core::model::State;
 use pneuctl_core::plant::{derivative, rk4_step, Input, Plant, Wall};
 use pneuctl_core::reference::{Reference, Spline};
 use pneuctl_core::sim::{simulate, simulate_batch_here, ForceDemand, Inner, Record, Row, Setup};
-use pneuctl_core::{ContactLaw, FourWayController, ImpedanceLaw, Path, SensorSpec};
+use pneuctl_core::{ContactLaw, FourWayController, ImpedanceLaw, SensorSpec, SimdPath};
 use pneuctl_core::{Mode, Params, PositionController, SlidingModeController};
 
 struct Counting;
@@ -417,8 +417,9 @@ fn vector_env_steps_do_not_allocate() {
         for mode in [Autoreset::NextStep, Autoreset::SameStep] {
             // 4 environments run serially on this thread (in one lane group on
             // a SIMD path); 64 go through rayon. Every path this CPU has.
-            for (n, path) in
-                [4, 64].into_iter().flat_map(|n| Path::ALL.into_iter().filter(|p| p.available()).map(move |p| (n, p)))
+            for (n, path) in [4, 64]
+                .into_iter()
+                .flat_map(|n| SimdPath::ALL.into_iter().filter(|p| p.available()).map(move |p| (n, p)))
             {
                 let mut v = VecEnv::new(spec.clone(), n, mode).expect("valid");
                 v.set_simd(path).expect("available");
@@ -560,7 +561,7 @@ fn batches_in_lanes_allocate_independently_of_run_length() {
     };
     let (short, long) = (make(0.1), make(2.0));
     let go = std::sync::atomic::AtomicBool::new(true);
-    for path in Path::ALL.into_iter().filter(|p| p.available()) {
+    for path in SimdPath::ALL.into_iter().filter(|p| p.available()) {
         let mut counts = [0; 2];
         for (n, setups) in counts.iter_mut().zip([&short, &long]) {
             let mut recs: Vec<Rows> = setups.iter().map(|_| Rows { x: vec![0.0; 2000], n: 0 }).collect();

@@ -19,7 +19,7 @@ use pneuctl_core::sensors::SensorSpec;
 use pneuctl_core::sim::{
     check_batch_size, simulate_batch_record, simulate_polled, ForceDemand, Inner, Record, Row, Setup, Trace, MAX_RUNS,
 };
-use pneuctl_core::{Mode, Params, Path, Reference, State};
+use pneuctl_core::{Mode, Params, Reference, SimdPath, State};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
 
@@ -529,17 +529,17 @@ pub fn simulate<'py>(
 }
 
 /// The SIMD path a batch takes: `simd` if given (a name, see
-/// [`Path::parse`]; a path this CPU lacks is an error), else the default
-/// ([`Path::from_env`]).
-pub(crate) fn simd_path(simd: Option<&Bound<'_, PyAny>>) -> PyResult<Path> {
+/// [`SimdPath::parse`]; a path this CPU lacks is an error), else the default
+/// ([`SimdPath::from_env`]).
+pub(crate) fn simd_path(simd: Option<&Bound<'_, PyAny>>) -> PyResult<SimdPath> {
     match simd {
-        None => Path::from_env().py(),
-        Some(o) if o.is_none() => Path::from_env().py(),
+        None => SimdPath::from_env().py(),
+        Some(o) if o.is_none() => SimdPath::from_env().py(),
         Some(o) => {
             let name: String = o.extract().map_err(|_| {
                 type_error(format!("argument 'simd': expected a path name (str), got {}", type_name(o)))
             })?;
-            Path::parse(&name).and_then(Path::checked).py()
+            SimdPath::parse(&name).and_then(SimdPath::checked).py()
         }
     }
 }
@@ -554,10 +554,10 @@ pub(crate) fn simd_path(simd: Option<&Bound<'_, PyAny>>) -> PyResult<Path> {
 ///     ``"runs"``, for each path, how many runs it steps side by side.
 #[pyfunction]
 pub fn simd_paths(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
-    let available: Vec<Path> = Path::ALL.into_iter().filter(|p| p.available()).collect();
+    let available: Vec<SimdPath> = SimdPath::ALL.into_iter().filter(|p| p.available()).collect();
     let d = PyDict::new(py);
     d.set_item("available", available.iter().map(|p| p.name()).collect::<Vec<_>>())?;
-    d.set_item("default", Path::from_env().py()?.name())?;
+    d.set_item("default", SimdPath::from_env().py()?.name())?;
     let runs = PyDict::new(py);
     for p in &available {
         runs.set_item(p.name(), p.group())?;

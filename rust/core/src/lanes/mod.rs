@@ -3,11 +3,13 @@
 //! A batch steps groups of runs in lockstep: each run's controller samples
 //! in scalar code as it would alone, and the plant's RK4 substeps, where a
 //! run spends most of its time, go through a lane kernel ([`plant`]) that
-//! steps `W` runs at once: 2 on SSE2 (the x86-64 baseline), 4 on AVX2, 8 on
-//! AVX-512, chosen at run time for the CPU at hand ([`Path`]; [`isa`] holds
-//! the dispatch). Each lane makes its run's IEEE operations in the scalar
-//! code's order, so every run's trace is bitwise the one it gets alone
-//! (tested for every path against the scalar one).
+//! steps a group of runs at once, two vectors' worth so that two dependency
+//! chains are in flight: 4 runs on SSE2 (the x86-64 baseline), 8 on AVX2, 16
+//! on AVX-512, chosen at run time for the CPU at hand ([`SimdPath`]; [`isa`]
+//! holds the dispatch, one file per instruction set). Each lane makes its
+//! run's IEEE operations in the scalar code's order, so every run's trace is
+//! bitwise the one it gets alone (tested for every path against the scalar
+//! one).
 //!
 //! Runs go in lanes when they share a clock (`dt_control`, `substeps`,
 //! `duration`, `record_every`) with at least one other run; a run whose
@@ -33,17 +35,18 @@ use crate::sim::{Record, Setup};
 #[cfg(target_arch = "x86_64")]
 use isa::Isa;
 
-/// How a batch steps its runs.
+/// A batch's SIMD path: how it steps its runs (the instruction set of its
+/// lane kernel, or none).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
-pub enum Path {
+pub enum SimdPath {
     /// one run at a time (the scalar loop of `simulate`)
     Scalar,
-    /// 2 runs side by side, SSE2 (every x86-64 CPU)
+    /// 4 runs side by side, two SSE2 vectors of 2 (every x86-64 CPU)
     Sse2,
-    /// 4 runs side by side, AVX2
+    /// 8 runs side by side, two AVX2 vectors of 4
     Avx2,
-    /// 8 runs side by side, AVX-512 F
+    /// 16 runs side by side, two AVX-512 F vectors of 8
     Avx512,
 }
 
@@ -51,21 +54,21 @@ pub enum Path {
 /// (`scalar`, `sse2`, `avx2`, `avx512` or `auto`).
 pub const ENV: &str = "PNEUCTL_SIMD";
 
-impl Path {
+impl SimdPath {
     /// Every path, narrowest first.
-    pub const ALL: [Path; 4] = [Path::Scalar, Path::Sse2, Path::Avx2, Path::Avx512];
+    pub const ALL: [SimdPath; 4] = [SimdPath::Scalar, SimdPath::Sse2, SimdPath::Avx2, SimdPath::Avx512];
 
     /// The path's name: `scalar`, `sse2`, `avx2`, `avx512`.
     pub fn name(self) -> &'static str {
         match self {
-            Path::Scalar => "scalar",
-            Path::Sse2 => "sse2",
-            Path::Avx2 => "avx2",
-            Path::Avx512 => "avx512",
+            SimdPath::Scalar => "scalar",
+            SimdPath::Sse2 => "sse2",
+            SimdPath::Avx2 => "avx2",
+            SimdPath::Avx512 => "avx512",
         }
     }
 
-    /// The path named `name` (see [`Path::name`]), or the best one this CPU
+    /// The path named `name` (see [`SimdPath::name`]), or the best one this CPU
     /// has for `auto`.
     pub fn parse(name: &str) -> Result<Self> {
         if name == "auto" {
@@ -81,10 +84,10 @@ impl Path {
     /// Doubles in one vector: 1, 2, 4, 8.
     pub fn lanes(self) -> usize {
         match self {
-            Path::Scalar => 1,
-            Path::Sse2 => 2,
-            Path::Avx2 => 4,
-            Path::Avx512 => 8,
+            SimdPath::Scalar => 1,
+            SimdPath::Sse2 => 2,
+            SimdPath::Avx2 => 4,
+            SimdPath::Avx512 => 8,
         }
     }
 
@@ -92,7 +95,7 @@ impl Path {
     /// chains in flight; one run alone on the scalar path).
     pub fn group(self) -> usize {
         match self {
-            Path::Scalar => 1,
+            SimdPath::Scalar => 1,
             p => 2 * p.lanes(),
         }
     }
@@ -101,21 +104,21 @@ impl Path {
     pub fn available(self) -> bool {
         #[cfg(target_arch = "x86_64")]
         return match self {
-            Path::Scalar | Path::Sse2 => true,
-            Path::Avx2 => isa::Avx2::new().is_some(),
-            Path::Avx512 => isa::Avx512::new().is_some(),
+            SimdPath::Scalar | SimdPath::Sse2 => true,
+            SimdPath::Avx2 => isa::Avx2::new().is_some(),
+            SimdPath::Avx512 => isa::Avx512::new().is_some(),
         };
         #[cfg(not(target_arch = "x86_64"))]
-        return self == Path::Scalar;
+        return self == SimdPath::Scalar;
     }
 
     /// The fastest path this CPU has.
     pub fn best() -> Self {
-        Self::ALL.into_iter().rev().find(|p| p.available()).unwrap_or(Path::Scalar)
+        Self::ALL.into_iter().rev().find(|p| p.available()).unwrap_or(SimdPath::Scalar)
     }
 
     /// The path a batch takes unless told: [`ENV`] if set (an error if it
-    /// names no path, or one this CPU lacks), else [`Path::best`].
+    /// names no path, or one this CPU lacks), else [`SimdPath::best`].
     pub fn from_env() -> Result<Self> {
         match std::env::var(ENV) {
             Ok(name) => Self::parse(name.trim())?.checked(),
@@ -155,7 +158,7 @@ pub(crate) fn batch<R: Record + Send>(
     recs: &mut [R],
     workers: Workers,
     go: &AtomicBool,
-    path: Path,
+    path: SimdPath,
 ) -> Result<Vec<Result<()>>> {
     let path = path.checked()?;
     let go_on = || go.load(Ordering::Relaxed);
@@ -164,10 +167,10 @@ pub(crate) fn batch<R: Record + Send>(
         #[cfg(target_arch = "x86_64")]
         {
             let lanes = match path {
-                Path::Scalar => None,
-                Path::Sse2 => isa::Sse2x2::new().map(|i| units::<4, _, R>(i, setups, ns, recs, &go_on, par)),
-                Path::Avx2 => isa::Avx2x2::new().map(|i| units::<8, _, R>(i, setups, ns, recs, &go_on, par)),
-                Path::Avx512 => isa::Avx512x2::new().map(|i| units::<16, _, R>(i, setups, ns, recs, &go_on, par)),
+                SimdPath::Scalar => None,
+                SimdPath::Sse2 => isa::Sse2x2::new().map(|i| units::<4, _, R>(i, setups, ns, recs, &go_on, par)),
+                SimdPath::Avx2 => isa::Avx2x2::new().map(|i| units::<8, _, R>(i, setups, ns, recs, &go_on, par)),
+                SimdPath::Avx512 => isa::Avx512x2::new().map(|i| units::<16, _, R>(i, setups, ns, recs, &go_on, par)),
             };
             if let Some(done) = lanes {
                 return done;
