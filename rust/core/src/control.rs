@@ -16,7 +16,7 @@ use crate::model::{
     check_state, control_matrices, force, force_range, stiffness, stiffness_band_unchecked, PortGains, State,
 };
 use crate::params::Params;
-use crate::reference::Reference;
+use crate::reference::{RefSample, Reference};
 
 /// How the stiffness degree of freedom is used.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -281,9 +281,6 @@ pub fn check_demands(f_d: f64, df_d: f64, k_d: f64, dk_d: f64) -> Result<()> {
     bounded("dk_d", dk_d, m, "N/(m s)")?;
     Ok(())
 }
-
-/// One sample of a reference: value and its first three time derivatives.
-pub type RefSample = [f64; 4];
 
 /// Outer PD position loop of Sec. VII: makes the force demand
 ///

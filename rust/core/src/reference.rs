@@ -11,8 +11,10 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use crate::control::RefSample;
 use crate::error::{bounded, g, CoreError, Result};
+
+/// One sample of a reference: value and its first three time derivatives.
+pub type RefSample = [f64; 4];
 
 /// Largest |value| any reference may take (in its own unit).
 pub const VALUE_MAX: f64 = 1.0e15;

@@ -17,7 +17,6 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::hint::black_box;
 
-use pneuctl_core::control::RefSample;
 use pneuctl_core::fidelity::{
     Deadband, Fidelity, FidelityPlant, FlowLaw, Friction, HeatTransfer, Leakage, LuGre, Stribeck, Tube, Valve,
     ValveModel,
@@ -28,6 +27,7 @@ use pneuctl_core::lanes::isa::{Avx2, Avx2x2, Avx512, Avx512x2, Isa, Sse2, Sse2x2
 use pneuctl_core::lanes::plant::{Clock, Consts, Group, Inputs, Lags, State as Lanes, Walls};
 use pneuctl_core::model::State;
 use pneuctl_core::plant::{derivative, rk4_step, Input, Plant, Wall};
+use pneuctl_core::reference::RefSample;
 use pneuctl_core::reference::{Reference, Spline};
 use pneuctl_core::sim::{simulate, simulate_batch_here, ForceDemand, Inner, Record, Row, Setup};
 use pneuctl_core::{ContactLaw, FourWayController, ImpedanceLaw, SensorSpec, SimdPath};
