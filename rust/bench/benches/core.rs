@@ -10,6 +10,7 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
+use pneuctl_core::batch::simulate_batch_into_with;
 #[cfg(target_arch = "x86_64")]
 use pneuctl_core::lanes::isa::{Avx2, Avx2x2, Avx512, Avx512x2, Isa, Sse2, Sse2x2, Tables, F};
 #[cfg(target_arch = "x86_64")]
@@ -17,7 +18,7 @@ use pneuctl_core::lanes::plant::{Clock, Consts, Group, Inputs, Lags, State as La
 use pneuctl_core::model::{mass_flow, State};
 use pneuctl_core::plant::{derivative, rk4_step, Input, Plant};
 use pneuctl_core::reference::Reference;
-use pneuctl_core::sim::{simulate, simulate_batch_into_with, ForceDemand, Inner, Setup};
+use pneuctl_core::sim::{simulate, ForceDemand, Setup, ValveController};
 use pneuctl_core::{Mode, Params, PositionController, SimdPath, SlidingModeController};
 
 /// A state inside the stroke, moving, with both chambers between exhaust and supply.
@@ -36,7 +37,7 @@ fn fig4_setup(p: Params) -> Setup {
     Setup {
         plant: p.clone(),
         initial: None,
-        ctrl: Inner::Independent(ctrl),
+        ctrl: ValveController::Independent(ctrl),
         demand: ForceDemand::Position {
             outer: PositionController::new(p, 20.0).expect("valid lambda"),
             x_ref: Reference::sine(0.04, 0.5, 0.0, 0.0).expect("valid sine"),

@@ -10,10 +10,13 @@
 //! Layers: [`params`] (validated, immutable constants), [`model`] (pure
 //! algebra on a `Copy` [`model::State`]), [`plant`] (derivative and RK4),
 //! [`control`] (sliding-mode and position controllers), [`reference`]
-//! (signals with derivatives), [`sim`] (closed loops). No Python here.
+//! (signals with derivatives), [`sim`] (one closed loop), [`lanes`] (runs
+//! side by side in SIMD lanes), [`batch`] (many closed loops, above `sim`
+//! and `lanes`). No Python here.
 
 #![warn(missing_docs)]
 
+pub mod batch;
 pub mod control;
 pub mod error;
 pub mod fidelity;
@@ -29,6 +32,9 @@ pub mod sim;
 pub mod snapshot;
 pub mod vecenv;
 
+pub use batch::{
+    simulate_batch, simulate_batch_here, simulate_batch_into, simulate_batch_into_with, simulate_batch_record,
+};
 pub use control::{
     ContactLatch, ContactLaw, Diagnostics, FourWayController, ImpedanceLaw, Mode, PositionController,
     SlidingModeController,
@@ -40,8 +46,5 @@ pub use params::{ParamValues, Params};
 pub use plant::{FullState, Input, Plant, Wall};
 pub use reference::Reference;
 pub use sensors::{SensorSpec, Sensors};
-pub use sim::{
-    simulate, simulate_batch, simulate_batch_here, simulate_batch_into, simulate_batch_into_with,
-    simulate_batch_record, simulate_polled, ForceDemand, Inner, Record, Row, Setup, Trace,
-};
+pub use sim::{simulate, simulate_polled, ForceDemand, Record, Row, Setup, Trace, ValveController};
 pub use snapshot::Snapshot;

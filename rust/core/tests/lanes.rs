@@ -8,10 +8,11 @@
 
 use std::sync::atomic::AtomicBool;
 
+use pneuctl_core::batch::simulate_batch_into_with;
 use pneuctl_core::model::State;
 use pneuctl_core::plant::Wall;
 use pneuctl_core::reference::{Reference, Spline};
-use pneuctl_core::sim::{simulate, simulate_batch_into_with, ForceDemand, Inner, Setup, Trace};
+use pneuctl_core::sim::{simulate, ForceDemand, Setup, Trace, ValveController};
 use pneuctl_core::{
     ContactLaw, CoreError, FourWayController, ImpedanceLaw, Mode, Params, PositionController, SensorSpec, SimdPath,
     SlidingModeController,
@@ -102,9 +103,11 @@ fn random_setup(r: &mut Rng, duration: f64) -> Setup {
     let mode = [Mode::Track, Mode::MinStiffness, Mode::MaxStiffness][r.pick(3)];
     let ctrl = if r.chance(0.75) {
         let kappa = [r.range(2e3, 8e3), r.range(2e5, 8e5)];
-        Inner::Independent(SlidingModeController::new(model.clone(), kappa, [10.0, 1000.0], mode).expect("valid"))
+        ValveController::Independent(
+            SlidingModeController::new(model.clone(), kappa, [10.0, 1000.0], mode).expect("valid"),
+        )
     } else {
-        Inner::FourWay(FourWayController::new(model.clone(), r.range(2e3, 8e3), 10.0).expect("valid"))
+        ValveController::FourWay(FourWayController::new(model.clone(), r.range(2e3, 8e3), 10.0).expect("valid"))
     };
     let x_w = r.range(-0.01, 0.03);
     let demand = match r.pick(5) {
@@ -222,16 +225,16 @@ fn every_controller_and_law_on_a_wall_is_its_run_alone() {
         let mut s = random_setup(&mut r, 0.3);
         let p = s.plant.clone();
         s.ctrl = match i % 4 {
-            0 => Inner::Independent(
+            0 => ValveController::Independent(
                 SlidingModeController::new(p.clone(), [5e3, 5e5], [10.0, 1e3], Mode::Track).expect("ok"),
             ),
-            1 => Inner::Independent(
+            1 => ValveController::Independent(
                 SlidingModeController::new(p.clone(), [5e3, 5e5], [10.0, 1e3], Mode::MinStiffness).expect("ok"),
             ),
-            2 => Inner::Independent(
+            2 => ValveController::Independent(
                 SlidingModeController::new(p.clone(), [5e3, 5e5], [10.0, 1e3], Mode::MaxStiffness).expect("ok"),
             ),
-            _ => Inner::FourWay(FourWayController::new(p.clone(), 5e3, 10.0).expect("ok")),
+            _ => ValveController::FourWay(FourWayController::new(p.clone(), 5e3, 10.0).expect("ok")),
         };
         s.demand = match i % 3 {
             0 => ForceDemand::Contact(

@@ -17,6 +17,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::hint::black_box;
 
+use pneuctl_core::batch::simulate_batch_here;
 use pneuctl_core::fidelity::{
     Deadband, Fidelity, FidelityPlant, FlowLaw, Friction, HeatTransfer, Leakage, LuGre, Stribeck, Tube, Valve,
     ValveModel,
@@ -29,7 +30,7 @@ use pneuctl_core::model::State;
 use pneuctl_core::plant::{derivative, rk4_step, Input, Plant, Wall};
 use pneuctl_core::reference::RefSample;
 use pneuctl_core::reference::{Reference, Spline};
-use pneuctl_core::sim::{simulate, simulate_batch_here, ForceDemand, Inner, Record, Row, Setup};
+use pneuctl_core::sim::{simulate, ForceDemand, Record, Row, Setup, ValveController};
 use pneuctl_core::{ContactLaw, FourWayController, ImpedanceLaw, SensorSpec, SimdPath};
 use pneuctl_core::{Mode, Params, PositionController, SlidingModeController};
 
@@ -217,7 +218,7 @@ fn setup(duration: f64, demand: ForceDemand, wall: Option<Wall>) -> Setup {
     Setup {
         plant: p.clone(),
         initial: None,
-        ctrl: Inner::Independent(
+        ctrl: ValveController::Independent(
             SlidingModeController::new(p, [5e3, 5e5], [10.0, 1000.0], Mode::Track).expect("valid"),
         ),
         demand,
@@ -272,7 +273,7 @@ fn simulate_with_sensors_lag_and_contact_laws_allocates_independently_of_run_len
     );
     let x0 = Reference::Samples(Spline::new(vec![0.0, 1.0], vec![-0.04, 0.01]).expect("valid"));
     let impedance = ForceDemand::Impedance(ImpedanceLaw::new(p.clone(), x0, 5e3, 300.0, 1.0, 50.0).expect("valid"));
-    let four_way = Inner::FourWay(FourWayController::new(p, 5e3, 10.0).expect("valid"));
+    let four_way = ValveController::FourWay(FourWayController::new(p, 5e3, 10.0).expect("valid"));
     for (name, demand, inner) in [("proposed", contact, None), ("baseline", impedance, Some(four_way))] {
         let make = |duration| {
             let mut s = setup(duration, demand.clone(), Some(wall));
@@ -353,7 +354,7 @@ fn simulate_on_the_full_plant_allocates_independently_of_run_length() {
         let make = |duration| {
             let mut s = setup(duration, position.clone(), wall);
             s.fidelity = full_fidelity(&p, Friction::Stribeck(Stribeck::default()));
-            s.ctrl = Inner::Independent(ctrl.clone());
+            s.ctrl = ValveController::Independent(ctrl.clone());
             s.valve_tau = Some(1.6e-3);
             s
         };

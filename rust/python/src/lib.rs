@@ -64,7 +64,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("DEFAULT_K", control::DEFAULT_K)?;
     m.add("DEFAULT_PHI", control::DEFAULT_PHI)?;
     m.add("MAX_STEPS", pneuctl_core::plant::MAX_STEPS)?;
-    m.add("MAX_RUNS", pneuctl_core::sim::MAX_RUNS)?;
+    m.add("MAX_RUNS", pneuctl_core::batch::MAX_RUNS)?;
     m.add("MAX_SUBSTEPS", pneuctl_core::sim::MAX_SUBSTEPS)?;
     m.add("MAX_RECORDED", pneuctl_core::sim::MAX_RECORDED)?;
     m.add("MAX_THREADS", pneuctl_core::sim::MAX_THREADS)?;

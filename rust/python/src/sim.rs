@@ -12,13 +12,12 @@ use std::sync::atomic::AtomicBool;
 use std::sync::Mutex;
 
 use numpy::{PyArray1, PyArrayMethods, PyUntypedArrayMethods};
+use pneuctl_core::batch::{check_batch_size, simulate_batch_record, MAX_RUNS};
 use pneuctl_core::control::PositionController;
 use pneuctl_core::fidelity::Fidelity;
 use pneuctl_core::plant::Wall;
 use pneuctl_core::sensors::SensorSpec;
-use pneuctl_core::sim::{
-    check_batch_size, simulate_batch_record, simulate_polled, ForceDemand, Inner, Record, Row, Setup, Trace, MAX_RUNS,
-};
+use pneuctl_core::sim::{simulate_polled, ForceDemand, Record, Row, Setup, Trace, ValveController};
 use pneuctl_core::{Mode, Params, Reference, SimdPath, State};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
@@ -36,20 +35,20 @@ use crate::plant::{interrupted, signals_ok, watched};
 
 /// The inner controller given from Python (a snapshot of it: the run works
 /// on its own copy).
-fn inner(obj: &Bound<'_, PyAny>) -> PyResult<Option<Inner>> {
+fn inner(obj: &Bound<'_, PyAny>) -> PyResult<Option<ValveController>> {
     if let Ok(c) = obj.cast::<PySmc>() {
-        return Ok(Some(Inner::Independent(c.get().ctrl()?.clone())));
+        return Ok(Some(ValveController::Independent(c.get().ctrl()?.clone())));
     }
     if let Ok(c) = obj.cast::<PyFourWay>() {
-        return Ok(Some(Inner::FourWay(c.get().inner.clone())));
+        return Ok(Some(ValveController::FourWay(c.get().inner.clone())));
     }
     Ok(None)
 }
 
-fn inner_model(i: &Inner) -> &Params {
+fn inner_model(i: &ValveController) -> &Params {
     match i {
-        Inner::Independent(c) => c.model(),
-        Inner::FourWay(c) => c.model(),
+        ValveController::Independent(c) => c.model(),
+        ValveController::FourWay(c) => c.model(),
     }
 }
 
@@ -206,7 +205,7 @@ fn in_run(i: usize) -> impl Fn(PyErr) -> PyErr {
 
 /// The parsed arguments of a call, shared or per run.
 struct Calls {
-    ctrl: PerRun<Inner>,
+    ctrl: PerRun<ValveController>,
     x_ref: Option<PerRun<Reference>>,
     f_ref: Option<PerRun<Reference>>,
     law: Option<PerRun<ForceDemand>>,
@@ -247,14 +246,15 @@ impl Calls {
         let per_run_ctrl = !self.model_ov.is_empty() || self.k.is_some() || self.phi.is_some();
         if per_run_ctrl {
             match &ctrl {
-                Inner::Independent(c) => {
+                ValveController::Independent(c) => {
                     let m = with_overrides(c.model(), &self.model_ov, i)?;
                     let kappa = self.k.as_ref().map_or(c.kappa(), |r| r[i]);
                     let layer = self.phi.as_ref().map_or(c.phi(), |r| r[i]);
-                    ctrl =
-                        Inner::Independent(pneuctl_core::SlidingModeController::new(m, kappa, layer, c.mode()).py()?);
+                    ctrl = ValveController::Independent(
+                        pneuctl_core::SlidingModeController::new(m, kappa, layer, c.mode()).py()?,
+                    );
                 }
-                Inner::FourWay(_) => {
+                ValveController::FourWay(_) => {
                     return Err(input_error("per-run model, k and phi apply to a SlidingModeController only"));
                 }
             }
@@ -272,7 +272,7 @@ impl Calls {
             (None, None, Some(l)) => l.get(i),
             (None, None, None) => return Err(input_error("no force demand")),
         };
-        let needs_k = matches!(&ctrl, Inner::Independent(c) if c.mode() == Mode::Track);
+        let needs_k = matches!(&ctrl, ValveController::Independent(c) if c.mode() == Mode::Track);
         let k_ref = match &self.k_ref {
             Some(k) => k.get(i),
             None if needs_k => {

@@ -151,7 +151,7 @@ pub(crate) enum Workers {
 
 /// Run `setups` (checked: run i has `ns[i]` controller samples), run i
 /// recording into `recs[i]`, on `workers` (as
-/// [`crate::sim::simulate_batch_into`]) and `path`; each run's result.
+/// [`crate::batch::simulate_batch_into`]) and `path`; each run's result.
 pub(crate) fn batch<R: Record + Send>(
     setups: &[Setup],
     ns: &[usize],
