@@ -8,7 +8,7 @@ use crate::error::{CoreError, Result};
 use crate::lanes::{SimdPath, Workers};
 use crate::model::State;
 
-use crate::sim::*;
+use crate::sim::{Record, Row, Setup, Trace, MAX_RECORDED};
 
 /// Most runs one batch call takes (each run's setup is ~1.4 kB, its result
 /// more): past that, split the sweep.
@@ -34,7 +34,7 @@ pub fn check_batch_size(runs: usize, kept: usize, record_every: usize) -> Result
 }
 
 /// Run independent closed loops in parallel (rayon), each exactly as
-/// [`simulate`] would run it alone (bitwise: the runs share nothing).
+/// [`simulate`](crate::sim::simulate) would run it alone (bitwise: the runs share nothing).
 ///
 /// `threads`: `None` uses rayon's global pool (one thread per core);
 /// `Some(n)` runs on a pool of `n >= 1` threads made for this call.

@@ -3,9 +3,9 @@
 //! `substeps` RK4 steps of the plant. Nothing allocates inside the loop: the
 //! trace is sized before it starts.
 //!
-//! [`setup`] holds what one run needs ([`Setup`]), [`trace`] what it
-//! records ([`Trace`], one [`Row`] per sample, handed to a [`Record`]),
-//! [`run`] the loop itself; batches of runs are [`crate::batch`]'s.
+//! Three files: `setup` holds what one run needs ([`Setup`]), `trace` what
+//! it records ([`Trace`], one [`Row`] per sample, handed to a [`Record`]),
+//! `run` the loop itself; batches of runs are [`crate::batch`]'s.
 
 mod run;
 mod setup;

@@ -9,7 +9,9 @@ use crate::plant::{Actuator, Input, Plant, POLL_STEPS};
 use crate::reference::SinCosMemo;
 use crate::sensors::Sensors;
 
-use super::*;
+use super::setup::Setup;
+use super::trace::{Record, Row, Rows, Trace};
+use super::{ForceDemand, ValveController};
 
 /// The controller side of one run, everything but the plant: its own
 /// sensors, inner controller and force demand (the outer laws keep memory:

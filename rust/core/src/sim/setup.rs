@@ -11,7 +11,8 @@ use crate::plant::{Wall, MAX_STEPS};
 use crate::reference::Reference;
 use crate::sensors::SensorSpec;
 
-use super::*;
+use super::trace::MAX_RECORDED;
+use super::{ForceDemand, ValveController};
 
 /// Everything one closed-loop run needs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -44,7 +45,7 @@ pub struct Setup {
     /// only the final state; long sweeps need not hold every trajectory)
     pub record_every: usize,
     /// the plant's fidelity options (`Default`: all off, the paper's plant;
-    /// any option on runs the loop on [`FidelityPlant`])
+    /// any option on runs the loop on [`FidelityPlant`](crate::fidelity::FidelityPlant))
     pub fidelity: Fidelity,
 }
 
