@@ -12,7 +12,8 @@ use std::time::Duration;
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use pneuctl_core::batch::simulate_batch_into_with;
 #[cfg(target_arch = "x86_64")]
-use pneuctl_core::lanes::isa::{Avx2, Avx2x2, Avx512, Avx512x2, Isa, Sse2, Sse2x2, Tables, F};
+use pneuctl_core::lanes::isa::{Avx2, Avx2x2, Avx512, Avx512x2, Sse2, Sse2x2, Tables, F};
+use pneuctl_core::lanes::kernel::Kernel;
 #[cfg(target_arch = "x86_64")]
 use pneuctl_core::lanes::plant::{Clock, Consts, Group, Inputs, Lags, State as Lanes, Walls};
 use pneuctl_core::model::{mass_flow, State};
@@ -131,7 +132,7 @@ fn bench_sim(c: &mut Criterion) {
 
 /// One controller period of `start`'s runs, `W` at a time, on lane kernel `isa`.
 #[cfg(target_arch = "x86_64")]
-fn kernel<const W: usize, I: Isa<W>>(
+fn kernel<const W: usize, I: Kernel<W>>(
     g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
     name: &str,
     isa: Option<I>,

@@ -23,7 +23,8 @@ use pneuctl_core::fidelity::{
     ValveModel,
 };
 #[cfg(target_arch = "x86_64")]
-use pneuctl_core::lanes::isa::{Avx2, Avx2x2, Avx512, Avx512x2, Isa, Sse2, Sse2x2, Tables, F};
+use pneuctl_core::lanes::isa::{Avx2, Avx2x2, Avx512, Avx512x2, Sse2, Sse2x2, Tables, F};
+use pneuctl_core::lanes::kernel::Kernel;
 #[cfg(target_arch = "x86_64")]
 use pneuctl_core::lanes::plant::{Clock, Consts, Group, Inputs, Lags, State as Lanes, Walls};
 use pneuctl_core::model::State;
@@ -454,7 +455,7 @@ fn vector_env_steps_do_not_allocate() {
 /// One controller period of the lane kernel of `isa` from `states`, valves
 /// either way, walls fixed and moving, lag on half the lanes: no allocation.
 #[cfg(target_arch = "x86_64")]
-fn kernel_does_not_allocate<const W: usize, I: Isa<W>>(name: &str, isa: Option<I>) {
+fn kernel_does_not_allocate<const W: usize, I: Kernel<W>>(name: &str, isa: Option<I>) {
     let Some(isa) = isa else { return };
     let p = Params::with(&[("coulomb_friction", 5.0)]).expect("valid");
     let q = Params::with(&[("kappa", 1.3)]).expect("valid");

@@ -22,6 +22,8 @@
 #[cfg(target_arch = "x86_64")]
 pub mod isa;
 #[cfg(target_arch = "x86_64")]
+pub mod kernel;
+#[cfg(target_arch = "x86_64")]
 pub mod plant;
 #[cfg(target_arch = "x86_64")]
 mod run;
@@ -33,7 +35,7 @@ use rayon::prelude::*;
 use crate::error::{CoreError, Result};
 use crate::sim::{Record, Setup};
 #[cfg(target_arch = "x86_64")]
-use isa::Isa;
+use kernel::Kernel;
 
 /// A batch's SIMD path: how it steps its runs (the instruction set of its
 /// lane kernel, or none).
@@ -213,7 +215,7 @@ fn alone<R: Record + Send>(
 /// other run of its clock), run in parallel (`par`) or one after the other;
 /// each run's result in run order.
 #[cfg(target_arch = "x86_64")]
-fn units<const W: usize, I: Isa<W>, R: Record + Send>(
+fn units<const W: usize, I: Kernel<W>, R: Record + Send>(
     isa: I,
     setups: &[Setup],
     ns: &[usize],
@@ -287,7 +289,8 @@ mod tests {
     //! stops, walls (fixed, moving), valve lag, Coulomb friction, kappa per
     //! lane, and steps that diverge.
 
-    use super::isa::{Avx2, Avx2x2, Avx512, Avx512x2, Isa, Sse2, Sse2x2, Tables, F};
+    use super::isa::{Avx2, Avx2x2, Avx512, Avx512x2, Sse2, Sse2x2, Tables, F};
+    use super::kernel::Kernel;
     use super::plant::{Clock, Consts, Group, Inputs, Lags, State as Lanes, Walls};
     use crate::model::State;
     use crate::plant::{Input, Plant, Wall};
@@ -397,7 +400,7 @@ mod tests {
 
     /// The cases' periods in lanes of `isa`; with `mass` the kernel
     /// integrates the air mass let in (else it reads back as it went in).
-    fn lanes<const W: usize, I: Isa<W>>(isa: I, cs: &[Case], dt: f64, substeps: usize, mass: bool) -> Vec<End> {
+    fn lanes<const W: usize, I: Kernel<W>>(isa: I, cs: &[Case], dt: f64, substeps: usize, mass: bool) -> Vec<End> {
         let mut out = Vec::new();
         for ch in cs.chunks(W) {
             let c = |i: usize| &ch[i.min(ch.len() - 1)];
@@ -445,7 +448,7 @@ mod tests {
         out
     }
 
-    fn check<const W: usize, I: Isa<W>>(name: &str, isa: Option<I>) {
+    fn check<const W: usize, I: Kernel<W>>(name: &str, isa: Option<I>) {
         let Some(isa) = isa else { return };
         let cs = cases(1001);
         for (dt, substeps) in [(1e-4, 10), (5e-4, 3)] {

@@ -15,7 +15,7 @@
 //! it: the vector environment's plants keep it).
 
 // The kernel must be inlined whole into each instruction set's
-// `#[target_feature]` entry point (`isa::Isa::period`).
+// `#[target_feature]` entry point (`kernel::Kernel::period`).
 #![allow(clippy::inline_always)]
 
 use super::isa::{Isa, Tables, F, M};

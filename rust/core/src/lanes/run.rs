@@ -1,8 +1,9 @@
 //! A group of up to `W` runs in lockstep: each lane's controller samples
 //! in scalar code (the run's own [`Controls`], as the scalar loop), the
-//! plant's RK4 substeps of all lanes at once ([`Isa::period`]).
+//! plant's RK4 substeps of all lanes at once ([`Kernel::period`](crate::lanes::kernel::Kernel::period)).
 
-use super::isa::{Isa, Tables, F};
+use super::isa::{Tables, F};
+use super::kernel::Kernel;
 use super::plant::{Clock, Consts, Group, Inputs, Lags, State as Lanes, Walls};
 use crate::error::{CoreError, Result};
 use crate::model::State;
@@ -38,7 +39,7 @@ fn lane_setup(s: &Setup, dt: f64) -> Option<(State, Controls<'_>)> {
 /// leaves the valid states) is run again alone by the scalar loop, which
 /// gives its error (or, should the lane have erred, its result) as the run
 /// would have alone.
-pub(crate) fn run_group<const W: usize, I: Isa<W>, R: Record + ?Sized>(
+pub(crate) fn run_group<const W: usize, I: Kernel<W>, R: Record + ?Sized>(
     isa: I,
     runs: &mut [(&Setup, &mut R)],
     n: usize,

@@ -2,7 +2,7 @@
 //! controller, sensors, reward and autoreset in scalar code, as alone
 //! ([`Env::begin`], [`Env::command`], [`Env::sampled`], [`Env::end`]), and
 //! their plants' RK4 substeps of each controller sample in the lane kernel
-//! ([`Isa::period`]), all lanes at once.
+//! ([`Kernel::period`](crate::lanes::kernel::Kernel::period)), all lanes at once.
 //!
 //! The plants stay the environments' own: each sample's period starts from
 //! every plant's state, valve areas, air mass and clock, and writes the
@@ -14,7 +14,8 @@
 
 use super::{slot, Context, Env, Step, StepOut};
 use crate::error::Result;
-use crate::lanes::isa::{Isa, Tables, F};
+use crate::lanes::isa::{Tables, F};
+use crate::lanes::kernel::Kernel;
 use crate::lanes::plant::{Clock, Consts, Group, Inputs, Lags, State as Lanes, Walls};
 use crate::model::State;
 use crate::plant::{Input, LaneView};
@@ -22,7 +23,7 @@ use crate::plant::{Input, LaneView};
 /// One agent step of `envs` (1 to `W`) with `actions` (2 each) on `isa`,
 /// results into `o` (their rows). Lanes past the last environment step
 /// copies of its plant, written nowhere.
-pub(super) fn step<const W: usize, I: Isa<W>>(
+pub(super) fn step<const W: usize, I: Kernel<W>>(
     isa: I,
     cx: &Context<'_>,
     tables: &Tables,

@@ -14,7 +14,6 @@ use core::arch::x86_64::{
 
 use super::{clamp_rows, Isa, Tables};
 use crate::flow_table::{ROWS, SEGMENTS};
-use crate::lanes::plant::{period, Clock, Group, Inputs, Period, State};
 
 /// 4 lanes on AVX2 (made only where the CPU has it).
 #[derive(Debug, Clone, Copy)]
@@ -25,16 +24,6 @@ impl Avx2 {
     pub fn new() -> Option<Self> {
         is_x86_feature_detected!("avx2").then_some(Self(()))
     }
-}
-
-#[target_feature(enable = "avx2")]
-fn period_avx2<const MASS: bool>(
-    g: &Group<4, Avx2>,
-    s: &mut State<4, Avx2>,
-    u: &Inputs<4, Avx2>,
-    clock: &Clock<4>,
-) -> Period<4, Avx2> {
-    period::<_, _, MASS>(g, s, u, clock)
 }
 
 /// Call an AVX intrinsic through the token that proves AVX2 (which implies AVX).
@@ -197,15 +186,5 @@ impl Isa<4> for Avx2 {
                 _mm256_permute2f128_pd::<0x31>(u0, u2),
             ]
         })
-    }
-    fn period<const MASS: bool>(
-        self,
-        g: &Group<4, Self>,
-        s: &mut State<4, Self>,
-        u: &Inputs<4, Self>,
-        clock: &Clock<4>,
-    ) -> Period<4, Self> {
-        // SAFETY: an `Avx2` exists only if `Avx2::new` found AVX2 on this CPU.
-        unsafe { period_avx2::<MASS>(g, s, u, clock) }
     }
 }

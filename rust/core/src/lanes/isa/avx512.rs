@@ -15,7 +15,6 @@ use core::arch::x86_64::{
 
 use super::{clamp_rows, Isa, Tables};
 use crate::flow_table::{ROWS, SEGMENTS};
-use crate::lanes::plant::{period, Clock, Group, Inputs, Period, State};
 
 /// 8 lanes on AVX-512 F (made only where the CPU has it).
 #[derive(Debug, Clone, Copy)]
@@ -26,16 +25,6 @@ impl Avx512 {
     pub fn new() -> Option<Self> {
         is_x86_feature_detected!("avx512f").then_some(Self(()))
     }
-}
-
-#[target_feature(enable = "avx512f")]
-fn period_avx512<const MASS: bool>(
-    g: &Group<8, Avx512>,
-    s: &mut State<8, Avx512>,
-    u: &Inputs<8, Avx512>,
-    clock: &Clock<8>,
-) -> Period<8, Avx512> {
-    period::<_, _, MASS>(g, s, u, clock)
 }
 
 /// Call an AVX-512 F intrinsic through the token that proves it.
@@ -180,16 +169,6 @@ impl Isa<8> for Avx512 {
             let (r4, r5, r6, r7) = (row(4), row(5), row(6), row(7));
             transpose8(self, [r0, r1, r2, r3, r4, r5, r6, r7])
         })
-    }
-    fn period<const MASS: bool>(
-        self,
-        g: &Group<8, Self>,
-        s: &mut State<8, Self>,
-        u: &Inputs<8, Self>,
-        clock: &Clock<8>,
-    ) -> Period<8, Self> {
-        // SAFETY: an `Avx512` exists only if `Avx512::new` found AVX-512 F on this CPU.
-        unsafe { period_avx512::<MASS>(g, s, u, clock) }
     }
 }
 

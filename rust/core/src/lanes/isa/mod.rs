@@ -7,7 +7,7 @@
 //! the instructions its operations use are there; each operation is one
 //! `core::arch` intrinsic, called through the token. The kernel is inlined
 //! into one `#[target_feature]` function per instruction set
-//! ([`Isa::period`]), where the intrinsics compile to single instructions.
+//! ([`Kernel::period`](super::kernel::Kernel::period)), where the intrinsics compile to single instructions.
 //!
 //! Every operation is one IEEE operation per lane, as the scalar code makes
 //! it (no FMA: none is ever requested, and Rust does not contract).
@@ -36,7 +36,6 @@ pub use avx2::Avx2;
 pub use avx512::Avx512;
 pub use sse2::Sse2;
 
-use super::plant::{period, Clock, Group, Inputs, Period, State};
 use crate::flow_table::{FlowTable, ROWS, SEGMENTS};
 
 /// An instruction set for `W` lanes of f64, proven present by the token.
@@ -99,15 +98,6 @@ pub trait Isa<const W: usize>: Copy + Send + Sync + core::fmt::Debug + 'static {
     /// its ratio table, or of its inverse table where `inverse`
     /// (`flow_table::Segments::eval`).
     fn gather_rows(self, tables: &Tables, first: usize, t: Self::V, inverse: Self::K) -> [Self::V; 7];
-    /// One controller period of the plant in every lane, [`period`],
-    /// compiled for this instruction set.
-    fn period<const MASS: bool>(
-        self,
-        g: &Group<W, Self>,
-        s: &mut State<W, Self>,
-        u: &Inputs<W, Self>,
-        clock: &Clock<W>,
-    ) -> Period<W, Self>;
 }
 
 /// `W` doubles on instruction set `I`.
@@ -399,7 +389,7 @@ fn clamp_rows<const W: usize>(bits: [u64; W]) -> [usize; W] {
 /// chains are in flight (a run's plant step is a chain of dependent
 /// operations; one vector of runs leaves the core waiting on latencies).
 macro_rules! pair {
-    ($(#[$doc:meta])* $name:ident, $inner:ident, $w:literal, $w2:literal, $feature:literal, $entry:ident) => {
+    ($(#[$doc:meta])* $name:ident, $inner:ident, $w:literal, $w2:literal) => {
         $(#[$doc])*
         #[derive(Debug, Clone, Copy)]
         pub struct $name($inner);
@@ -409,16 +399,6 @@ macro_rules! pair {
             pub fn new() -> Option<Self> {
                 $inner::new().map(Self)
             }
-        }
-
-        #[target_feature(enable = $feature)]
-        fn $entry<const MASS: bool>(
-            g: &Group<$w2, $name>,
-            s: &mut State<$w2, $name>,
-            u: &Inputs<$w2, $name>,
-            clock: &Clock<$w2>,
-        ) -> Period<$w2, $name> {
-            period::<_, _, MASS>(g, s, u, clock)
         }
 
         impl Isa<$w2> for $name {
@@ -529,25 +509,19 @@ macro_rules! pair {
                 let hi = self.0.gather_rows(tables, first + $w, t[1], inverse[1]);
                 core::array::from_fn(|k| [lo[k], hi[k]])
             }
-            fn period<const MASS: bool>(
-self, g: &Group<$w2, Self>, s: &mut State<$w2, Self>, u: &Inputs<$w2, Self>, clock: &Clock<$w2>) -> Period<$w2, Self> {
-                // SAFETY: a pair exists only if its inner instruction set's
-                // `new` found it on this CPU.
-                unsafe { $entry::<MASS>(g, s, u, clock) }
-            }
         }
     };
 }
 
 pair!(
     /// 16 lanes on AVX-512 F, two vectors at a time.
-    Avx512x2, Avx512, 8, 16, "avx512f", period_avx512x2
+    Avx512x2, Avx512, 8, 16
 );
 pair!(
     /// 8 lanes on AVX2, two vectors at a time.
-    Avx2x2, Avx2, 4, 8, "avx2", period_avx2x2
+    Avx2x2, Avx2, 4, 8
 );
 pair!(
     /// 4 lanes on SSE2, two vectors at a time.
-    Sse2x2, Sse2, 2, 4, "sse2", period_sse2x2
+    Sse2x2, Sse2, 2, 4
 );

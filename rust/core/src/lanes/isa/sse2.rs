@@ -11,7 +11,6 @@ use core::arch::x86_64::{
 };
 
 use super::{clamp_rows, gather_lanes, Isa, Tables};
-use crate::lanes::plant::{period, Clock, Group, Inputs, Period, State};
 
 /// 2 lanes on SSE2, the x86-64 baseline: always there.
 #[derive(Debug, Clone, Copy)]
@@ -132,16 +131,6 @@ impl Isa<2> for Sse2 {
     #[inline(always)]
     fn gather_rows(self, tables: &Tables, first: usize, t: __m128d, inverse: __m128d) -> [__m128d; 7] {
         gather_lanes(self, tables, first, t, inverse)
-    }
-    #[inline(never)]
-    fn period<const MASS: bool>(
-        self,
-        g: &Group<2, Self>,
-        s: &mut State<2, Self>,
-        u: &Inputs<2, Self>,
-        clock: &Clock<2>,
-    ) -> Period<2, Self> {
-        period::<_, _, MASS>(g, s, u, clock)
     }
 }
 
