@@ -34,24 +34,26 @@
 //! controller, sensors and reward stay scalar code, one per lane, and its
 //! plant's RK4 substeps go through the lane kernel, bitwise as alone.
 
+mod buffers;
+mod env;
 #[cfg(target_arch = "x86_64")]
 mod lanes;
+mod spec;
+
+use buffers::{slot, step_out, Step};
+pub use buffers::{StepBuffers, StepOut};
+pub use env::{flag, Env};
+use spec::count;
+pub use spec::{Autoreset, DemandSpec, EnvSpec, Kind, Randomize, Target, Task};
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use rand::{Rng, RngCore, SeedableRng};
-use rand_xoshiro::Xoshiro256PlusPlus;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::control::SlidingModeController;
-use crate::error::{at_most, bounded, g, positive_at_most, CoreError, Result};
-use crate::lanes::Path;
-use crate::model::{check_initial_state, State};
-use crate::params::Params;
-use crate::plant::{Input, Plant, ValveLag, Wall};
-use crate::reference::Reference;
-use crate::sensors::{SensorSpec, Sensors};
+use crate::error::{CoreError, Result};
+use crate::lanes::SimdPath;
+use crate::plant::Plant;
 
 /// Observation entries scale: velocity, m/s per unit.
 pub const V_SCALE: f64 = 0.5;
@@ -78,671 +80,6 @@ pub const RANDOMIZABLE: [&str; 4] = ["mass", "damping", "coulomb_friction", "dis
 /// Environments per rayon task (below that the batch runs serially).
 const CHUNK: usize = 16;
 
-/// What the agent's action means.
-// One value per batch, never moved in the loop: boxing the large variant buys nothing.
-#[allow(clippy::large_enum_variant)]
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub enum Kind {
-    /// The two signed valve areas, normalised: `A_v = a A_v,max`, a in [-1, 1]².
-    Valves,
-    /// Demands of the sliding-mode controller that runs inside.
-    Demand(DemandSpec),
-}
-
-/// The force/stiffness setting: the agent sets (F_d, K_d), the controller
-/// of Eqs. (30)-(32) runs at `dt_control` on its own model.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct DemandSpec {
-    /// the controller (its model may differ from the plant's)
-    pub ctrl: SlidingModeController,
-    /// controller samples per agent step
-    pub control_per_step: usize,
-    /// the action is the demands' rates (integrated inside), not the demands
-    pub rates: bool,
-    /// F_d range `[lo, hi]`, N: a = -1 ... 1 maps onto it (value mode), and F_d is clipped to it
-    pub force: (f64, f64),
-    /// K_d range `[lo, hi]`, N/m
-    pub stiffness: (f64, f64),
-    /// |dF_d/dt| at |a| = 1 (rate mode), N/s
-    pub force_rate: f64,
-    /// |dK_d/dt| at |a| = 1 (rate mode), N/(m s)
-    pub stiffness_rate: f64,
-}
-
-/// The reference of the position task.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub enum Target {
-    /// The same reference every episode (the Fig. 4 sine by default).
-    Given(Reference),
-    /// A random smooth reference per episode: three sines whose amplitudes
-    /// add up to `amplitude` (m), frequencies uniform in `freq` (Hz),
-    /// phases uniform in [0, 2π).
-    Random {
-        /// Σ a_j, m (so |x_d| <= amplitude)
-        amplitude: f64,
-        /// frequency range, Hz
-        freq: (f64, f64),
-    },
-}
-
-/// The task: what is tracked and rewarded.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub enum Task {
-    /// Track x_d(t).
-    Position(Target),
-    /// Press on a wall with the contact force F_c.
-    Contact {
-        /// wall position x_w, m
-        x_wall: f64,
-        /// wall stiffness K_env, N/m (drawn per episode when randomised)
-        k_env: f64,
-        /// wall damping ratio ζ_env: `B_env = 2 ζ_env sqrt(K_env M)`
-        zeta_env: f64,
-        /// F_c range, N (drawn uniformly per episode; lo = hi: fixed)
-        f_c: (f64, f64),
-    },
-}
-
-/// Uniform ranges drawn per episode (lo = hi: fixed at that value).
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-pub struct Randomize {
-    /// (parameter keyword of [`RANDOMIZABLE`], lo, hi) of the plant
-    pub params: Vec<(String, f64, f64)>,
-    /// valve time constant τ range, s
-    pub valve_time_constant: Option<(f64, f64)>,
-    /// K_env range, N/m (drawn log-uniformly)
-    pub k_env: Option<(f64, f64)>,
-}
-
-/// How a finished environment of a batch starts its next episode
-/// (gymnasium's `AutoresetMode`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub enum Autoreset {
-    /// The step after the one that ended the episode resets it (its action
-    /// ignored, reward 0, neither terminated nor truncated).
-    NextStep,
-    /// The step that ends the episode resets it at once and returns the
-    /// new episode's first observation; the last one goes to `final_obs`.
-    SameStep,
-    /// Never: a finished environment must be reset by the caller.
-    Disabled,
-}
-
-impl Autoreset {
-    /// Parse "next_step", "same_step" or "disabled".
-    pub fn parse(s: &str) -> Result<Self> {
-        match s {
-            "next_step" => Ok(Self::NextStep),
-            "same_step" => Ok(Self::SameStep),
-            "disabled" => Ok(Self::Disabled),
-            _ => Err(CoreError::InvalidChoice {
-                name: "autoreset_mode",
-                given: s.to_string(),
-                choices: "\"next_step\", \"same_step\", \"disabled\"",
-            }),
-        }
-    }
-}
-
-/// Everything the environments of a batch share.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct EnvSpec {
-    /// the plant's nominal parameters (randomised per episode by `randomize`)
-    pub params: Params,
-    /// what the action commands
-    pub kind: Kind,
-    /// what is tracked and rewarded
-    pub task: Task,
-    /// controller sample period, s (valve command held over it)
-    pub dt_control: f64,
-    /// RK4 steps per controller sample
-    pub substeps: usize,
-    /// agent steps after which an episode is truncated
-    pub max_episode_steps: u64,
-    /// the sensors (None: the exact state is observed)
-    pub sensors: Option<SensorSpec>,
-    /// valve spool time constant, s (None: ideal valves)
-    pub valve_time_constant: Option<f64>,
-    /// range of the initial position (at rest, F = 0), m
-    pub initial_x: (f64, f64),
-    /// domain randomisation
-    pub randomize: Randomize,
-    /// tracking error scale e_s of the reward (m, or N for contact), within
-    /// [`ERROR_SCALE_MIN`, 1e9]
-    pub error_scale: f64,
-    /// weight c of the action cost c ‖a‖²/2
-    pub action_cost: f64,
-    /// reward taken off at a termination (end stop, divergence)
-    pub termination_penalty: f64,
-}
-
-fn range(name: &str, r: (f64, f64), lo: f64, hi: f64, unit: &str) -> Result<()> {
-    crate::error::within(name, r.0, lo, hi, unit)?;
-    crate::error::within(name, r.1, lo, hi, unit)?;
-    if r.0 > r.1 {
-        return Err(CoreError::arg(name, r.0, format!("<= the range's upper end {}", g(r.1))));
-    }
-    Ok(())
-}
-
-fn count(name: &str, n: usize, max: usize) -> Result<usize> {
-    if n == 0 || n > max {
-        return Err(CoreError::arg(name, n as f64, format!("an integer within [1, {}]", g(max as f64))));
-    }
-    Ok(n)
-}
-
-impl EnvSpec {
-    /// Check every field (the parts were checked when built).
-    pub fn check(&self) -> Result<()> {
-        positive_at_most("dt_control", self.dt_control, 1.0, "s")?;
-        count("substeps", self.substeps, 1000)?;
-        if self.max_episode_steps == 0 || self.max_episode_steps > 1_000_000_000 {
-            return Err(CoreError::arg(
-                "max_episode_steps",
-                self.max_episode_steps as f64,
-                "an integer within [1, 1e9]",
-            ));
-        }
-        if let Some(sp) = &self.sensors {
-            sp.check()?;
-        }
-        if let Some(tau) = self.valve_time_constant {
-            positive_at_most("valve_time_constant", tau, ValveLag::TAU_MAX, "s")?;
-        }
-        let h = self.params.half_stroke();
-        range("initial_x", self.initial_x, -h, h, "m")?;
-        crate::error::within("error_scale", self.error_scale, ERROR_SCALE_MIN, 1.0e9, "")?;
-        at_most("action_cost", self.action_cost, 1.0e9, "")?;
-        at_most("termination_penalty", self.termination_penalty, 1.0e12, "")?;
-        match &self.task {
-            Task::Position(Target::Given(r)) => {
-                let (lo, hi) = r.range();
-                bounded("reference", lo, 1.0e3, "m")?;
-                bounded("reference", hi, 1.0e3, "m")?;
-            }
-            Task::Position(Target::Random { amplitude, freq }) => {
-                positive_at_most("reference_amplitude", *amplitude, h, "m")?;
-                range("reference_freq", *freq, 1.0e-6, 1.0e3, "Hz")?;
-            }
-            Task::Contact { x_wall, k_env, zeta_env, f_c } => {
-                crate::error::within("x_wall", *x_wall, -h, h, "m")?;
-                positive_at_most("k_env", *k_env, Wall::K_MAX, "N/m")?;
-                at_most("zeta_env", *zeta_env, 100.0, "")?;
-                range("f_c", *f_c, -1.0e6, 1.0e6, "N")?;
-                if self.initial_x.1 >= *x_wall {
-                    return Err(CoreError::arg("initial_x", self.initial_x.1, format!("< x_wall = {} m", g(*x_wall))));
-                }
-            }
-        }
-        if let Kind::Demand(d) = &self.kind {
-            d.ctrl.validate()?;
-            count("control_per_step", d.control_per_step, 1000)?;
-            range("force_range", d.force, -1.0e6, 1.0e6, "N")?;
-            range("stiffness_range", d.stiffness, 0.0, 1.0e9, "N/m")?;
-            positive_at_most("force_rate", d.force_rate, 1.0e9, "N/s")?;
-            positive_at_most("stiffness_rate", d.stiffness_rate, 1.0e12, "N/(m s)")?;
-            if !(d.force.0 < d.force.1 && d.stiffness.0 < d.stiffness.1) {
-                return Err(CoreError::arg("force_range", d.force.0, "a range with lo < hi (and so stiffness_range)"));
-            }
-        }
-        if self.substeps * self.control_per_step() > MAX_WORK {
-            return Err(CoreError::arg(
-                "substeps",
-                self.substeps as f64,
-                format!("small enough that substeps x control_per_step <= {MAX_WORK}"),
-            ));
-        }
-        self.check_randomize()
-    }
-
-    fn check_randomize(&self) -> Result<()> {
-        let r = &self.randomize;
-        for (name, lo, hi) in &r.params {
-            if !RANDOMIZABLE.contains(&name.as_str()) {
-                return Err(CoreError::UnknownParameter {
-                    name: format!("randomize[{name:?}]"),
-                    known: format!("{}, valve_time_constant, k_env", RANDOMIZABLE.join(", ")),
-                });
-            }
-            if lo.partial_cmp(hi) == Some(core::cmp::Ordering::Greater) || !lo.is_finite() || !hi.is_finite() {
-                return Err(CoreError::arg(format!("randomize[{name:?}]"), *lo, format!("<= {}", g(*hi))));
-            }
-            // Each randomisable parameter is bounded alone: both ends valid means every draw is.
-            for v in [*lo, *hi] {
-                let mut values = *self.params.values();
-                values.set(name, v)?;
-                Params::new(values)?;
-            }
-        }
-        if let Some(t) = r.valve_time_constant {
-            range("randomize[\"valve_time_constant\"]", t, f64::MIN_POSITIVE, ValveLag::TAU_MAX, "s")?;
-        }
-        if let Some(k) = r.k_env {
-            if !matches!(self.task, Task::Contact { .. }) {
-                return Err(CoreError::arg("randomize[\"k_env\"]", k.0, "given with the contact task only"));
-            }
-            range("randomize[\"k_env\"]", k, f64::MIN_POSITIVE, Wall::K_MAX, "N/m")?;
-        }
-        Ok(())
-    }
-
-    /// Controller samples per agent step (1 with valve commands).
-    pub fn control_per_step(&self) -> usize {
-        match &self.kind {
-            Kind::Valves => 1,
-            Kind::Demand(d) => d.control_per_step,
-        }
-    }
-
-    /// Entries of an observation.
-    pub fn obs_dim(&self) -> usize {
-        match self.kind {
-            Kind::Valves => OBS_VALVES,
-            Kind::Demand(_) => OBS_DEMAND,
-        }
-    }
-
-    /// RK4 steps one agent step takes.
-    pub fn work(&self) -> usize {
-        self.substeps * self.control_per_step()
-    }
-}
-
-/// Why an episode ended, bit flags of [`VecEnv::step`]'s `flags`.
-pub mod flag {
-    /// the piston touched an end stop (|x| >= L/2)
-    pub const END_STOP: u8 = 1;
-    /// the integration diverged (or the controller refused the measured state)
-    pub const DIVERGED: u8 = 2;
-    /// truncated at max_episode_steps
-    pub const TIME_LIMIT: u8 = 4;
-    /// this step reset the environment (next-step autoreset: the action was ignored)
-    pub const RESET: u8 = 8;
-}
-
-/// One environment: its generator, its episode's plant, sensors and
-/// controller, and where the episode is.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Env {
-    rng: Xoshiro256PlusPlus,
-    /// the generator was seeded (by a reset with a seed)
-    seeded: bool,
-    /// an episode has started
-    started: bool,
-    /// the episode ended (terminated or truncated)
-    done: bool,
-    plant: Plant,
-    sensors: Option<Sensors>,
-    ctrl: Option<SlidingModeController>,
-    /// the random reference's terms [a_j, ω_j, φ_j]
-    sines: [[f64; 3]; 3],
-    /// the contact force of the episode, N
-    f_c: f64,
-    /// the demands (F_d N, K_d N/m)
-    demand: [f64; 2],
-    /// the last measurement (x, v̂, p_a, p_b) and load cell F_env (N)
-    meas: [f64; 5],
-    /// agent steps in the episode
-    steps: u64,
-}
-
-/// A uniform draw in [lo, hi].
-fn uniform(rng: &mut Xoshiro256PlusPlus, r: (f64, f64)) -> f64 {
-    let u: f64 = rng.random();
-    r.0 + (r.1 - r.0) * u
-}
-
-impl Env {
-    fn new(spec: &EnvSpec) -> Result<Self> {
-        Ok(Self {
-            rng: Xoshiro256PlusPlus::seed_from_u64(0),
-            seeded: false,
-            started: false,
-            done: true,
-            plant: Plant::new(spec.params.clone(), spec.dt_control / spec.substeps as f64, None)?,
-            sensors: None,
-            ctrl: None,
-            sines: [[0.0; 3]; 3],
-            f_c: 0.0,
-            demand: [0.0; 2],
-            meas: [0.0; 5],
-            steps: 0,
-        })
-    }
-
-    /// The reference and its rate at the plant's present time: x_d (m) and
-    /// ẋ_d (m/s), or F_c (N) and 0.
-    fn reference(&self, spec: &EnvSpec) -> [f64; 2] {
-        let t = self.plant.t();
-        match &spec.task {
-            Task::Position(Target::Given(r)) => {
-                let s = r.eval(t);
-                [s[0], s[1]]
-            }
-            Task::Position(Target::Random { .. }) => {
-                let mut out = [0.0; 2];
-                for [a, w, phi] in self.sines {
-                    let (s, c) = (w * t + phi).sin_cos();
-                    out[0] += a * s;
-                    out[1] += a * w * c;
-                }
-                out
-            }
-            Task::Contact { .. } => [self.f_c, 0.0],
-        }
-    }
-
-    /// Start a new episode (reseeding the generator first when `seed` is given).
-    fn reset(&mut self, spec: &EnvSpec, seed: Option<u64>) -> Result<()> {
-        if let Some(s) = seed {
-            self.rng = Xoshiro256PlusPlus::seed_from_u64(s);
-            self.seeded = true;
-        }
-        if !self.seeded {
-            return Err(CoreError::arg("seed", 0.0, "given at the first reset of each environment"));
-        }
-        let rng = &mut self.rng;
-        let params = if spec.randomize.params.is_empty() {
-            spec.params.clone()
-        } else {
-            let mut v = *spec.params.values();
-            for (name, lo, hi) in &spec.randomize.params {
-                v.set(name, uniform(rng, (*lo, *hi)))?;
-            }
-            Params::new(v)?
-        };
-        let tau = match spec.randomize.valve_time_constant {
-            Some(r) => Some(uniform(rng, r)),
-            None => spec.valve_time_constant,
-        };
-        let x0 = uniform(rng, spec.initial_x);
-        let mut wall = None;
-        match &spec.task {
-            Task::Position(Target::Given(_)) => {}
-            Task::Position(Target::Random { amplitude, freq }) => {
-                let w: [f64; 3] = [rng.random(), rng.random(), rng.random()];
-                let total = (w[0] + w[1] + w[2]).max(f64::MIN_POSITIVE);
-                for (j, term) in self.sines.iter_mut().enumerate() {
-                    let f = uniform(rng, *freq);
-                    let phi = uniform(rng, (0.0, 2.0 * core::f64::consts::PI));
-                    *term = [amplitude * w[j] / total, 2.0 * core::f64::consts::PI * f, phi];
-                }
-            }
-            Task::Contact { x_wall, k_env, zeta_env, f_c } => {
-                self.f_c = uniform(rng, *f_c);
-                let k = match spec.randomize.k_env {
-                    Some((lo, hi)) => (lo.ln() + (hi.ln() - lo.ln()) * rng.random::<f64>()).exp().clamp(lo, hi),
-                    None => *k_env,
-                };
-                wall = Some(Wall::new(*x_wall, k, 2.0 * zeta_env * (k * params.m).sqrt())?);
-            }
-        }
-        let sensor_seed = rng.next_u64();
-        let mut s0 = State::rest(&params);
-        s0.x = x0;
-        check_initial_state(&params, &s0)?;
-        self.plant = Plant::new(params, spec.dt_control / spec.substeps as f64, Some(s0))?;
-        self.plant.set_wall(wall);
-        self.plant.set_valve_lag(tau)?;
-        self.sensors =
-            spec.sensors.map(|sp| Sensors::new(SensorSpec { seed: sensor_seed, ..sp }, spec.dt_control)).transpose()?;
-        match &spec.kind {
-            Kind::Valves => self.ctrl = None,
-            Kind::Demand(d) => {
-                self.ctrl = Some(d.ctrl.clone());
-                self.demand = [0.0_f64.clamp(d.force.0, d.force.1), 0.5 * (d.stiffness.0 + d.stiffness.1)];
-            }
-        }
-        self.steps = 0;
-        self.started = true;
-        self.done = false;
-        self.measure();
-        Ok(())
-    }
-
-    /// Read the plant through the sensors into `meas`.
-    fn measure(&mut self) {
-        let s = self.plant.state();
-        let f_env = self.plant.wall().map_or(0.0, |w| w.force(s.x, s.v, self.plant.t()));
-        let (m, f) = match self.sensors.as_mut() {
-            Some(sn) => {
-                let r = sn.measure(&s, f_env);
-                (r.state, r.f_env)
-            }
-            None => (s, f_env),
-        };
-        self.meas = [m.x, m.v, m.p_a, m.p_b, f];
-    }
-
-    /// The observation (see [`VecEnv`]), clipped to ±[`OBS_BOUND`].
-    fn observe(&self, spec: &EnvSpec, obs: &mut [f32]) {
-        let p = &spec.params;
-        let h = p.half_stroke();
-        let r = self.reference(spec);
-        let (r0, r1) = match spec.task {
-            Task::Position(_) => (r[0] / h, r[1] / V_SCALE),
-            Task::Contact { .. } => (r[0] / F_SCALE, r[1] / F_SCALE),
-        };
-        let m = &self.meas;
-        let mut o = [m[0] / h, m[1] / V_SCALE, m[2] / p.p_s, m[3] / p.p_s, m[4] / F_SCALE, r0, r1, 0.0, 0.0];
-        if let Kind::Demand(d) = &spec.kind {
-            let norm = |v: f64, (lo, hi): (f64, f64)| (2.0 * v - (lo + hi)) / (hi - lo);
-            o[7] = norm(self.demand[0], d.force);
-            o[8] = norm(self.demand[1], d.stiffness);
-        }
-        for (dst, v) in obs.iter_mut().zip(o) {
-            // NaN cannot reach here (the plant refuses non-finite states); clamp keeps the box.
-            *dst = v.clamp(-OBS_BOUND, OBS_BOUND) as f32;
-        }
-    }
-
-    /// The true tracking error at the present sample: x - x_d (m) or F_env - F_c (N).
-    fn error(&self, spec: &EnvSpec) -> f64 {
-        let s = self.plant.state();
-        let r = self.reference(spec);
-        match spec.task {
-            Task::Position(_) => s.x - r[0],
-            Task::Contact { .. } => self.plant.wall().map_or(0.0, |w| w.force(s.x, s.v, self.plant.t())) - r[0],
-        }
-    }
-
-    /// Start an agent step with `a` (finite): the action clipped to
-    /// [-1, 1] and, with the force/stiffness kind, the demands it sets.
-    fn begin(&mut self, spec: &EnvSpec, a: [f64; 2]) -> Step {
-        let a = [a[0].clamp(-1.0, 1.0), a[1].clamp(-1.0, 1.0)];
-        let mut rate = [0.0; 2];
-        if let Kind::Demand(d) = &spec.kind {
-            rate = [a[0] * d.force_rate, a[1] * d.stiffness_rate];
-            if !d.rates {
-                let value = |v: f64, (lo, hi): (f64, f64)| 0.5 * (lo + hi) + 0.5 * (hi - lo) * v;
-                self.demand = [value(a[0], d.force), value(a[1], d.stiffness)];
-            }
-        }
-        Step { a, rate, told: [0.0; 2], flags: 0 }
-    }
-
-    /// The input of the step's next controller sample: the valve command
-    /// (the action, or the controller's on the last measurement) through
-    /// the sensors' delay, m^2. None when there is no sample to take (the
-    /// controller refused the measured state: the run has diverged).
-    fn command(&mut self, spec: &EnvSpec, st: &mut Step) -> Option<Input> {
-        let cmd = match &spec.kind {
-            Kind::Valves => [st.a[0] * spec.params.a_v_max, st.a[1] * spec.params.a_v_max],
-            Kind::Demand(d) => {
-                // The rate the controller is told: zero where the demand sits clipped.
-                let held = |v: f64, r: f64, (lo, hi): (f64, f64)| {
-                    if (v >= hi && r > 0.0) || (v <= lo && r < 0.0) {
-                        0.0
-                    } else {
-                        r
-                    }
-                };
-                st.told = if d.rates {
-                    [held(self.demand[0], st.rate[0], d.force), held(self.demand[1], st.rate[1], d.stiffness)]
-                } else {
-                    [0.0, 0.0]
-                };
-                let m = State::new(self.meas[0], self.meas[1], self.meas[2], self.meas[3]);
-                let ctrl = self.ctrl.as_mut()?;
-                let Ok(cmd) = ctrl.step(&m, self.demand[0], st.told[0], self.demand[1], st.told[1]) else {
-                    st.flags |= flag::DIVERGED;
-                    return None;
-                };
-                cmd
-            }
-        };
-        let applied = match self.sensors.as_mut() {
-            Some(sn) => sn.delay_command(cmd),
-            None => cmd,
-        };
-        Some(Input { area_a: applied[0], area_b: applied[1], f_ext: 0.0 })
-    }
-
-    /// After the plant took a sample's `substeps` (`diverged`: it left the
-    /// valid states): a new measurement, the flags, the demands' rates
-    /// integrated. Whether the step takes another sample (nothing went wrong).
-    fn sampled(&mut self, spec: &EnvSpec, st: &mut Step, diverged: bool) -> bool {
-        self.measure();
-        if diverged {
-            st.flags |= flag::DIVERGED;
-        }
-        if self.plant.state().x.abs() >= spec.params.half_stroke() {
-            st.flags |= flag::END_STOP;
-        }
-        if let Kind::Demand(d) = &spec.kind {
-            if d.rates {
-                let (t, [df, dk]) = (spec.dt_control, st.told);
-                self.demand[0] = (self.demand[0] + df * t).clamp(d.force.0, d.force.1);
-                self.demand[1] = (self.demand[1] + dk * t).clamp(d.stiffness.0, d.stiffness.1);
-            }
-        }
-        st.flags == 0
-    }
-
-    /// End an agent step: (reward, terminated, truncated, flags).
-    fn end(&mut self, spec: &EnvSpec, st: Step) -> (f64, bool, bool, u8) {
-        let (a, mut flags) = (st.a, st.flags);
-        self.steps += 1;
-        if self.plant.state().x.abs() >= spec.params.half_stroke() {
-            flags |= flag::END_STOP;
-        }
-        let e = self.error(spec) / spec.error_scale;
-        let mut reward = -(e * e) - spec.action_cost * 0.5 * (a[0] * a[0] + a[1] * a[1]);
-        let terminated = flags & (flag::END_STOP | flag::DIVERGED) != 0;
-        if terminated {
-            reward -= spec.termination_penalty;
-        }
-        let truncated = !terminated && self.steps >= spec.max_episode_steps;
-        if truncated {
-            flags |= flag::TIME_LIMIT;
-        }
-        self.done = terminated || truncated;
-        (reward, terminated, truncated, flags)
-    }
-
-    /// One agent step with `a` (finite, clipped to [-1, 1]), one run alone:
-    /// `control_per_step` controller samples (one with valve commands), each
-    /// held over `substeps` RK4 steps, until one goes wrong; returns
-    /// (reward, terminated, truncated, flags).
-    fn advance(&mut self, spec: &EnvSpec, a: [f64; 2]) -> (f64, bool, bool, u8) {
-        let mut st = self.begin(spec, a);
-        for _ in 0..spec.control_per_step() {
-            let Some(u) = self.command(spec, &mut st) else { break };
-            let diverged = self.plant.step_unchecked(&u, spec.substeps).is_err();
-            if !self.sampled(spec, &mut st, diverged) {
-                break;
-            }
-        }
-        self.end(spec, st)
-    }
-}
-
-/// An agent step under way in one environment.
-#[derive(Debug, Clone, Copy)]
-struct Step {
-    /// the action, clipped to [-1, 1]
-    a: [f64; 2],
-    /// the demands' rates the action asks (force/stiffness kind, rate action), N/s and N/(m s)
-    rate: [f64; 2],
-    /// the rates the controller was told at the last sample
-    told: [f64; 2],
-    /// what went wrong so far ([`flag`] bits)
-    flags: u8,
-}
-
-/// One environment's slots of the step's output buffers.
-struct Slot<'a> {
-    obs: &'a mut [f32],
-    final_obs: &'a mut [f32],
-    reward: &'a mut f64,
-    terminated: &'a mut bool,
-    truncated: &'a mut bool,
-    flags: &'a mut u8,
-}
-
-/// The caller's output buffers of [`VecEnv::step`], one entry (or one row
-/// of `obs_dim`) per environment.
-pub struct StepOut<'a> {
-    /// observations, N x obs_dim
-    pub obs: &'a mut [f32],
-    /// the last observation of an episode that same-step autoreset ended
-    /// (rows of other environments untouched), N x obs_dim
-    pub final_obs: &'a mut [f32],
-    /// rewards, N
-    pub reward: &'a mut [f64],
-    /// terminated, N
-    pub terminated: &'a mut [bool],
-    /// truncated, N
-    pub truncated: &'a mut [bool],
-    /// [`flag`] bits, N
-    pub flags: &'a mut [u8],
-}
-
-/// Owned buffers for [`VecEnv::step`] (allocated once; a caller that
-/// steps in a loop keeps one and hands out [`StepBuffers::out`] each step).
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct StepBuffers {
-    /// observations, N x obs_dim
-    pub obs: Vec<f32>,
-    /// same-step autoreset's last observations, N x obs_dim
-    pub final_obs: Vec<f32>,
-    /// rewards, N
-    pub reward: Vec<f64>,
-    /// terminated, N
-    pub terminated: Vec<bool>,
-    /// truncated, N
-    pub truncated: Vec<bool>,
-    /// [`flag`] bits, N
-    pub flags: Vec<u8>,
-}
-
-impl StepBuffers {
-    /// Zeroed buffers for `n` environments of `obs_dim` observation entries.
-    pub fn new(n: usize, obs_dim: usize) -> Self {
-        Self {
-            obs: vec![0.0; n * obs_dim],
-            final_obs: vec![0.0; n * obs_dim],
-            reward: vec![0.0; n],
-            terminated: vec![false; n],
-            truncated: vec![false; n],
-            flags: vec![0; n],
-        }
-    }
-
-    /// The buffers as a step's output.
-    pub fn out(&mut self) -> StepOut<'_> {
-        StepOut {
-            obs: &mut self.obs,
-            final_obs: &mut self.final_obs,
-            reward: &mut self.reward,
-            terminated: &mut self.terminated,
-            truncated: &mut self.truncated,
-            flags: &mut self.flags,
-        }
-    }
-}
-
 /// N environments sharing one [`EnvSpec`], stepped together.
 ///
 /// Observation (f32, each clipped to ±[`OBS_BOUND`]): measured x/(L/2),
@@ -759,7 +96,7 @@ pub struct VecEnv {
     /// a step was interrupted part way: every environment must be reset
     broken: bool,
     /// how the plants step: one at a time, or groups in SIMD lanes
-    simd: Path,
+    simd: SimdPath,
     /// the flow table's rows as the lane kernel reads them
     tables: LaneTables,
 }
@@ -771,7 +108,7 @@ struct VecEnvData {
     autoreset: Autoreset,
     envs: Vec<Env>,
     broken: bool,
-    simd: Path,
+    simd: SimdPath,
 }
 
 /// The rows of the batch's flow table laid out for the lane kernel
@@ -833,7 +170,7 @@ impl TryFrom<VecEnvData> for VecEnv {
         }
         // A path this CPU lacks (saved on another machine): the best it has,
         // which steps the plants to the same bits.
-        let simd = if d.simd.available() { d.simd } else { Path::best() };
+        let simd = if d.simd.available() { d.simd } else { SimdPath::best() };
         let tables = LaneTables::new(&d.spec);
         Ok(Self { spec: d.spec, autoreset: d.autoreset, envs: d.envs, broken: d.broken, simd, tables })
     }
@@ -847,27 +184,27 @@ impl From<VecEnv> for VecEnvData {
 
 impl VecEnv {
     /// `n` environments (none seeded yet: the first reset gives the seeds),
-    /// their plants stepped on the default SIMD path: [`Path::from_env`]'s
-    /// if it names one this CPU has, else [`Path::best`] ([`VecEnv::set_simd`]
+    /// their plants stepped on the default SIMD path: [`SimdPath::from_env`]'s
+    /// if it names one this CPU has, else [`SimdPath::best`] ([`VecEnv::set_simd`]
     /// chooses another).
     pub fn new(spec: EnvSpec, n: usize, autoreset: Autoreset) -> Result<Self> {
         spec.check()?;
         count("num_envs", n, MAX_ENVS)?;
-        let simd = Path::from_env().unwrap_or_else(|_| Path::best());
+        let simd = SimdPath::from_env().unwrap_or_else(|_| SimdPath::best());
         let envs = (0..n).map(|_| Env::new(&spec)).collect::<Result<Vec<_>>>()?;
         let tables = LaneTables::new(&spec);
         Ok(Self { spec, autoreset, envs, broken: false, simd, tables })
     }
 
-    /// How the plants step: [`Path::Scalar`] one environment at a time,
-    /// else groups of [`Path::group`] environments side by side in SIMD
+    /// How the plants step: [`SimdPath::Scalar`] one environment at a time,
+    /// else groups of [`SimdPath::group`] environments side by side in SIMD
     /// lanes. Every path gives the same results, bit for bit.
-    pub fn simd(&self) -> Path {
+    pub fn simd(&self) -> SimdPath {
         self.simd
     }
 
     /// Step on `path` from now on (an error if this CPU lacks it).
-    pub fn set_simd(&mut self, path: Path) -> Result<()> {
+    pub fn set_simd(&mut self, path: SimdPath) -> Result<()> {
         self.simd = path.checked()?;
         Ok(())
     }
@@ -1061,7 +398,7 @@ impl VecEnv {
 struct Context<'a> {
     spec: &'a EnvSpec,
     mode: Autoreset,
-    simd: Path,
+    simd: SimdPath,
     tables: &'a LaneTables,
     /// entries of an observation
     d: usize,
@@ -1084,10 +421,12 @@ impl Context<'_> {
             let fits = envs.len() > 1 && envs.iter().all(|e| e.plant.params().flow.kappa().to_bits() == k);
             if fits {
                 let done = match self.simd {
-                    Path::Scalar => None,
-                    Path::Sse2 => Sse2x2::new().map(|i| lanes::step::<4, _>(i, self, tables, envs, actions, o)),
-                    Path::Avx2 => Avx2x2::new().map(|i| lanes::step::<8, _>(i, self, tables, envs, actions, o)),
-                    Path::Avx512 => Avx512x2::new().map(|i| lanes::step::<16, _>(i, self, tables, envs, actions, o)),
+                    SimdPath::Scalar => None,
+                    SimdPath::Sse2 => Sse2x2::new().map(|i| lanes::step::<4, _>(i, self, tables, envs, actions, o)),
+                    SimdPath::Avx2 => Avx2x2::new().map(|i| lanes::step::<8, _>(i, self, tables, envs, actions, o)),
+                    SimdPath::Avx512 => {
+                        Avx512x2::new().map(|i| lanes::step::<16, _>(i, self, tables, envs, actions, o))
+                    }
                 };
                 if let Some(done) = done {
                     return done;
@@ -1107,74 +446,13 @@ impl crate::snapshot::Snapshot for VecEnv {
     const SINCE: u32 = 4;
 }
 
-type OutParts<'a> = (((&'a mut [f32], &'a mut [f32]), &'a mut [f64]), ((&'a mut [bool], &'a mut [bool]), &'a mut [u8]));
-
-fn step_out((((obs, final_obs), reward), ((terminated, truncated), flags)): OutParts<'_>) -> StepOut<'_> {
-    StepOut { obs, final_obs, reward, terminated, truncated, flags }
-}
-
-/// Environment `i`'s slots of `o` (rows of `d` observation entries).
-fn slot<'b>(o: &'b mut StepOut<'_>, i: usize, d: usize) -> Slot<'b> {
-    Slot {
-        obs: &mut o.obs[i * d..(i + 1) * d],
-        final_obs: &mut o.final_obs[i * d..(i + 1) * d],
-        reward: &mut o.reward[i],
-        terminated: &mut o.terminated[i],
-        truncated: &mut o.truncated[i],
-        flags: &mut o.flags[i],
-    }
-}
-
-impl Env {
-    /// A finished environment under next-step autoreset starts its next
-    /// episode instead of stepping, its slot the new first observation;
-    /// whether it did.
-    fn reset_slot(&mut self, spec: &EnvSpec, mode: Autoreset, s: &mut Slot<'_>) -> Result<bool> {
-        if !(self.done && mode == Autoreset::NextStep) {
-            return Ok(false);
-        }
-        self.reset(spec, None)?;
-        self.observe(spec, s.obs);
-        *s.reward = 0.0;
-        *s.terminated = false;
-        *s.truncated = false;
-        *s.flags = flag::RESET;
-        Ok(true)
-    }
-
-    /// The slot of an agent step that ended as `r` (see [`Env::end`]); a
-    /// finished environment under same-step autoreset starts its next
-    /// episode, the last observation into `final_obs`.
-    fn finish_slot(
-        &mut self,
-        spec: &EnvSpec,
-        mode: Autoreset,
-        r: (f64, bool, bool, u8),
-        s: &mut Slot<'_>,
-    ) -> Result<()> {
-        (*s.reward, *s.terminated, *s.truncated, *s.flags) = r;
-        self.observe(spec, s.obs);
-        if self.done && mode == Autoreset::SameStep {
-            s.final_obs.copy_from_slice(s.obs);
-            self.reset(spec, None)?;
-            self.observe(spec, s.obs);
-        }
-        Ok(())
-    }
-
-    fn step_slot(&mut self, spec: &EnvSpec, mode: Autoreset, a: [f64; 2], s: &mut Slot<'_>) -> Result<()> {
-        if self.reset_slot(spec, mode, s)? {
-            return Ok(());
-        }
-        let r = self.advance(spec, a);
-        self.finish_slot(spec, mode, r, s)
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::control::Mode;
+    use crate::control::SlidingModeController;
+    use crate::params::Params;
+    use crate::reference::Reference;
     use crate::sensors::SensorSpec;
 
     fn spec(kind: Kind, task: Task) -> EnvSpec {
@@ -1372,7 +650,7 @@ mod tests {
                 // (17 = 1 mod 4, 8, 16); 37: through rayon, groups and a remainder group.
                 for n in [17, 37] {
                     let mut v = VecEnv::new(s.clone(), n, mode).unwrap();
-                    v.set_simd(Path::Scalar).unwrap();
+                    v.set_simd(SimdPath::Scalar).unwrap();
                     let want = trace(&mut v, 130);
                     let flags = want.0.iter().flat_map(|r| r[r.len() - n..].iter().copied());
                     diverged += flags.filter(|f| f & u64::from(flag::DIVERGED) != 0).count();
@@ -1385,7 +663,7 @@ mod tests {
                         let on_it = |e: &Env| e.plant.params().flow.kappa().to_bits() == k;
                         assert!(v.envs.iter().all(on_it), "case {c}: a plant off the batch's table");
                     }
-                    for path in Path::ALL.into_iter().filter(|p| p.available() && *p != Path::Scalar) {
+                    for path in SimdPath::ALL.into_iter().filter(|p| p.available() && *p != SimdPath::Scalar) {
                         v.set_simd(path).unwrap();
                         let got = trace(&mut v, 130);
                         for (k, (a, b)) in want.0.iter().zip(&got.0).enumerate() {
@@ -1410,9 +688,9 @@ mod tests {
         let mut v = VecEnv::new(s, 20, Autoreset::NextStep).unwrap();
         #[cfg(target_arch = "x86_64")]
         assert!(v.tables.tables.is_none());
-        v.set_simd(Path::Scalar).unwrap();
+        v.set_simd(SimdPath::Scalar).unwrap();
         let want = trace(&mut v, 60);
-        v.set_simd(Path::best()).unwrap();
+        v.set_simd(SimdPath::best()).unwrap();
         assert_eq!(want, trace(&mut v, 60));
     }
 
