@@ -90,12 +90,17 @@ def test_the_papers_plant_is_bitwise_mains() -> None:
     assert not differ, f"the default plant's traces changed: {differ}"
 
 
-#: Digests of every column and the final state of full-plant runs, recorded with main's build (bfab9f0)
-#: before ``tube_segments`` existed: the lumped tubes and the full plant preset must give these bits.
+#: Digests of every column and the final state of full-plant runs: the lumped tubes and the full plant
+#: preset must give these bits. Recorded again when the fidelity valve got its laminar region next to
+#: pressure ratio 1 and the lumped tube's delay became a lag (issue 20, items 9 and 10). Against main's
+#: build (728884a), max |change| over the 0.3 s: fig4 sine x 6.5 um, f 1.5 N, k 1.7 %, T_a 1.4 K; iso
+#: ctrl + lag x 33 um, f 9.6 N, k 1.4 %; the 1 m tube without resistance (L/c = 2.9 ms) x 108 um, f 17.8 N,
+#: p_a 60 kPa. The full plant's distance to its segmented-line version is unchanged (RMS x 0.190 vs
+#: 0.192 mm, f 7.79 N both).
 FULL_PLANT_DIGESTS = {
-    "fig4 sine": "c8ff2f3f2728c462",
-    "iso ctrl + lag": "02b63caa6c7d0447",
-    "tube no resistance": "dd08e7c29febf2e1",
+    "fig4 sine": "d60a464e713a8ef0",
+    "iso ctrl + lag": "ac9803509f1f2c59",
+    "tube no resistance": "47a697a925367ea8",
 }
 
 
@@ -179,9 +184,9 @@ def test_options_are_checked_and_the_errors_name_them() -> None:
         pc.Fidelity(tube_delay="yes")
     with pytest.raises(TypeError):
         pc.Fidelity(0.5)  # keyword-only
-    # a tube whose delay is longer than the delay line holds is refused when the run starts
-    with pytest.raises(pc.InputError, match="delay"):
-        pc.simulate(P, pc.SlidingModeController(P), **SIM, substeps=1000, fidelity=pc.Fidelity(tube_length=100.0))
+    # the tube's delay is a lag, not a buffer of steps: a 100 m tube at a fine step builds
+    long = pc.FidelityPlant(P, pc.Fidelity(tube_length=100.0), dt=1e-6)
+    assert long.delay_steps == round(100.0 / math.sqrt(P.kappa * P.gas_constant * P.temperature) / 1e-6)
     with pytest.raises(pc.PneuctlTypeError, match="fidelity"):
         pc.simulate(P, pc.SlidingModeController(P), **SIM, fidelity="full")
 
@@ -419,3 +424,79 @@ def test_the_papers_loop_rings_at_the_lines_quarter_wave() -> None:
     quarter = math.sqrt(P.kappa * P.gas_constant * P.temperature) / (4.0 * 0.3)
     assert rms_lines > 10.0 * rms_lumped and rms_lines > 0.01
     assert 0.8 * quarter < f_ring < 1.1 * quarter, (f_ring, quarter)
+
+
+def _held_open_ptp(fid: pc.Fidelity, dt: float = 1e-4) -> tuple[float, float]:
+    """p_a's peak to peak (Pa) and T_a's mean (K) over the last 0.1 s of 4 s,
+    valve a held open to supply and b to exhaust, from rest."""
+    plant = pc.FidelityPlant(P, fid, dt=dt)
+    n, m = round(4.0 / dt), round(0.1 / dt)
+    plant.step(P.valve_area_max, -P.valve_area_max, n=n - m)
+    p_a, t_a = [], []
+    for _ in range(m):
+        plant.step(P.valve_area_max, -P.valve_area_max)
+        s = plant.ext_state
+        p_a.append(s[2])
+        t_a.append(s[4])
+    return float(np.ptp(p_a)), float(np.mean(t_a))
+
+
+def test_a_steady_open_valve_settles_through_the_lumped_tube() -> None:
+    # Review (issue 20, item 10): the tube's pure delay held p_a in a 790-890 Pa limit
+    # cycle at 280 Hz (1.5 kPa on the full plant). The delay is now a lag: it settles.
+    tube = pc.Fidelity(tube_length=0.3)
+    full = pc.Fidelity.full_plant(P)
+    for fid in (tube, full):
+        ptp, t_a = _held_open_ptp(fid)
+        undelayed = pc.Fidelity(**{**{k: v for k, v in fid.options().items() if v is not None}, "tube_delay": False})
+        _, t_ref = _held_open_ptp(undelayed)
+        assert ptp < 1.0, f"{fid!r}: p_a swings {ptp:.3g} Pa"
+        assert abs(t_a - t_ref) < 0.05, "no warm air pumped in"
+
+
+@pytest.mark.parametrize("law", ["isentropic", "iso6358"])
+def test_an_open_port_at_its_source_keeps_the_first_law(law: str) -> None:
+    # Review (issue 20, item 9): a rigid adiabatic chamber 1 kPa below supply at 400 K
+    # fell to 349.7 K in 1 s at dt = 1e-4 with the valve open (400.02 K by the first
+    # law); vented from 1 kPa above P_atm at 250 K it warmed to 262.7 K.
+    p = P.replace(mass=1e6)
+    iso = {"iso6358": pc.Fidelity.iso6358_from_orifice(p)} if law == "iso6358" else {}
+    fid = pc.Fidelity(heat_transfer=0.0, **iso)
+    k, r, t_s = p.kappa, p.gas_constant, 293.15
+    for fill, t0 in ((True, 400.0), (False, 250.0)):
+        p_a, area = (p.p_supply - 1e3, p.valve_area_max) if fill else (p.p_atm + 1e3, -p.valve_area_max)
+        p_b = (p_a * p.area_a - p.p_atm * p.area_rod) / p.area_b  # balanced: a rigid chamber
+        plant = pc.FidelityPlant(p, fid, dt=1e-4, state=(0.0, 0.0, p_a, p_b, t0, t_s, 0.0))
+        plant.step(area, 0.0, n=10_000)
+        x, _, p1, _, t1, _, _ = plant.ext_state
+        v = p.area_a * (p.x_mid_a + x)
+        if fill:  # U = P V/(k - 1) grows by the enthalpy of the air let in at T_s
+            t_first = p1 * v / ((p_a * v / (r * t0) + v * (p1 - p_a) / (k * r * t_s)) * r)
+        else:  # the air left expands in place: isentropic
+            t_first = t0 * (p1 / p_a) ** ((k - 1.0) / k)
+        assert abs(t1 - t_first) < 0.1, (fill, t1, t_first)
+        moved = plant.totals()["valve"][0]
+        assert moved == pytest.approx(p1 * v / (r * t1) - p_a * p.area_a * p.x_mid_a / (r * t0), rel=1e-3)
+
+
+def test_temperatures_have_a_physical_floor() -> None:
+    # Review (issue 21, item 5): 5e-324 K was accepted, and -inf / inf reached the ledgers.
+    plant = pc.FidelityPlant(P, pc.Fidelity.full_plant(P))
+    for t in (5e-324, 1e-300, 0.5):
+        fs = list(plant.full_state)
+        fs[4] = t
+        with pytest.raises(pc.InputError, match=r"state\.t_a.*\[1, 2000\] K"):
+            plant.full_state = fs
+        for kw, name in (("supply_temperature", "t_supply"), ("wall_temperature", "t_wall")):
+            with pytest.raises(pc.InputError, match=rf"heat\.{name}.*\[1, 2000\] K"):
+                pc.Fidelity(heat_transfer=30.0, **{kw: t})
+    plant.step(P.valve_area_max, -P.valve_area_max, n=100)
+    assert all(math.isfinite(v) for pair in plant.totals().values() for v in pair)
+    assert all(math.isfinite(m) for m in plant.mass_in_transit)
+
+
+def test_the_lugre_default_is_one_number() -> None:
+    # Review (issue 20, item 11): 1e3 in Python's docstring, 316 in Rust's default.
+    opts = pc.Fidelity(friction="lugre").options()
+    assert opts["bristle_damping"] == 1e3 and opts["bristle_stiffness"] == 1e5
+    assert "bristle_damping (float): lugre only: σ1, N s/m (default 1e3" in (pc.Fidelity.__doc__ or "")

@@ -846,7 +846,8 @@ class Fidelity:
         friction_smoothing (float): stribeck only: sign smoothing v_ε, m/s,
             in (0, 100] (default 1e-3).
         bristle_stiffness (float): lugre only: σ0, N/m (default 1e5).
-        bristle_damping (float): lugre only: σ1, N s/m (default 1e3).
+        bristle_damping (float): lugre only: σ1, N s/m (default 1e3: the
+            bristle mode on 10.43 kg damped at ζ = 0.49).
         Levels and coefficients are within [0, 1e9]; the defaults are
         assumptions for a 27 mm cylinder, to be identified.
 
@@ -855,7 +856,9 @@ class Fidelity:
         tube_length (float | None): length L_t of each valve-to-chamber
             tube, m, in (0, 100]. None: no tubes.
         tube_diameter (float): inner diameter D_t, m, in (0, 0.1] (default 4e-3).
-        tube_delay (bool): delay the valve flow by L_t/c (default True).
+        tube_delay (bool): delay the valve flow by L_t/c, as a first-order
+            lag of that time constant (a lumped tube has no waves, and so no
+            resonance; default True).
         tube_resistance (bool): the friction pressure drop in series with
             the valve (default True); with tube_segments, the friction of
             the line (False: a frictionless line).
@@ -971,9 +974,8 @@ class FidelityPlant:
     Args:
         params (ActuatorParams): the plant's physics.
         fidelity (Fidelity): its options.
-        dt (float): RK4 step, s, within (0, 1] (default 1e-4); the tubes'
-            delay L/c must fit in 65536 steps, a segmented line's step limit
-            hold (``Fidelity``'s tube_segments).
+        dt (float): RK4 step, s, within (0, 1] (default 1e-4); a segmented
+            line's step limit must hold (``Fidelity``'s tube_segments).
         state (tuple | None): initial (x, v, p_a, p_b) (chambers at the
             parameters' temperature, z = 0) or (x, v, p_a, p_b, t_a, t_b, z);
             default at rest as ``Plant``'s.
@@ -1058,7 +1060,7 @@ class FidelityPlant:
     @property
     def mass_in_transit(self) -> tuple[float, float]:
         """Air in each tube (a, b) beyond what the chambers count, kg: a
-        lumped tube's air in transit in its delay line (0 after a reset and
+        lumped tube's air in transit in its transport lag (0 after a reset and
         without a delay), or all of a segmented line's air. Chamber air plus
         this changes by exactly the valves' flow.
         """
@@ -1072,7 +1074,10 @@ class FidelityPlant:
         """
     @property
     def delay_steps(self) -> int:
-        """The tubes' transport delay, in plant steps (0: none)."""
+        """The lumped tubes' transport lag (time constant L/c, a first-order
+        lag of the chambers' inflow) in plant steps, rounded (0: none, also
+        when L/c < dt/2 or with tube_segments).
+        """
     @property
     def wall(self) -> tuple[float, ...] | None:
         """The wall, as ``Plant.wall`` (3 or 5 numbers, or None)."""

@@ -22,7 +22,10 @@
 //!   `FidelityPlant`): `Fidelity`, `FidelityPlant` and `Setup` (which holds
 //!   a `Fidelity`) read version 3 only; every other type reads 2 and 3;
 //! - 4: the vector environment keeps its SIMD path (`VecEnv`, read from
-//!   version 4 on).
+//!   version 4 on);
+//! - 5: a lumped tube's transport delay is a lag with the chambers' inflows
+//!   as states, no more a ring buffer of flows (`FidelityPlant`, read from
+//!   version 5 on).
 
 use serde::de::DeserializeOwned;
 use serde::Serialize;
@@ -39,7 +42,7 @@ use crate::sim::Setup;
 /// The version of the byte format written by [`save`]; [`load`] reads it
 /// and, for a type whose layout has not changed since, older ones down to
 /// [`Snapshot::SINCE`].
-pub const FORMAT_VERSION: u32 = 4;
+pub const FORMAT_VERSION: u32 = 5;
 const MAGIC: &[u8; 4] = b"PNEU";
 
 /// A type that can be saved whole and restored.
@@ -146,7 +149,7 @@ snapshot! {
     Wall => "Wall";
     Setup => "Setup" since 3, |s: &Setup| s.validate();
     Fidelity => "Fidelity" since 3, Fidelity::validate;
-    FidelityPlant => "FidelityPlant" since 3;
+    FidelityPlant => "FidelityPlant" since 5;
 }
 
 #[cfg(test)]

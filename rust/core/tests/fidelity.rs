@@ -5,10 +5,10 @@
 //! --nocapture`) and bounded by the assertions.
 
 use pneuctl_core::fidelity::extended::{self, chamber_masses, chamber_volumes, internal_energies, rk4_step};
-use pneuctl_core::fidelity::iso6358::{Iso6358, RHO0_ANR, T0_ANR};
+use pneuctl_core::fidelity::iso6358::{Iso6358, LAMINAR_WIDTH, RHO0_ANR, T0_ANR};
 use pneuctl_core::fidelity::line::{self, Line, LineState};
 use pneuctl_core::fidelity::thermal::{self, Process};
-use pneuctl_core::fidelity::tube::{solve_node, DelayLine, Tube, MAX_SEGMENTS};
+use pneuctl_core::fidelity::tube::{solve_node, Tube, MAX_SEGMENTS};
 use pneuctl_core::fidelity::valve::{port_gains, Deadband, FlowLaw, Leakage, Valve};
 use pneuctl_core::fidelity::{ExtState, Fidelity, FidelityPlant, Friction, HeatTransfer, LuGre, Stribeck};
 use pneuctl_core::model::{mass_flow, stiffness, valve_flow, PortGains, State};
@@ -88,6 +88,66 @@ fn iso6358_matches_the_published_law_at_its_own_points() {
 }
 
 #[test]
+fn laminar_region_is_linear_at_ratio_one_and_smooth_at_its_edge() {
+    // Next to r = 1 both laws of the fidelity valve are linear in the drop,
+    // joining the law at r = 1 - δ in value and slope (iso6358's module docs).
+    let p = Params::default();
+    let r_l = 1.0 - LAMINAR_WIDTH;
+    let laws = [
+        ("iso b 0.3 m 0.5", FlowLaw::Iso6358(Iso6358::new(2e-8, 0.3, 0.5).unwrap())),
+        ("iso b 0.2 m 1.0", FlowLaw::Iso6358(Iso6358::new(2e-8, 0.2, 1.0).unwrap())),
+        ("iso b 0.9995", FlowLaw::Iso6358(Iso6358::new(2e-8, 0.9995, 0.5).unwrap())),
+        ("Eq. (4)", FlowLaw::Isentropic),
+    ];
+    for (name, law) in laws {
+        for (p_src, supply) in [(p.p_s, true), (p.p_atm, false)] {
+            // gain into a chamber at p_c below the source (inflow), as a function of r = p_c/p_src
+            let g = |r: f64| {
+                let gains = port_gains(&p, &law, r * p_src, p.t, p.t);
+                if supply {
+                    gains.g_s
+                } else {
+                    gains.g_e
+                }
+            };
+            let h = 1e-7;
+            // value and slope continuous at the edge (one-sided differences each side)
+            let (below, above) = (g(r_l - 1e-12), g(r_l + 1e-12));
+            // (2e-12 in r moves g by up to σ/δ 2e-12 = 2e-9 of itself)
+            assert!(rel(below, above) < 1e-8, "{name}: value {below} vs {above}");
+            let slope_out = (g(r_l) - g(r_l - h)) / h;
+            let slope_in = (g(r_l + h) - g(r_l)) / h;
+            assert!(rel(slope_out, slope_in) < 1e-3, "{name}: slope {slope_out} vs {slope_in}");
+            // linear at r -> 1: g(1 - e)/e is finite and the same for small e, both directions
+            let k1 = g(1.0 - 1e-6) / 1e-6;
+            let k2 = g(1.0 - 1e-8) / 1e-8;
+            assert!(k1.is_finite() && k1 > 0.0 && rel(k1, k2) < 1e-4, "{name}: {k1} {k2}");
+            let out = |e: f64| {
+                let gains = port_gains(&p, &law, p_src * (1.0 + e), p.t, p.t);
+                if supply {
+                    gains.g_s
+                } else {
+                    gains.g_e
+                }
+            };
+            assert!(rel(-out(1e-8) / 1e-8, k2) < 1e-4, "{name}: reverse slope");
+            assert_eq!(g(1.0), 0.0);
+            // monotone across the region
+            let mut last = 0.0;
+            for i in (0..=2000).rev() {
+                let v = g(r_l + (1.0 - r_l) * f64::from(i) / 2000.0);
+                assert!(v >= last, "{name}: not monotone at {i}");
+                last = v;
+            }
+        }
+    }
+    // outside the region, Eq. (4) in the fidelity valve is the default plant's, bitwise
+    for p_c in [1.2e5, 3e5, 6e5, p.p_s * (r_l - 1e-9)] {
+        assert_eq!(port_gains(&p, &FlowLaw::Isentropic, p_c, p.t, p.t), PortGains::at(&p, p_c));
+    }
+}
+
+#[test]
 fn iso6358_converted_from_the_orifice_keeps_the_choked_flow() {
     let p = Params::default();
     let iso = Iso6358::from_orifice(&p, p.a_v_max).unwrap();
@@ -95,7 +155,7 @@ fn iso6358_converted_from_the_orifice_keeps_the_choked_flow() {
     println!("paper valve: C = {:.4e} m^3/(s Pa), b = {:.4}, Qn = {:.0} l/min", iso.c, iso.b, iso.qn());
     assert!((iso.c - 2.0033e-8).abs() < 1e-12);
     assert_eq!(iso.b, p.c_r);
-    let mut worst = (0.0_f64, 0.0);
+    let (mut worst, mut laminar) = ((0.0_f64, 0.0), (0.0_f64, 0.0));
     for i in 0..=20_000 {
         let r = f64::from(i) / 20_000.0;
         let (p1, p2) = (p.p_s, p.p_s * r);
@@ -105,12 +165,25 @@ fn iso6358_converted_from_the_orifice_keeps_the_choked_flow() {
             assert!(rel(ise, isf) < 1e-13, "choked r = {r}: {ise} vs {isf}");
         }
         let d = (isf - ise) / mass_flow(&p, p1, 0.0, p.a_v_max);
-        if d.abs() > worst.0.abs() {
-            worst = (d, r);
+        // the laminar region (r > 1 - δ) is ISO's here, not the paper's Eq. (4): counted apart
+        let w = if r > 1.0 - LAMINAR_WIDTH { &mut laminar } else { &mut worst };
+        if d.abs() > w.0.abs() {
+            *w = (d, r);
+        }
+        if r > 1.0 - LAMINAR_WIDTH && r < 1.0 {
+            assert!(isf < ise, "the laminar region is below the law: r = {r}");
         }
     }
-    println!("ISO (b = C_r, m = 0.5) - Eq. (4): worst {:+.3} % of choked flow at r = {:.3}", worst.0 * 100.0, worst.1);
+    println!(
+        "ISO (b = C_r, m = 0.5) - Eq. (4): worst {:+.3} % of choked flow at r = {:.3}; in the laminar region \
+         {:+.3} % at r = {:.5}",
+        worst.0 * 100.0,
+        worst.1,
+        laminar.0 * 100.0,
+        laminar.1
+    );
     assert!(worst.0.abs() < 1.6e-3, "{worst:?}");
+    assert!(laminar.0.abs() < 1.4e-2, "{laminar:?}");
     // also at another upstream temperature: both scale as 1/sqrt(T1)
     let hot = Params::with(&[("temperature", 350.0)]).unwrap();
     let iso_hot = Iso6358::from_orifice(&hot, hot.a_v_max).unwrap();
@@ -125,11 +198,16 @@ fn iso6358_from_kv_cv_qn() {
     assert!(rel(kv.c, 4.781_09e-8) < 1e-5, "{}", kv.c);
     let cv = Iso6358::from_cv(1.0, 0.3).unwrap();
     assert!(rel(cv.c, 0.865 * kv.c) < 1e-14);
-    // The Kv match is the incompressible limit: flows agree as r -> 1.
+    // The Kv match is the incompressible limit: flows agree as r -> 1. The
+    // ratio of the two laws is 1 + O(1 - r); taken at two drops just outside
+    // the laminar region and extrapolated to r = 1 (Richardson).
     let (p1, t1) = (5e5_f64, 293.15_f64);
-    let dp = 10.0_f64;
-    let q_kv = 1.0 / 3600.0 * (dp / 1e5 * 1000.0 * p1 / (287.0 * t1)).sqrt();
-    assert!(rel(kv.flow_forward(p1, t1, p1 - dp), q_kv) < 1e-4);
+    let ratio = |dp: f64| {
+        let q_kv = 1.0 / 3600.0 * (dp / 1e5 * 1000.0 * p1 / (287.0 * t1)).sqrt();
+        kv.flow_forward(p1, t1, p1 - dp) / q_kv
+    };
+    let dp = 2.0 * LAMINAR_WIDTH * p1;
+    assert!((2.0 * ratio(dp) - ratio(2.0 * dp) - 1.0).abs() < 1e-4, "{} {}", ratio(dp), ratio(2.0 * dp));
     // Qn at its definition point
     let qn = Iso6358::from_qn(100.0, 0.3, 0.5).unwrap();
     let q = qn.flow_forward(7e5, T0_ANR, 6e5) / RHO0_ANR * 60_000.0;
@@ -316,7 +394,7 @@ fn energy_equation_rk4_is_fourth_order() {
 
 #[test]
 fn stribeck_curve_at_steady_velocities() {
-    let s = Stribeck::default();
+    let s = Stribeck::canudas_1995();
     for v in [1e-4, 5e-4, 1e-3, 2e-3, 5e-3, 0.01, 0.1, 1.0] {
         let g = s.f_c + (s.f_s - s.f_c) * (-(v / s.v_s) * (v / s.v_s)).exp();
         let want = g * (v / s.v_eps).tanh() + s.b * v;
@@ -333,7 +411,7 @@ fn stribeck_curve_at_steady_velocities() {
 
 #[test]
 fn lugre_steady_state_is_the_stribeck_curve() {
-    let l = LuGre::default();
+    let l = LuGre::canudas_1995();
     let st = l.stribeck(1e-6);
     for v in [-0.2, -3e-3, -1e-3, -2e-4, 1e-4, 5e-4, 1e-3, 2e-3, 0.05, 0.3] {
         // integrate z at constant v until it settles (RK4, dt well inside the stability limit)
@@ -398,7 +476,7 @@ fn classical_stick_slip(m: f64, k: f64, v_d: f64, f_s: f64, f_c: f64, c: f64) ->
 fn lugre_reproduces_stick_slip_of_canudas_de_wit_1995() {
     // Canudas de Wit et al. (1995), stick-slip example: unit mass, spring
     // k = 2 N/m whose end moves at 0.1 m/s, Table I friction parameters.
-    let l = LuGre::default();
+    let l = LuGre::canudas_1995();
     let (m, k, v_d) = (1.0, 2.0, 0.1);
     let dt = 2e-5;
     let t_end = 40.0;
@@ -469,30 +547,50 @@ fn lugre_reproduces_stick_slip_of_canudas_de_wit_1995() {
 // -------------------------------------------------------------------- tubes
 
 #[test]
-fn chamber_pressure_answers_a_valve_step_after_l_over_c() {
+fn chamber_inflow_follows_a_valve_step_with_the_lag_l_over_c() {
+    // The lumped tube's transport delay is a first-order lag of time
+    // constant τ = L/c: after a valve step the chamber's inflow reaches
+    // 1 - 1/e of the valve's flow at τ (within a step), and the air in
+    // transit is τ q.
     let p = Params::default();
     for (len, dt) in [(1.0, 5e-5), (3.0, 1e-4), (2.0, 5e-5)] {
         let tube = Tube { resistance: false, ..Tube::new(len, 4e-3).unwrap() };
         let fid = Fidelity { tube: Some(tube), ..Fidelity::default() };
-        let mut plant = FidelityPlant::new(p.clone(), fid, dt, None).unwrap();
-        let s0 = plant.state();
+        // chamber a far below C_r P_s: the valve's flow is choked, a constant step
+        let s0 = ExtState::from_state(&p, &State::new(0.0, 0.0, 1.2e5, 1.2e5));
+        let mut plant = FidelityPlant::new(p.clone(), fid, dt, Some(s0)).unwrap();
         let u = Input { area_a: p.a_v_max, area_b: 0.0, f_ext: 0.0 };
-        let mut first = None;
-        for i in 0..2000 {
-            let s = plant.step(&u, 1).unwrap();
-            if s.p_a != s0.p_a {
-                first = Some(i);
+        let tau = tube.delay_time(&p);
+        let mut reached = None;
+        for i in 1..20_000 {
+            let before = *plant.totals();
+            plant.step(&u, 1).unwrap();
+            let after = plant.totals();
+            let ratio = (after.mdot[0] - before.mdot[0]) / (after.valve[0] - before.valve[0]);
+            if ratio >= 1.0 - (-1.0_f64).exp() {
+                // the ratio is step i's mean: the lag's 1 - exp(-t/τ) at about mid-step
+                reached = Some((f64::from(i) - 0.5) * dt);
                 break;
             }
         }
-        // the step i (0-based) moves the pressure: it starts at i dt
-        let start = f64::from(first.expect("the pressure must respond")) * dt;
-        let tau = tube.delay_time(&p);
-        println!("tube {len} m, dt {dt}: L/c = {:.4} ms, pressure starts at {:.4} ms", tau * 1e3, start * 1e3);
-        assert!((start - tau).abs() <= 0.5 * dt + 1e-12, "{start} vs {tau}");
+        let t = reached.expect("the inflow must follow the valve");
+        println!(
+            "tube {len} m, dt {dt}: L/c = {:.4} ms, inflow at 1 - 1/e of the valve's at {:.4} ms",
+            tau * 1e3,
+            t * 1e3
+        );
+        // the first mid-step at or past τ
+        assert!(t - tau >= -1e-3 * dt && t - tau < dt, "{t} vs {tau}");
         assert_eq!(plant.delay_steps(), (tau / dt).round() as usize);
+        let tot = plant.totals();
+        assert!(rel(plant.mass_in_transit()[0], tot.valve[0] - tot.mdot[0]) < 1e-9);
     }
-    assert!(DelayLine::for_delay(10.0, 1e-4).is_err(), "beyond the buffer's capacity");
+    // no buffer to fill: a 100 m tube (L/c = 0.29 s) at dt = 1e-5 s builds
+    let long = Fidelity { tube: Some(Tube::new(100.0, 4e-3).unwrap()), ..Fidelity::default() };
+    assert!(FidelityPlant::new(p.clone(), long, 1e-5, None).is_ok());
+    // and a tube whose L/c is under dt/2 has no lag at that step
+    let short = Fidelity { tube: Some(Tube::new(0.01, 4e-3).unwrap()), ..Fidelity::default() };
+    assert_eq!(FidelityPlant::new(p, short, 1e-4, None).unwrap().delay_steps(), 0);
 }
 
 #[test]
@@ -872,8 +970,14 @@ fn segmented_line_rings_at_its_quarter_wave_and_the_lumped_tube_does_not() {
     let quarter = c / 2.0;
     let gains: Vec<f64> =
         [0.5, 1.0, 1.07, 1.5].iter().map(|&k| tube_gain(&p, lumped, 0.0, k * quarter, 0.003)).collect();
-    println!("lumped 0.5 m x 4 mm: |Q_N/Q_0| at 0.5, 1, 1.07, 1.5 c/(4L): {gains:?}");
-    assert!(gains.iter().all(|g| (g - 1.0).abs() < 0.02), "{gains:?}");
+    // the lumped tube's lag: |1/(1 + j ω τ)|, τ = L/sqrt(k R T), no resonance
+    let tau = 0.5 / (p.k * p.rt).sqrt();
+    let want: Vec<f64> = [0.5, 1.0, 1.07, 1.5]
+        .iter()
+        .map(|&k| 1.0 / (1.0 + (2.0 * core::f64::consts::PI * k * quarter * tau).powi(2)).sqrt())
+        .collect();
+    println!("lumped 0.5 m x 4 mm: |Q_N/Q_0| at 0.5, 1, 1.07, 1.5 c/(4L): {gains:?} (lag: {want:?})");
+    assert!(gains.iter().zip(&want).all(|(g, w)| (g - w).abs() < 0.02 && *g < 1.0), "{gains:?} vs {want:?}");
 }
 
 #[test]
@@ -1060,7 +1164,10 @@ fn the_full_plant_conserves_mass_and_energy() {
         s.z,
         plant.delay_steps()
     );
-    assert!(worst_m < 1e-9 && worst_e < 1e-9);
+    // The chambers' RK4 error in m = P V/(R T), relative to the net valve
+    // mass: 1.1e-9 since the tube's delay became a lag (it was below 1e-9
+    // with the ring buffer); the air in transit itself is exact.
+    assert!(worst_m < 2e-9 && worst_e < 1e-9);
     // (no allocation in a step, all options on: tests/no_alloc.rs)
 }
 
@@ -1070,7 +1177,10 @@ fn bad_options_are_errors() {
     let bad = [
         Fidelity { heat: Some(HeatTransfer { h: -1.0, ..HeatTransfer::new(&p) }), ..Fidelity::default() },
         Fidelity { tube: Some(Tube { length: f64::NAN, ..Tube::new(1.0, 4e-3).unwrap() }), ..Fidelity::default() },
-        Fidelity { friction: Some(Friction::LuGre(LuGre { sigma0: 0.0, ..LuGre::default() })), ..Fidelity::default() },
+        Fidelity {
+            friction: Some(Friction::LuGre(LuGre { sigma0: 0.0, ..LuGre::canudas_1995() })),
+            ..Fidelity::default()
+        },
         Fidelity {
             valve: Valve { leakage: Some(Leakage { supply: 1.5, exhaust: 0.0 }), ..Valve::default() },
             ..Fidelity::default()
@@ -1204,4 +1314,91 @@ fn true_stiffness_is_eq18_on_the_default_plant_and_adiabatic_with_the_energy_equ
     assert!(
         kt < stiffness(&p, &s.state()) && rel(kt, extended::stiffness(&p, &tubed, &s, Process::Isothermal)) < 1e-14
     );
+}
+
+// ------------------------------------------ open ports at their sources (review)
+
+/// p_a's peak-to-peak (Pa), its mean and T_a's mean (K) over the last 0.1 s
+/// of 4 s with valve a held open to supply and b to exhaust, from rest.
+fn held_open(fid: Fidelity, dt: f64) -> (f64, f64, f64) {
+    let p = Params::default();
+    let mut plant = FidelityPlant::new(p.clone(), fid, dt, None).unwrap();
+    let u = Input { area_a: p.a_v_max, area_b: -p.a_v_max, f_ext: 0.0 };
+    let (n, m) = ((4.0 / dt).round() as usize, (0.1 / dt).round() as usize);
+    plant.step(&u, n - m).unwrap();
+    let (mut lo, mut hi, mut sum_p, mut sum_t) = (f64::INFINITY, f64::NEG_INFINITY, 0.0, 0.0);
+    for _ in 0..m {
+        let s = plant.step(&u, 1).unwrap();
+        lo = lo.min(s.p_a);
+        hi = hi.max(s.p_a);
+        sum_p += s.p_a;
+        sum_t += s.t_a;
+    }
+    (hi - lo, sum_p / m as f64, sum_t / m as f64)
+}
+
+#[test]
+fn a_steady_open_valve_settles_through_the_lumped_tube() {
+    // Review: with the tube's delay as a pure delay, p_a held a 790-890 Pa
+    // limit cycle at 280 Hz (1.5 kPa on the full plant), pumping warm air in.
+    let p = Params::default();
+    let tube = Fidelity { tube: Some(Tube::new(0.3, 4e-3).unwrap()), ..Fidelity::default() };
+    let full = Fidelity::full(&p).unwrap();
+    for (name, fid, dt) in
+        [("tube", tube, 1e-4), ("tube", tube, 2e-5), ("full plant", full, 1e-4), ("full plant", full, 2e-5)]
+    {
+        let (ptp, mean, t_a) = held_open(fid, dt);
+        let undelayed = Fidelity { tube: fid.tube.map(|t| Tube { delay: false, ..t }), ..fid };
+        let (_, _, t_ref) = held_open(undelayed, dt);
+        println!(
+            "{name}, dt {dt}: p_a peak to peak {ptp:.3e} Pa over the last 0.1 s of 4 s, mean {mean:.2} Pa, \
+             T_a {t_a:.3} K ({t_ref:.3} K without the delay)"
+        );
+        assert!(ptp < 1.0, "{name} at dt {dt}: {ptp} Pa");
+        assert!((mean - p.p_s).abs() < 10.0, "{mean}");
+        // no warm air pumped in: the chamber as warm as without the delay
+        assert!((t_a - t_ref).abs() < 0.05, "{t_a} vs {t_ref}");
+    }
+}
+
+#[test]
+fn an_open_port_at_its_source_keeps_the_first_law() {
+    // Review: a rigid adiabatic chamber 1 kPa below supply at 400 K, valve
+    // open: T_a fell to 349.7 K in 1 s at dt = 1e-4 (400.02 K by the first
+    // law); vented from 1 kPa above P_atm at 250 K, it warmed to 262.7 K.
+    let p = Params::with(&[("mass", 1.0e6)]).unwrap();
+    for law in [FlowLaw::Isentropic, FlowLaw::iso_matching(&p).unwrap()] {
+        let fid = Fidelity {
+            valve: Valve { law, ..Valve::default() },
+            heat: Some(HeatTransfer { h: 0.0, ..HeatTransfer::new(&p) }),
+            ..Fidelity::default()
+        };
+        for (fill, t0) in [(true, 400.0), (false, 250.0)] {
+            let (p_a, area) = if fill { (p.p_s - 1e3, p.a_v_max) } else { (p.p_atm + 1e3, -p.a_v_max) };
+            // the piston balanced (and 1e6 kg): a rigid chamber a
+            let p_b = (p_a * p.a_a - p.p_atm * p.a_r) / p.a_b;
+            let s0 = ExtState { t_a: t0, ..ExtState::from_state(&p, &State::new(0.0, 0.0, p_a, p_b)) };
+            let mut plant = FidelityPlant::new(p.clone(), fid, 1e-4, Some(s0)).unwrap();
+            plant.step(&Input { area_a: area, area_b: 0.0, f_ext: 0.0 }, 10_000).unwrap();
+            let s = plant.state();
+            let (v, _) = chamber_volumes(&p, &fid, s.x);
+            // first law of the rigid adiabatic chamber: U = P V/(k-1) changes by the enthalpy
+            // carried in (at T_s) or out (isentropic: the chamber's air expands in place)
+            let t_first = if fill {
+                let dm = v * (s.p_a - p_a) / (p.k * p.r * p.t);
+                s.p_a * v / ((p_a * v / (p.r * t0) + dm) * p.r)
+            } else {
+                t0 * (s.p_a / p_a).powf((p.k - 1.0) / p.k)
+            };
+            let moved = plant.totals().valve[0];
+            let needed = chamber_masses(&p, &fid, &s).0 - chamber_masses(&p, &fid, &s0).0;
+            println!(
+                "{law:?} {}: T_a {:.3} K, first law {t_first:.3} K; valve {moved:.4e} kg, chamber {needed:.4e} kg",
+                if fill { "filling" } else { "venting" },
+                s.t_a
+            );
+            assert!((s.t_a - t_first).abs() < 0.1, "{} vs {t_first}", s.t_a);
+            assert!(rel(moved, needed) < 1e-3, "{moved} vs {needed}");
+        }
+    }
 }

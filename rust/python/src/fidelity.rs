@@ -53,7 +53,8 @@ use crate::persist::persist_cloned;
 ///     friction_smoothing (float): stribeck only: sign smoothing v_ε, m/s,
 ///         in (0, 100] (default 1e-3).
 ///     bristle_stiffness (float): lugre only: σ0, N/m (default 1e5).
-///     bristle_damping (float): lugre only: σ1, N s/m (default 1e3).
+///     bristle_damping (float): lugre only: σ1, N s/m (default 1e3: the
+///         bristle mode on 10.43 kg damped at ζ = 0.49).
 ///     Levels and coefficients are within [0, 1e9]; the defaults are
 ///     assumptions for a 27 mm cylinder, to be identified.
 ///
@@ -62,7 +63,9 @@ use crate::persist::persist_cloned;
 ///     tube_length (float | None): length L_t of each valve-to-chamber
 ///         tube, m, in (0, 100]. None: no tubes.
 ///     tube_diameter (float): inner diameter D_t, m, in (0, 0.1] (default 4e-3).
-///     tube_delay (bool): delay the valve flow by L_t/c (default True).
+///     tube_delay (bool): delay the valve flow by L_t/c, as a first-order
+///         lag of that time constant (a lumped tube has no waves, and so no
+///         resonance; default True).
 ///     tube_resistance (bool): the friction pressure drop in series with
 ///         the valve (default True); with tube_segments, the friction of
 ///         the line (False: a frictionless line).
@@ -393,23 +396,25 @@ fn parse_friction(model: Option<&Bound<'_, PyAny>>, given: [(&str, Option<f64>);
         }
         Some("stribeck") => {
             refuse(&["bristle_stiffness", "bristle_damping"], "applies to friction=\"lugre\" only")?;
+            let d = Stribeck::default();
             Ok(Some(Friction::Stribeck(Stribeck {
-                f_s: get("friction_static", 15.0),
-                f_c: get("friction_coulomb", 10.0),
-                b: get("friction_viscous", 13.1),
-                v_s: get("stribeck_velocity", 0.01),
-                v_eps: get("friction_smoothing", 1e-3),
+                f_s: get("friction_static", d.f_s),
+                f_c: get("friction_coulomb", d.f_c),
+                b: get("friction_viscous", d.b),
+                v_s: get("stribeck_velocity", d.v_s),
+                v_eps: get("friction_smoothing", d.v_eps),
             })))
         }
         Some("lugre") => {
             refuse(&["friction_smoothing"], "applies to friction=\"stribeck\" only")?;
+            let d = LuGre::default();
             Ok(Some(Friction::LuGre(LuGre {
-                sigma0: get("bristle_stiffness", 1e5),
-                sigma1: get("bristle_damping", 1e3),
-                sigma2: get("friction_viscous", 13.1),
-                f_c: get("friction_coulomb", 10.0),
-                f_s: get("friction_static", 15.0),
-                v_s: get("stribeck_velocity", 0.01),
+                sigma0: get("bristle_stiffness", d.sigma0),
+                sigma1: get("bristle_damping", d.sigma1),
+                sigma2: get("friction_viscous", d.sigma2),
+                f_c: get("friction_coulomb", d.f_c),
+                f_s: get("friction_static", d.f_s),
+                v_s: get("stribeck_velocity", d.v_s),
             })))
         }
         Some(other) => Err(input_error(format!(
@@ -429,9 +434,8 @@ const FULL_STATE_FIELDS: [&str; 10] = ["x", "v", "p_a", "p_b", "t_a", "t_b", "z"
 /// Args:
 ///     params (ActuatorParams): the plant's physics.
 ///     fidelity (Fidelity): its options.
-///     dt (float): RK4 step, s, within (0, 1] (default 1e-4); the tubes'
-///         delay L/c must fit in 65536 steps, a segmented line's step limit
-///         hold (``Fidelity``'s tube_segments).
+///     dt (float): RK4 step, s, within (0, 1] (default 1e-4); a segmented
+///         line's step limit must hold (``Fidelity``'s tube_segments).
 ///     state (tuple | None): initial (x, v, p_a, p_b) (chambers at the
 ///         parameters' temperature, z = 0) or (x, v, p_a, p_b, t_a, t_b, z);
 ///         default at rest as ``Plant``'s.
@@ -618,7 +622,7 @@ impl PyFidelityPlant {
     }
 
     /// Air in each tube (a, b) beyond what the chambers count, kg: a
-    /// lumped tube's air in transit in its delay line (0 after a reset and
+    /// lumped tube's air in transit in its transport lag (0 after a reset and
     /// without a delay), or all of a segmented line's air. Chamber air plus
     /// this changes by exactly the valves' flow.
     #[getter]
@@ -645,7 +649,9 @@ impl PyFidelityPlant {
         Ok(Some(d))
     }
 
-    /// The tubes' transport delay, in plant steps (0: none).
+    /// The lumped tubes' transport lag (time constant L/c, a first-order
+    /// lag of the chambers' inflow) in plant steps, rounded (0: none, also
+    /// when L/c < dt/2 or with tube_segments).
     #[getter]
     fn delay_steps(&self) -> PyResult<usize> {
         Ok(self.plant()?.delay_steps())

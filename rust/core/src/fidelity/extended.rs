@@ -1,7 +1,7 @@
 //! The full-fidelity plant: the right-hand side of the extended state
 //! (x, v, P_a, P_b, T_a, T_b, z) for held valve commands and load, its
 //! classical RK4 step, and a stepping object that owns what persists
-//! (clock, valve lag, tube delay lines, mass and energy ledgers).
+//! (clock, valve lag, tube transport lags, mass and energy ledgers).
 //!
 //! With every option of [`Fidelity`] off, [`derivative`] performs exactly
 //! the floating-point operations of [`crate::plant::derivative`] in the
@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 
 use super::line::{self, Line, LineState};
 use super::thermal::{self, chamber_rates, wall_areas, Process};
-use super::tube::{solve_node, DelayLine, Tube};
+use super::tube::{solve_node, Tube};
 use super::valve::{open_port_gains, PortFlows};
 use super::{Fidelity, Friction};
 use crate::error::{bounded, g, positive_at_most, CoreError, Result};
@@ -119,6 +119,12 @@ impl Fluxes {
             heat: c(|f| f.heat),
             work: c(|f| f.work),
         }
+    }
+
+    /// Every entry finite (a step whose flows are not is refused: it leaves
+    /// no trace in the ledgers).
+    pub fn is_finite(&self) -> bool {
+        [self.valve, self.mdot, self.enthalpy, self.heat, self.work].iter().flatten().all(|v| v.is_finite())
     }
 
     fn accumulate(&mut self, d: &Self) {
@@ -360,6 +366,47 @@ pub fn rk4_step(
     (rk4_combine(s, [&k1, &k2, &k3, &k4], dt), Fluxes::comb([&f1, &f2, &f3, &f4], w))
 }
 
+/// [`rk4_step`] with a lumped tube's transport lag ([`super::tube`]): the
+/// chambers' inflows `q` (kg/s, one per chamber) are states of their own,
+/// `q̇ = (q_valve − q)/τ` (`tau`, s), integrated with the extended state by
+/// the same RK4 stages (each stage's [`derivative`] gets the stage's `q` as
+/// its arriving flow). Returns the new state, the new `q` and the flows'
+/// integrals over the step. The air in transit, τ q, changes by exactly the
+/// integral of q_valve − q (RK4 keeps linear invariants).
+#[inline]
+#[allow(clippy::too_many_arguments)]
+pub fn rk4_step_lagged(
+    p: &Params,
+    f: &Fidelity,
+    s: &ExtState,
+    q: [f64; 2],
+    u: &Input,
+    wall: Option<&Wall>,
+    t: f64,
+    tau: f64,
+    dt: f64,
+) -> (ExtState, [f64; 2], Fluxes) {
+    let h = 0.5 * dt;
+    let (t_mid, t_end) = (t + h, t + dt);
+    let inv_tau = 1.0 / tau;
+    let rate = |q: [f64; 2], fl: &Fluxes| [0, 1].map(|j| (fl.valve[j] - q[j]) * inv_tau);
+    let step = |q: [f64; 2], d: [f64; 2], h: f64| [q[0] + d[0] * h, q[1] + d[1] * h];
+    let (k1, f1) = derivative(p, f, s, u, wall, t, Some(q));
+    let d1 = rate(q, &f1);
+    let q2 = step(q, d1, h);
+    let (k2, f2) = derivative(p, f, &s.add(&k1, h), u, wall, t_mid, Some(q2));
+    let d2 = rate(q2, &f2);
+    let q3 = step(q, d2, h);
+    let (k3, f3) = derivative(p, f, &s.add(&k2, h), u, wall, t_mid, Some(q3));
+    let d3 = rate(q3, &f3);
+    let q4 = step(q, d3, dt);
+    let (k4, f4) = derivative(p, f, &s.add(&k3, dt), u, wall, t_end, Some(q4));
+    let d4 = rate(q4, &f4);
+    let w = dt / 6.0;
+    let q1 = [0, 1].map(|j| q[j] + (d1[j] + (d2[j] + d3[j]) * 2.0 + d4[j]) * w);
+    (rk4_combine(s, [&k1, &k2, &k3, &k4], dt), q1, Fluxes::comb([&f1, &f2, &f3, &f4], w))
+}
+
 /// RK4's update `s + (k1 + 2 k2 + 2 k3 + k4) dt/6`, component-wise.
 #[inline]
 pub(crate) fn rk4_combine(s: &ExtState, k: [&ExtState; 4], dt: f64) -> ExtState {
@@ -384,7 +431,7 @@ pub const FIDELITY_POLL_STEPS: usize = 1 << 9;
 
 /// Everything about a [`FidelityPlant`] that changes as it runs (the
 /// counterpart of [`crate::plant::FullState`]): the extended state, the
-/// actual valve areas, the clock. The tubes' delay lines and the ledgers are
+/// actual valve areas, the clock. The tubes' flows in transit and the ledgers are
 /// kept by the plant itself (and by its snapshot).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ExtFull {
@@ -398,7 +445,7 @@ pub struct ExtFull {
 
 /// A simulated full-fidelity actuator: parameters, options, a clock
 /// (t0 + steps dt, as [`Plant`]'s), the extended state, the valve lag's
-/// actual areas, the tubes' delay lines or segmented lines, and the ledgers
+/// actual areas, the tubes' transport lags or segmented lines, and the ledgers
 /// of mass and energy since the last reset.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "FidelityPlantData", into = "FidelityPlantData")]
@@ -414,7 +461,9 @@ pub struct FidelityPlant {
     wall: Option<Wall>,
     lag: Option<crate::plant::ValveLag>,
     area: [f64; 2],
-    lines: Option<[DelayLine; 2]>,
+    /// a lumped tube's transport lag: the chambers' inflows q (kg/s), with
+    /// its time constant τ = L/c (s) ([`super::tube`]; `None`: no lag)
+    transit: Option<([f64; 2], f64)>,
     /// the segmented lines' constants and state (a segmented tube only)
     seg: Option<(Line, LineState)>,
     /// the valves' node horizon into a segmented line, s ([`line::valve_node`])
@@ -432,7 +481,7 @@ struct FidelityPlantData {
     valve_tau: Option<f64>,
     full: ExtFull,
     steps: u64,
-    lines: Option<[DelayLine; 2]>,
+    transit: Option<[f64; 2]>,
     line: Option<LineState>,
     totals: Fluxes,
 }
@@ -448,20 +497,25 @@ impl TryFrom<FidelityPlantData> for FidelityPlant {
         full.t = 0.0;
         plant.set_full_state(&full)?;
         plant.t0 = bounded("t", d.full.t, T_MAX, "s")?;
+        // As Plant's: a step count a f64 counts exactly and a clock within
+        // T_MAX (so that adding steps to it never overflows or wraps).
+        if d.steps > 1 << 53 || !(plant.t0 + d.steps as f64 * plant.dt).abs().le(&T_MAX) {
+            return Err(CoreError::BadSnapshot { what: "FidelityPlant", why: "its clock is beyond t_max".into() });
+        }
         plant.steps = d.steps;
-        match (&mut plant.lines, d.lines) {
+        match (&mut plant.transit, d.transit) {
             (None, None) => {}
-            (Some(mine), Some(saved)) => {
-                for (m, s) in mine.iter_mut().zip(saved) {
-                    m.restore(s)?;
+            (Some((mine, _)), Some(saved)) => {
+                for (m, q) in mine.iter_mut().zip(saved) {
+                    *m = bounded("tube flow in transit", q, 1.0e6, "kg/s")?;
                 }
             }
-            _ => return Err(CoreError::arg("tube delay lines", 0.0, "as many as the options make")),
+            _ => return Err(CoreError::arg("tube transport lag", 0.0, "present exactly when the options make one")),
         }
         match (&mut plant.seg, d.line) {
             (None, None) => {}
             (Some((line, mine)), Some(saved)) => {
-                saved.check(line.n)?;
+                saved.check_line(line, &plant.params, plant.fid.heat.is_some())?;
                 *mine = saved;
             }
             _ => return Err(CoreError::arg("tube line state", 0.0, "present exactly when tube_segments is set")),
@@ -487,7 +541,7 @@ impl From<FidelityPlant> for FidelityPlantData {
             params: p.params,
             fid: p.fid,
             dt: p.dt,
-            lines: p.lines,
+            transit: p.transit.map(|(q, _)| q),
             line: p.seg.map(|(_, ls)| ls),
             totals: p.totals,
         }
@@ -496,11 +550,12 @@ impl From<FidelityPlant> for FidelityPlantData {
 
 impl FidelityPlant {
     /// A plant at `state` (default [`ExtState::rest`]) with options `fid`,
-    /// step `dt` (s, within (0, [`Plant::DT_MAX`]]). Validates the options,
-    /// the state (as [`check_initial_state`], temperatures in (0, 2000] K)
-    /// and allocates the delay lines (fails if L/c needs more than
-    /// [`MAX_DELAY_STEPS`](super::tube::MAX_DELAY_STEPS) steps); a segmented
-    /// tube's step must meet its limit ([`Line::check_step`]).
+    /// step `dt` (s, within (0, [`Plant::DT_MAX`]]). Validates the options and
+    /// the state (as [`check_initial_state`], temperatures in [1, 2000] K);
+    /// a lumped tube with its delay on gets its transport lag when
+    /// τ = L/c >= dt/2 (RK4 on the lag alone needs dt < 2.78 τ; a shorter
+    /// τ is no delay at this step); a segmented tube's step must meet its
+    /// limit ([`Line::check_step`]).
     pub fn new(params: Params, fid: Fidelity, dt: f64, state: Option<ExtState>) -> Result<Self> {
         positive_at_most("dt", dt, Plant::DT_MAX, "s")?;
         fid.validate()?;
@@ -508,14 +563,10 @@ impl FidelityPlant {
         if let Some(line) = &seg {
             line.check_step(&params, &fid, dt)?;
         }
-        let lines = match fid.lumped_tube() {
+        let transit = match fid.lumped_tube() {
             Some(tube @ Tube { delay: true, .. }) => {
-                let line = DelayLine::for_delay(tube.delay_time(&params), dt)?;
-                if line.steps() == 0 {
-                    None
-                } else {
-                    Some([line.clone(), line])
-                }
+                let tau = tube.delay_time(&params);
+                (tau >= 0.5 * dt).then_some(([0.0; 2], tau))
             }
             _ => None,
         };
@@ -529,7 +580,7 @@ impl FidelityPlant {
             wall: None,
             lag: None,
             area: [0.0; 2],
-            lines,
+            transit,
             seg: seg.map(|line| (line, LineState::ZERO)),
             valve_tau: line::VALVE_NODE_TAU * dt,
             totals: Fluxes::default(),
@@ -539,7 +590,8 @@ impl FidelityPlant {
     }
 
     /// Check an extended state given from outside: [`check_state`] (or, for
-    /// `initial`, [`check_initial_state`]), temperatures within (0, 2000] K,
+    /// `initial`, [`check_initial_state`]), temperatures within [1, 2000] K
+    /// ([`thermal::check_temperature`]),
     /// |z| <= 1 m.
     fn check(&self, s: &ExtState, initial: bool) -> Result<()> {
         if initial {
@@ -548,7 +600,7 @@ impl FidelityPlant {
             check_state(&self.params, &s.state())?;
         }
         for (name, t) in [("state.t_a", s.t_a), ("state.t_b", s.t_b)] {
-            positive_at_most(name, t, 2000.0, "K")?;
+            thermal::check_temperature(name, t)?;
         }
         bounded("state.z", s.z, 1.0, "m")?;
         Ok(())
@@ -565,8 +617,8 @@ impl FidelityPlant {
         self.steps = 0;
         self.area = [0.0; 2];
         self.totals = Fluxes::default();
-        if let Some(lines) = &mut self.lines {
-            lines.iter_mut().for_each(DelayLine::clear);
+        if let Some((q, _)) = &mut self.transit {
+            *q = [0.0; 2];
         }
         if let Some((line, ls)) = &mut self.seg {
             *ls = LineState::rest(line, &self.params, &s);
@@ -631,21 +683,21 @@ impl FidelityPlant {
         &self.totals
     }
 
-    /// Tube delay in steps (0: no delay line).
+    /// The lumped tube's transport lag τ = L/c in steps, rounded (0: no lag).
     pub fn delay_steps(&self) -> usize {
-        self.lines.as_ref().map_or(0, |l| l[0].steps())
+        self.transit.map_or(0, |(_, tau)| (tau / self.dt).round() as usize)
     }
 
     /// Air in each tube beyond what the chambers' masses count, kg: in a
-    /// lumped tube's delay line, the air in transit (0 after a reset; the
-    /// dead volume's air is the chamber's); in a segmented line, all its
+    /// lumped tube with its lag, the air in transit τ q (0 after a reset;
+    /// the dead volume's air is the chamber's); in a segmented line, all its
     /// air, Σ m_i. Either way chamber air + this changes by the valve's flow.
     pub fn mass_in_transit(&self) -> [f64; 2] {
         if let Some((_, ls)) = &self.seg {
             return ls.masses();
         }
-        match &self.lines {
-            Some([a, b]) => [a.sum() * self.dt, b.sum() * self.dt],
+        match self.transit {
+            Some((q, tau)) => [tau * q[0], tau * q[1]],
             None => [0.0; 2],
         }
     }
@@ -667,7 +719,7 @@ impl FidelityPlant {
 
     /// Continue from `full` (checked as [`FidelityPlant::reset`]'s state,
     /// but a little past the stroke is accepted; areas within ±A_v,max,
-    /// |t| <= [`T_MAX`]). The delay lines and ledgers are kept.
+    /// |t| <= [`T_MAX`]). The tubes' flows in transit and the ledgers are kept.
     pub fn set_full_state(&mut self, full: &ExtFull) -> Result<()> {
         self.check(&full.state, false)?;
         check_area(&self.params, "valve_area_a", full.valve_area[0])?;
@@ -712,26 +764,26 @@ impl FidelityPlant {
         let dt = self.dt;
         let mut s = self.state;
         let mut area = self.area;
+        let mut transit = self.transit;
         for _ in 0..n {
             let held = crate::plant::hold(self.lag.as_ref(), u, &mut area);
-            let arriving = match &self.lines {
-                Some([la, lb]) => match (la.oldest(), lb.oldest()) {
-                    (Some(qa), Some(qb)) => Some([qa, qb]),
-                    _ => None,
-                },
-                None => None,
-            };
             let t = self.t0 + self.steps as f64 * dt;
-            let (s1, d) = rk4_step(p, f, &s, &held, wall, t, arriving, dt);
+            let (s1, q1, d) = if let Some((q, tau)) = transit {
+                rk4_step_lagged(p, f, &s, q, &held, wall, t, tau, dt)
+            } else {
+                let (s1, d) = rk4_step(p, f, &s, &held, wall, t, None, dt);
+                (s1, [0.0; 2], d)
+            };
             let inside = s1.x > -p.x_mid_a && s1.x < p.x_mid_b;
-            if !(s1.is_finite() && s1.p_a > 0.0 && s1.p_b > 0.0 && s1.t_a > 0.0 && s1.t_b > 0.0 && inside) {
+            let good = s1.is_finite() && s1.p_a > 0.0 && s1.p_b > 0.0 && s1.t_a > 0.0 && s1.t_b > 0.0;
+            if !(good && inside && d.is_finite() && q1.iter().all(|q| q.is_finite())) {
                 self.state = s;
                 self.area = area;
+                self.transit = transit;
                 return Err(crate::plant::divergence(p, dt, t, u.f_ext));
             }
-            if let Some(lines) = &mut self.lines {
-                lines[0].push(d.valve[0] / dt);
-                lines[1].push(d.valve[1] / dt);
+            if let Some((q, _)) = &mut transit {
+                *q = q1;
             }
             s = s1;
             self.totals.accumulate(&d);
@@ -739,6 +791,7 @@ impl FidelityPlant {
         }
         self.state = s;
         self.area = area;
+        self.transit = transit;
         Ok(s.state())
     }
 
@@ -757,7 +810,8 @@ impl FidelityPlant {
             let t = self.t0 + self.steps as f64 * dt;
             let (s1, ls1, d) = line::rk4_step(p, f, &line, &s, &ls, &held, wall, t, dt, self.valve_tau);
             let inside = s1.x > -p.x_mid_a && s1.x < p.x_mid_b;
-            if !(s1.is_finite() && s1.p_a > 0.0 && s1.p_b > 0.0 && s1.t_a > 0.0 && s1.t_b > 0.0 && inside) {
+            let good = s1.is_finite() && s1.p_a > 0.0 && s1.p_b > 0.0 && s1.t_a > 0.0 && s1.t_b > 0.0;
+            if !(good && inside && d.is_finite()) {
                 result = Err(crate::plant::divergence(p, dt, t, u.f_ext));
                 break;
             }
@@ -814,5 +868,74 @@ impl Actuator for FidelityPlant {
     fn extras(&self) -> [f64; 4] {
         let s = &self.state;
         [s.t_a, s.t_b, s.z, self.stiffness()]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fidelity::HeatTransfer;
+
+    #[test]
+    fn a_saved_clock_beyond_t_max_is_refused() {
+        // As Plant's: the step count a f64 counts exactly, the clock within T_MAX.
+        let p = Params::default();
+        let plant = FidelityPlant::new(p.clone(), Fidelity::full(&p).unwrap(), 1e-4, None).unwrap();
+        let saved = |steps: u64, t0: f64| {
+            let mut d = FidelityPlantData::from(plant.clone());
+            d.steps = steps;
+            d.full.t = t0;
+            FidelityPlant::try_from(d)
+        };
+        assert_eq!(saved(1000, 0.0).unwrap().t().to_bits(), (1000.0 * 1e-4_f64).to_bits());
+        assert!(saved(1 << 53, 0.0).is_ok());
+        for (steps, t0) in [((1 << 53) + 1, 0.0), (u64::MAX, 0.0), (1 << 52, 0.999e12)] {
+            let e = saved(steps, t0).unwrap_err().to_string();
+            assert!(e.contains("FidelityPlant") && e.contains("t_max"), "{e}");
+        }
+    }
+
+    #[test]
+    fn temperatures_have_a_physical_floor() {
+        let p = Params::default();
+        let fid = Fidelity { heat: Some(HeatTransfer::new(&p)), ..Fidelity::default() };
+        let mut plant = FidelityPlant::new(p.clone(), fid, 1e-4, None).unwrap();
+        for t in [5e-324, 1e-300, 0.5] {
+            let mut full = plant.full_state();
+            full.state.t_a = t;
+            let e = plant.set_full_state(&full).unwrap_err().to_string();
+            assert!(e.contains("state.t_a") && e.contains("[1, 2000]"), "{e}");
+            for h in [
+                HeatTransfer { t_supply: t, ..HeatTransfer::new(&p) },
+                HeatTransfer { t_wall: t, ..HeatTransfer::new(&p) },
+            ] {
+                assert!(Fidelity { heat: Some(h), ..Fidelity::default() }.validate().is_err(), "{t}");
+            }
+        }
+        let mut full = plant.full_state();
+        full.state.t_a = 1.0;
+        assert!(plant.set_full_state(&full).is_ok());
+    }
+
+    #[test]
+    fn a_refused_step_leaves_no_trace_in_the_ledgers() {
+        // A step that diverges (a 10 ms step of the full plant filling hard) is
+        // refused: the state, the ledgers and the air in transit stay as they were.
+        let p = Params::default();
+        let mut plant = FidelityPlant::new(p.clone(), Fidelity::full(&p).unwrap(), 1e-2, None).unwrap();
+        let u = Input { area_a: p.a_v_max, area_b: -p.a_v_max, f_ext: 0.0 };
+        let mut refused = false;
+        for _ in 0..50 {
+            let (s, tot, transit) = (plant.state(), *plant.totals(), plant.mass_in_transit());
+            if plant.step(&u, 1).is_err() {
+                assert_eq!(plant.state(), s);
+                assert_eq!(*plant.totals(), tot);
+                assert_eq!(plant.mass_in_transit(), transit);
+                assert!(tot.is_finite() && transit.iter().all(|m| m.is_finite()));
+                refused = true;
+                break;
+            }
+        }
+        assert!(refused, "a 10 ms step of the full plant should diverge");
     }
 }

@@ -21,14 +21,17 @@
 //! `g(v) = F_c + (F_s − F_c) exp(−(v/v_s)²)`.
 //!
 //! At constant v, z → z_ss = g(v) sgn(v)/σ0 and F_f → g(v) sgn(v) + σ2 v:
-//! the Stribeck curve with B = σ2, exactly. Defaults: the paper's example
-//! values (its Table I): σ0 = 1e5 N/m, σ1 = sqrt(1e5) ≈ 316 N s/m,
-//! σ2 = 0.4 N s/m, F_c = 1 N, F_s = 1.5 N, v_s = 0.001 m/s, chosen there for
-//! a unit mass; a 27 mm pneumatic cylinder's seals give forces one to two
-//! orders larger (identify them; maker data not verified here).
+//! the Stribeck curve with B = σ2, exactly. Defaults ([`LuGre::default`],
+//! the same in Python): the project's cylinder, σ0 = 1e5 N/m, σ1 = 1e3 N s/m,
+//! σ2 = 13.1 N s/m, F_c = 10 N, F_s = 15 N, v_s = 0.01 m/s (assumptions:
+//! identify them; maker data not verified here). The paper's example values
+//! (its Table I, [`LuGre::canudas_1995`]): σ0 = 1e5 N/m, σ1 = sqrt(1e5) ≈
+//! 316 N s/m, σ2 = 0.4 N s/m, F_c = 1 N, F_s = 1.5 N, v_s = 0.001 m/s,
+//! chosen there for a unit mass; a 27 mm pneumatic cylinder's seals give
+//! forces one to two orders larger.
 //!
 //! RK4 limits: the bristle equation is stiff while sliding, with rate
-//! σ0 |v|/g(v) (3e4 1/s at 0.3 m/s with the defaults), so RK4 needs
+//! σ0 |v|/g(v) (3e4 1/s at 0.3 m/s with Table I's values), so RK4 needs
 //! dt < 2.78 g(v)/(σ0 |v|) ([`LuGre::max_step`]); and sticking makes a
 //! mass-bristle oscillator of frequency sqrt(σ0/M) damped by σ1.
 
@@ -74,14 +77,22 @@ pub struct Stribeck {
 }
 
 impl Default for Stribeck {
-    /// Canudas de Wit et al. (1995)'s levels (F_s = 1.5 N, F_c = 1 N,
-    /// v_s = 1 mm/s, B = σ2 = 0.4 N s/m), v_ε = v_s/10.
+    /// The project's 27 mm cylinder (assumptions, to be identified; the
+    /// defaults of `pneuctl.Fidelity(friction="stribeck")` and the full
+    /// plant's): F_s = 15 N, F_c = 10 N, B = Table 1's 13.1 N s/m,
+    /// v_s = 10 mm/s, v_ε = 1 mm/s.
     fn default() -> Self {
-        Self { f_s: 1.5, f_c: 1.0, b: 0.4, v_s: 1.0e-3, v_eps: 1.0e-4 }
+        Self { f_s: 15.0, f_c: 10.0, b: 13.1, v_s: 0.01, v_eps: 1.0e-3 }
     }
 }
 
 impl Stribeck {
+    /// Canudas de Wit et al. (1995)'s levels (F_s = 1.5 N, F_c = 1 N,
+    /// v_s = 1 mm/s, B = σ2 = 0.4 N s/m), v_ε = v_s/10.
+    pub fn canudas_1995() -> Self {
+        Self { f_s: 1.5, f_c: 1.0, b: 0.4, v_s: 1.0e-3, v_eps: 1.0e-4 }
+    }
+
     /// Check the bounds of the fields.
     pub fn validate(&self) -> Result<()> {
         check("stribeck.f_c", self.f_c, true)?;
@@ -126,13 +137,24 @@ pub struct LuGre {
 }
 
 impl Default for LuGre {
-    /// Canudas de Wit et al. (1995), Table I (module docs).
+    /// The project's 27 mm cylinder (assumptions, to be identified; the
+    /// defaults of `pneuctl.Fidelity(friction="lugre")`): the levels of
+    /// [`Stribeck::default`] (F_s = 15 N, F_c = 10 N, σ2 = 13.1 N s/m,
+    /// v_s = 10 mm/s), σ0 = 1e5 N/m and σ1 = 1e3 N s/m: the bristle mode
+    /// on the paper's 10.43 kg, sqrt(σ0/M) = 98 rad/s, damped at
+    /// ζ = σ1/(2 sqrt(σ0 M)) = 0.49 (Canudas de Wit's σ1 = sqrt(σ0) = 316
+    /// is for their unit mass: ζ = 0.15 here).
     fn default() -> Self {
-        Self { sigma0: 1.0e5, sigma1: 1.0e5_f64.sqrt(), sigma2: 0.4, f_c: 1.0, f_s: 1.5, v_s: 1.0e-3 }
+        Self { sigma0: 1.0e5, sigma1: 1.0e3, sigma2: 13.1, f_c: 10.0, f_s: 15.0, v_s: 0.01 }
     }
 }
 
 impl LuGre {
+    /// Canudas de Wit et al. (1995), Table I (module docs), for a unit mass.
+    pub fn canudas_1995() -> Self {
+        Self { sigma0: 1.0e5, sigma1: 1.0e5_f64.sqrt(), sigma2: 0.4, f_c: 1.0, f_s: 1.5, v_s: 1.0e-3 }
+    }
+
     /// Check the bounds of the fields.
     pub fn validate(&self) -> Result<()> {
         check("lugre.sigma0", self.sigma0, false)?;
@@ -222,5 +244,17 @@ mod tests {
         assert!(Stribeck::default().validate().is_ok());
         assert!(LuGre { f_s: 0.5, ..LuGre::default() }.validate().is_err());
         assert!(Stribeck { v_eps: 0.0, ..Stribeck::default() }.validate().is_err());
+    }
+
+    #[test]
+    fn one_default_for_the_cylinder() {
+        // The defaults are the project's cylinder (and Python's), not Table I's unit mass.
+        let (l, s) = (LuGre::default(), Stribeck::default());
+        assert_eq!((l.sigma0, l.sigma1, l.sigma2, l.f_c, l.f_s, l.v_s), (1e5, 1e3, 13.1, 10.0, 15.0, 0.01));
+        assert_eq!((s.f_s, s.f_c, s.b, s.v_s, s.v_eps), (l.f_s, l.f_c, l.sigma2, l.v_s, 1e-3));
+        // the bristle mode on the paper's 10.43 kg is damped at ζ = σ1/(2 sqrt(σ0 M)) ≈ 0.49
+        let zeta = l.sigma1 / (2.0 * (l.sigma0 * 10.43).sqrt());
+        assert!((zeta - 0.49).abs() < 0.005, "{zeta}");
+        assert_eq!(LuGre::canudas_1995().sigma1, 1e5_f64.sqrt());
     }
 }

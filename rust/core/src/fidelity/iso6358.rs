@@ -18,10 +18,33 @@
 //! from the higher to the lower pressure ([`Iso6358::mass_flow`]).
 //!
 //! Not included: ISO 6358-1:2013's cracking pressure Δp_c (zero for a
-//! proportional valve's orifice) and the linearised laminar region that some
-//! tools (Simscape's "Orifice ISO 6358 (G)", β_lam ≈ 0.999) put next to r = 1;
-//! like Eq. (4), this law has an infinite slope dq_m/dp_2 at r = 1, which RK4
-//! handles at the project's steps (the flow itself is continuous).
+//! proportional valve's orifice).
+//!
+//! # The laminar region (a departure from the law above)
+//! Like Eq. (4), the law above has an infinite slope dq_m/dp_2 at r = 1
+//! (q_m ∝ sqrt(1 − r) there). Under a fixed-step RK4 an open port onto a
+//! chamber near its source's pressure then has no step small enough: the
+//! stages straddle the source, air passes in and out at different
+//! temperatures, and with the energy equation the chamber is pumped (a
+//! rigid adiabatic chamber 1 kPa below supply at 400 K fell to 350 K in
+//! 1 s at dt = 1e-4 s, against 400.02 K by the first law). As tools built
+//! on ISO 6358 do (Simscape's "Orifice ISO 6358 (G)": a linear flow above
+//! B_lam ≈ 0.999), the fidelity valve has a laminar region next to r = 1:
+//! for 1 − δ < r < 1, δ = [`LAMINAR_WIDTH`], with u = (1 − r)/δ in (0, 1)
+//! (for b > 1 − δ the region starts at b, u = (1 − r)/(1 − b), σ = 0),
+//!
+//! `q_m = q_m(1 − δ) λ(u)`, `λ(u) = a u + c u³`, a = (3 − σ)/2, c = (σ − 1)/2,
+//!
+//! σ = −δ φ'(1 − δ)/φ(1 − δ) the law's own log-slope at the region's edge
+//! (about 1/2 for m = 0.5). λ(0) = 0, λ(1) = 1, λ'(1) = σ: the flow is
+//! continuous in value AND slope at r = 1 − δ, linear in the pressure drop
+//! as r → 1 (a finite slope, a·q_m(1 − δ)/(δ p_1)), and monotone. Inside
+//! the region it is below the law (at most 16 % at u = 1/2 for m = 0.5),
+//! i.e. for pressure drops under δ p_1 (650 Pa at the paper's supply). The
+//! same region is applied to Eq. (4) in the fidelity valve
+//! ([`super::valve::open_port_gains`]); the default plant keeps Eq. (4) as
+//! the paper writes it (its isothermal chambers stay at the source without
+//! pumping: measured, docs/model.md).
 //!
 //! # Validity
 //! Steady, one-dimensional flow of a perfect gas through a fixed restriction;
@@ -46,6 +69,19 @@ pub const KV_PER_CV: f64 = 0.865;
 /// Upstream pressure of the standard nominal flow Qn (VDI 3290 / ISO 6358):
 /// 6 bar gauge over p0 = 100 kPa, Pa absolute.
 pub const QN_P1: f64 = 700.0e3;
+/// Width δ of the laminar region next to pressure ratio 1, 1: the flow laws
+/// of the fidelity valve are linearised for 1 − δ < r < 1 (module docs).
+pub const LAMINAR_WIDTH: f64 = 1.0e-3;
+
+/// The laminar blend `λ(u) = a u + c u³` on u = (1 − r)/δ in [0, 1] with
+/// a = (3 − σ)/2, c = (σ − 1)/2 (module docs): λ(0) = 0, λ(1) = 1,
+/// λ'(1) = σ (`sigma`, the law's log-slope −δ φ'/φ at the region's edge,
+/// in [0, 3)), 1.
+#[inline]
+pub fn laminar(u: f64, sigma: f64) -> f64 {
+    u * (0.5 * (3.0 - sigma) + 0.5 * (sigma - 1.0) * u * u)
+}
+
 /// Downstream pressure of the standard nominal flow Qn: 1 bar below [`QN_P1`], Pa absolute.
 pub const QN_P2: f64 = 600.0e3;
 
@@ -88,22 +124,44 @@ impl Iso6358 {
     }
 
     /// The pressure-ratio factor φ(r) of the law, 1: 1 for r <= b,
-    /// `[1 - ((r - b)/(1 - b))²]^m` for b < r <= 1, 0 for r >= 1.
+    /// `[1 - ((r - b)/(1 - b))²]^m` for b < r <= r_l, 0 for r >= 1, and in
+    /// the laminar region r_l < r < 1, r_l = max(1 − δ, b) (δ =
+    /// [`LAMINAR_WIDTH`]), the blend [`laminar`] of the value and slope at
+    /// r_l: linear in the pressure drop at r → 1 (module docs).
     #[inline]
     pub fn ratio_factor(&self, r: f64) -> f64 {
         if r <= self.b {
-            1.0
-        } else if r < 1.0 {
-            let s = (r - self.b) / (1.0 - self.b);
-            // 1 - s² as (1 - s)(1 + s): accurate next to r = 1.
-            let e = (1.0 - s) * (1.0 + s);
-            if self.m == 0.5 {
-                e.sqrt()
-            } else {
-                e.powf(self.m)
-            }
+            return 1.0;
+        }
+        // r >= 1 (and NaN): no flow
+        if r.partial_cmp(&1.0) != Some(core::cmp::Ordering::Less) {
+            return 0.0;
+        }
+        let r_l = (1.0 - LAMINAR_WIDTH).max(self.b);
+        if r <= r_l {
+            return self.subsonic(r);
+        }
+        let (edge, sigma) = if r_l > self.b {
+            // σ = −δ φ'(r_l)/φ(r_l) = δ 2 m s/((1 − b)(1 − s²)), s at r_l
+            let s = (r_l - self.b) / (1.0 - self.b);
+            (self.subsonic(r_l), LAMINAR_WIDTH * 2.0 * self.m * s / ((1.0 - self.b) * (1.0 - s) * (1.0 + s)))
         } else {
-            0.0
+            // choked up to the region (b >= 1 − δ): value 1, slope 0 at its edge
+            (1.0, 0.0)
+        };
+        edge * laminar((1.0 - r) / (1.0 - r_l), sigma)
+    }
+
+    /// The subsonic branch `[1 - ((r - b)/(1 - b))²]^m` (b < r < 1), 1.
+    #[inline]
+    fn subsonic(&self, r: f64) -> f64 {
+        let s = (r - self.b) / (1.0 - self.b);
+        // 1 - s² as (1 - s)(1 + s): accurate next to r = 1.
+        let e = (1.0 - s) * (1.0 + s);
+        if self.m == 0.5 {
+            e.sqrt()
+        } else {
+            e.powf(self.m)
         }
     }
 

@@ -298,6 +298,26 @@ impl LineState {
         })
     }
 
+    /// [`LineState::check`], and, with the energy equation on (`heat`),
+    /// each node's temperature T_i = p_i V_i/(m_i R) (V_i its share of
+    /// `line`'s segment volume, R the gas constant of `p`) within the
+    /// chambers' bounds ([`super::thermal::check_temperature`]): a restored
+    /// line must not hold air at a temperature a chamber would refuse.
+    /// (Without it the masses are a ledger that no rate divides by.)
+    pub fn check_line(&self, line: &Line, p: &Params, heat: bool) -> Result<()> {
+        self.check(line.n)?;
+        if !heat {
+            return Ok(());
+        }
+        for j in 0..2 {
+            for i in 0..line.n {
+                let t_i = self.p[j][i] * line.v_seg * Line::share(i) / (self.m[j][i] * p.r);
+                super::thermal::check_temperature("tube line temperature", t_i)?;
+            }
+        }
+        Ok(())
+    }
+
     /// Check a state given from outside (a snapshot) for a line of `n`
     /// segments: pressures within (0, 1e8] Pa, masses within (0, 1e3] kg,
     /// flows within ±1e6 kg/s, every entry past `n` zero.

@@ -21,7 +21,7 @@
 //!   the quarter-wave resonance), their RK4 step and step limit;
 //! - [`extended`]: the right-hand side of the extended state
 //!   (x, v, P_a, P_b, T_a, T_b, z), its RK4 step, and [`FidelityPlant`],
-//!   the stepping object that owns the tube delay lines (the closed loop
+//!   the stepping object that owns the tubes' transport lags (the closed loop
 //!   drives it through [`crate::plant::Actuator`] when any option is on).
 //!
 //! A valve spool lag is not an option here: it is the plant's own
@@ -118,7 +118,7 @@ impl Fidelity {
         Ok(Self {
             valve: Valve { law: FlowLaw::Iso6358(Iso6358::new(orifice.c, 0.3, 0.5)?), deadband: None, leakage: None },
             heat: Some(HeatTransfer::new(p)),
-            friction: Some(Friction::Stribeck(Stribeck { f_s: 15.0, f_c: 10.0, b: p.b, v_s: 0.01, v_eps: 1e-3 })),
+            friction: Some(Friction::Stribeck(Stribeck { b: p.b, ..Stribeck::default() })),
             tube: Some(Tube::new(0.3, 4e-3)?),
         })
     }

@@ -83,16 +83,27 @@ impl HeatTransfer {
     /// Largest h, W/(m² K) (forced convection in a small cylinder stays
     /// far below; RK4 at 1e-4 s holds to about 1e5, see [`thermal_time_constant`]).
     pub const H_MAX: f64 = 1.0e6;
-    /// Highest wall or supply temperature, K.
+    /// Highest wall, supply or chamber temperature, K.
     pub const T_MAX: f64 = 2000.0;
+    /// Lowest wall, supply or chamber temperature, K: a physical floor (air
+    /// is no perfect gas long before it), well clear of the subnormal
+    /// temperatures that the flow laws' 1/sqrt(T) and the energy
+    /// equation's 1/T would turn into infinities.
+    pub const T_MIN: f64 = 1.0;
 
-    /// Check h within [0, 1e6] W/(m² K) and both temperatures within (0, 2000] K.
+    /// Check h within [0, 1e6] W/(m² K) and both temperatures within [1, 2000] K.
     pub fn validate(&self) -> Result<()> {
         crate::error::at_most("heat.h", self.h, Self::H_MAX, "W/(m^2 K)")?;
-        crate::error::positive_at_most("heat.t_wall", self.t_wall, Self::T_MAX, "K")?;
-        crate::error::positive_at_most("heat.t_supply", self.t_supply, Self::T_MAX, "K")?;
+        check_temperature("heat.t_wall", self.t_wall)?;
+        check_temperature("heat.t_supply", self.t_supply)?;
         Ok(())
     }
+}
+
+/// Check a temperature `t` (K) named `name` within
+/// [[`HeatTransfer::T_MIN`], [`HeatTransfer::T_MAX`]].
+pub fn check_temperature(name: &str, t: f64) -> Result<f64> {
+    crate::error::within(name, t, HeatTransfer::T_MIN, HeatTransfer::T_MAX, "K")
 }
 
 /// Bore D = sqrt(4 A_a/π), m.

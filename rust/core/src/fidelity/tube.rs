@@ -8,14 +8,25 @@
 //!    the chamber (same pressure and temperature): V = A l + V_t. Always on
 //!    when a tube is given.
 //! 2. **Transport delay.** The flow leaving the valve reaches the chamber
-//!    τ = L_t/c later, c = sqrt(k R T) (343 m/s for air at 293 K): the
-//!    chamber receives the valve flow of τ ago. The plant step holds the
-//!    RK4-mean valve flow of each step in a fixed-capacity ring buffer
-//!    ([`DelayLine`]) and feeds it back N = round(τ/dt) steps later, held
-//!    over the step (delay error at most dt/2; N = 0 means no delay).
-//!    The mass in the buffer is mass in transit: conserved exactly.
+//!    about τ = L_t/c later, c = sqrt(k R T) (343 m/s for air at 293 K),
+//!    as a first-order lag of time constant τ: the chamber's inflow q is a
+//!    state, `q̇ = (q_valve − q)/τ`, integrated with the plant's RK4
+//!    ([`super::extended::rk4_step_lagged`]); the air in transit is τ q,
+//!    conserved exactly. A lag, not a pure delay: the lumped tube has no
+//!    waves, so it must have no gain where a real tube has its resonance
+//!    (c/(4 L_t)). A pure delay does, and with a valve open near its
+//!    source's pressure (a steep flow law, even with the laminar region of
+//!    [`super::iso6358`]) the loop valve → delay → chamber → valve then has
+//!    a gain above 1 at 1/(4τ): a 0.3 m × 4 mm tube, valve a open to
+//!    supply, b to exhaust, held p_a in a 790 Pa peak-to-peak limit cycle
+//!    at 280-300 Hz (measured before this change). The lag's loop
+//!    (s² τ + s + λ = 0 for a valve of gain λ) is stable for every λ; it
+//!    keeps the mean delay τ and the phase −ωτ at low frequency, and
+//!    attenuates above 1/(2πτ) (183 Hz for 0.3 m). For waves, use the
+//!    segmented line ([`super::line`]). The lag is on when τ >= dt/2 (RK4
+//!    on it needs dt < 2.78 τ); a shorter τ is no delay at that step.
 //!    Richer & Hurmuzlu (2000, Part I, their section on connecting tubes)
-//!    also delay the flow by L/c and, as recalled here (not re-verified),
+//!    delay the flow by L/c and, as recalled here (not re-verified),
 //!    attenuate it by a factor φ = exp(−R_t R T L/(2 P c)) taken from a
 //!    linearised distributed line model; that attenuation is not built,
 //!    because applied to a steady flow it destroys mass (the steady flow
@@ -40,9 +51,7 @@
 //! The lumped model keeps the tube's mean behaviour: delay, resistance,
 //! capacity. It has no wave dynamics (for those, the segmented line of
 //! [`super::line`]), so it holds for frequencies well below the tube's
-//! first acoustic resonance, about c/(4 L_t) (86 Hz for 1 m), and for
-//! tubes short enough that the delay is not longer than the buffer
-//! ([`MAX_DELAY_STEPS`] steps). The friction law assumes a smooth tube,
+//! first acoustic resonance, about c/(4 L_t) (86 Hz for 1 m). The friction law assumes a smooth tube,
 //! fully developed flow and a tube Mach number well below
 //! 1/sqrt(k) (isothermal choking); beyond Re ≈ 1e5 Blasius underestimates f.
 //! Typical use: D_t 2-8 mm, L_t 0.1-5 m.
@@ -55,10 +64,6 @@ use crate::params::Params;
 /// Most control volumes of a segmented line ([`Tube::segments`]): the line's
 /// states live in fixed arrays of this length (no allocation in a step).
 pub const MAX_SEGMENTS: usize = 32;
-
-/// Most steps a [`DelayLine`] may hold: 65 536 (3.3 s at dt = 5e-5 s, a
-/// tube of about 1 km; 6.6 s at 1e-4 s). Construction fails beyond it.
-pub const MAX_DELAY_STEPS: usize = 1 << 16;
 
 /// Dynamic viscosity of air at 20 °C, Pa s (1.81e-5; standard tables).
 pub const MU_AIR: f64 = 1.81e-5;
@@ -337,108 +342,9 @@ pub fn illinois(h: impl Fn(f64) -> f64, bracket: [f64; 2], values: [f64; 2], f_t
     c
 }
 
-/// Fixed-capacity ring buffer of per-step flows (kg/s) realising the
-/// transport delay: allocated once at construction, never in a step.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct DelayLine {
-    /// the last N samples, oldest at `head`
-    buf: Vec<f64>,
-    /// index of the oldest sample
-    head: usize,
-}
-
-impl DelayLine {
-    /// A line of `steps` samples (all zero: no flow in transit), `steps <= MAX_DELAY_STEPS`.
-    pub fn new(steps: usize) -> Result<Self> {
-        if steps > MAX_DELAY_STEPS {
-            return Err(CoreError::arg(
-                "tube delay steps",
-                steps as f64,
-                format!(
-                    "<= {MAX_DELAY_STEPS} (tube length / (speed of sound x dt)); use a longer dt or a shorter tube"
-                ),
-            ));
-        }
-        Ok(Self { buf: vec![0.0; steps], head: 0 })
-    }
-
-    /// The line for delay `tau` (s) at step `dt` (s): N = round(tau/dt) samples.
-    pub fn for_delay(tau: f64, dt: f64) -> Result<Self> {
-        let n = (tau / dt).round();
-        if !(n.is_finite() && n >= 0.0) {
-            return Err(CoreError::arg("tube delay", tau, "finite and >= 0 s"));
-        }
-        if n > MAX_DELAY_STEPS as f64 {
-            return Self::new(MAX_DELAY_STEPS + 1);
-        }
-        Self::new(n as usize)
-    }
-
-    /// Delay in steps, N.
-    pub fn steps(&self) -> usize {
-        self.buf.len()
-    }
-
-    /// The sample that leaves the line at the next [`DelayLine::push`]
-    /// (the chamber's inflow over the coming step); with N = 0, none (`None`).
-    #[inline]
-    pub fn oldest(&self) -> Option<f64> {
-        self.buf.get(self.head).copied()
-    }
-
-    /// Append the newest sample, dropping the oldest. No allocation.
-    #[inline]
-    pub fn push(&mut self, sample: f64) {
-        let n = self.buf.len();
-        if let Some(slot) = self.buf.get_mut(self.head) {
-            *slot = sample;
-            self.head = if self.head + 1 == n { 0 } else { self.head + 1 };
-        }
-    }
-
-    /// Sum of the samples (times dt: the mass in transit, kg).
-    pub fn sum(&self) -> f64 {
-        self.buf.iter().sum()
-    }
-
-    /// Take the samples and position of `saved` (a line of the same length,
-    /// as a snapshot holds it), checking them: same length, head inside,
-    /// samples finite and within ±1e6 kg/s.
-    pub fn restore(&mut self, saved: DelayLine) -> Result<()> {
-        if saved.buf.len() != self.buf.len() || (saved.head >= saved.buf.len() && !saved.buf.is_empty()) {
-            return Err(CoreError::arg("tube delay line", saved.buf.len() as f64, "the length the tube and dt give"));
-        }
-        if !saved.buf.iter().all(|q| q.is_finite() && q.abs() <= 1.0e6) {
-            return Err(CoreError::arg("tube delay line", 0.0, "finite flows within 1e6 kg/s"));
-        }
-        *self = saved;
-        Ok(())
-    }
-
-    /// Empty the line (all zero).
-    pub fn clear(&mut self) {
-        self.buf.iter_mut().for_each(|s| *s = 0.0);
-        self.head = 0;
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn delay_line_delays_by_n() {
-        let mut d = DelayLine::new(3).unwrap();
-        let mut out = vec![];
-        for i in 1..=6 {
-            out.push(d.oldest().unwrap());
-            d.push(f64::from(i));
-        }
-        assert_eq!(out, vec![0.0, 0.0, 0.0, 1.0, 2.0, 3.0]);
-        assert_eq!(d.sum(), 4.0 + 5.0 + 6.0);
-        assert!(DelayLine::new(MAX_DELAY_STEPS + 1).is_err());
-        assert_eq!(DelayLine::new(0).unwrap().oldest(), None);
-    }
 
     #[test]
     fn tube_flow_is_continuous_and_monotone() {

@@ -11,7 +11,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::iso6358::Iso6358;
+use super::iso6358::{laminar, Iso6358, LAMINAR_WIDTH};
 use crate::error::{CoreError, Result};
 use crate::model::PortGains;
 use crate::params::Params;
@@ -187,9 +187,11 @@ impl Valve {
 ///
 /// - [`FlowLaw::Isentropic`]: [`PortGains::at`] (Eq. (4) at the temperature
 ///   T of `p`) times sqrt(T/T_upstream); exactly [`PortGains::at`] when
-///   t_c = t_s = T.
+///   t_c = t_s = T, except in the laminar region within δ =
+///   [`LAMINAR_WIDTH`] of pressure ratio 1 ([`super::iso6358`]'s module
+///   docs), where the flow is linear in the pressure drop.
 /// - [`FlowLaw::Iso6358`]: `g = (C/A_v,max) ρ0 p_u sqrt(T0/T_u) φ(p_d/p_u)`,
-///   signed as above.
+///   signed as above (φ with the same laminar region).
 #[inline]
 pub fn port_gains(p: &Params, law: &FlowLaw, p_c: f64, t_c: f64, t_s: f64) -> PortGains {
     open_port_gains(p, law, p_c, t_c, t_s, true, true)
@@ -212,13 +214,13 @@ pub fn open_port_gains(
         FlowLaw::Isentropic => {
             let corr = |t_u: f64| (p.t / t_u).sqrt();
             let g_s = if supply {
-                let g = crate::model::supply_gain(p, p_c);
+                let g = eq4_laminar(p, p.p_s, p_c).unwrap_or_else(|| crate::model::supply_gain(p, p_c));
                 g * if g >= 0.0 { corr(t_s) } else { corr(t_c) }
             } else {
                 0.0
             };
             let g_e = if exhaust {
-                let g = crate::model::exhaust_gain(p, p_c);
+                let g = eq4_laminar(p, p.p_atm, p_c).unwrap_or_else(|| crate::model::exhaust_gain(p, p_c));
                 g * if g > 0.0 { corr(t_s) } else { corr(t_c) }
             } else {
                 0.0
@@ -240,6 +242,34 @@ pub fn open_port_gains(
             PortGains { g_s: if supply { into(p.p_s) } else { 0.0 }, g_e: if exhaust { into(p.p_atm) } else { 0.0 } }
         }
     }
+}
+
+/// Eq. (4) in the laminar region next to pressure ratio 1 (the rule of
+/// [`super::iso6358`]'s module docs, applied to Eq. (4)'s ψ): the net flow
+/// into a chamber at `p_c` (Pa) per m² of a port onto `p_src` (Pa, the
+/// supply or P_atm), at the temperature T of `p`, kg/(s m²), when
+/// 1 − r < δ with r the ratio of the lower to the higher pressure; `None`
+/// outside the region (then Eq. (4) itself, bitwise).
+///
+/// `q = C_f A sqrt(2k/(RT(k−1))) p_u ψ(1 − δ) λ((1 − r)/δ, σ)`, σ = −δ ψ'/ψ
+/// at r = 1 − δ, from ψ² = r^(2/k) − r^((k+1)/k).
+#[inline]
+fn eq4_laminar(p: &Params, p_src: f64, p_c: f64) -> Option<f64> {
+    let (p_u, r, sign) = if p_c < p_src { (p_src, p_c / p_src, 1.0) } else { (p_c, p_src / p_c, -1.0) };
+    // outside the region (and NaN): Eq. (4) itself
+    if r.partial_cmp(&(1.0 - LAMINAR_WIDTH)) != Some(core::cmp::Ordering::Greater) {
+        return None;
+    }
+    if r >= 1.0 {
+        return Some(0.0);
+    }
+    let r_l = 1.0 - LAMINAR_WIDTH;
+    let inv_k = 1.0 / p.k;
+    let psi_sq = r_l.powf(2.0 * inv_k) - r_l.powf((p.k + 1.0) * inv_k);
+    let d_psi_sq = 2.0 * inv_k * r_l.powf(2.0 * inv_k - 1.0) - (p.k + 1.0) * inv_k * r_l.powf(inv_k);
+    let sigma = -LAMINAR_WIDTH * d_psi_sq / (2.0 * psi_sq);
+    let q_l = p.unchoked_coef * p_u * p.flow.psi(r_l);
+    Some(sign * q_l * laminar((1.0 - r) / LAMINAR_WIDTH, sigma))
 }
 
 /// The controller's own model of its valves: the flow law it inverts and
