@@ -819,21 +819,26 @@ class Fidelity:
             critical pressure ratio in [0, 1), subsonic index in (0, 2]; a
             port opened to area a has conductance C a / valve_area_max. None:
             the isentropic orifice of Eq. (4). See the ``iso6358_from_*``
-            conversions.
+            conversions. With any valve option, the energy equation or a
+            tube resistance on, either law is linear in the pressure drop
+            within 0.1 % of pressure ratio 1 (a laminar region, as ISO 6358
+            tools have: an open port at its source's pressure then settles
+            under RK4; the "Model" page). Otherwise Eq. (4) is the paper's.
         deadband (float): spool overlap as a fraction of valve_area_max, in
             [0, 1): the valve stays shut while |command| is below it (default 0).
         leakage (float | tuple[float, float]): leakage areas of the closed
             spool to supply and to exhaust, as fractions of valve_area_max in
-            [0, 1] (one number: both; default 0).
+            [0, 1] (one number: both; default 0). 1e-3 leaks 0.785 l/min ANR
+            from supply into a chamber below 0.53 p_supply.
 
     Chambers (energy equation, after Richer & Hurmuzlu, ASME JDSMC 122, 2000):
         heat_transfer (float | None): convective coefficient h, W/(m^2 K), in
             [0, 1e6] (0: adiabatic walls). Turns the energy equation on: the
             chamber temperatures become states. None: Eq. (3) with the
             parameters' polytropic n.
-        wall_temperature (float): T_wall, K, in (0, 2000] (default 293.15).
+        wall_temperature (float): T_wall, K, in [1, 2000] (default 293.15).
         supply_temperature (float): T_s of supply and ambient air, K, in
-            (0, 2000] (default 293.15).
+            [1, 2000] (default 293.15).
 
     Friction (replaces the parameters' damping and coulomb_friction):
         friction (str | None): "stribeck" (static curve, Armstrong-Hélouvry
@@ -948,7 +953,9 @@ class Fidelity:
     @staticmethod
     def iso6358_from_qn(qn: float, b: float = 0.3, m: float = 0.5) -> tuple[float, float, float]:
         """ISO 6358 (C, b, m) of standard nominal flow Qn (l/min ANR at 6 bar
-        gauge upstream and 1 bar drop, VDI 3290; in (0, 1e6]).
+        gauge upstream and 1 bar drop, VDI 3290; in (0, 1e6]). A datasheet
+        Qn in Nl/min (DIN 1343, 0 °C) is 9.1 % more mass per litre than ANR:
+        pass 1.0905 times it.
         """
     @property
     def is_off(self) -> bool:
@@ -977,8 +984,8 @@ class FidelityPlant:
         dt (float): RK4 step, s, within (0, 1] (default 1e-4); a segmented
             line's step limit must hold (``Fidelity``'s tube_segments).
         state (tuple | None): initial (x, v, p_a, p_b) (chambers at the
-            parameters' temperature, z = 0) or (x, v, p_a, p_b, t_a, t_b, z);
-            default at rest as ``Plant``'s.
+            parameters' temperature, z = 0) or (x, v, p_a, p_b, t_a, t_b, z),
+            temperatures in [1, 2000] K; default at rest as ``Plant``'s.
 
     The whole changing state (the extended state, the lagged valve areas,
     the clock, and the tubes' flows in transit and the mass and energy

@@ -44,7 +44,10 @@
 //! same region is applied to Eq. (4) in the fidelity valve
 //! ([`super::valve::open_port_gains`]); the default plant keeps Eq. (4) as
 //! the paper writes it (its isothermal chambers stay at the source without
-//! pumping: measured, docs/model.md).
+//! pumping: measured, docs/model.md). Limit: RK4 settles while dt is below
+//! about 2.8 over the chamber's rate at r → 1, k R T a (∂q/∂p)/V; measured
+//! on the default cylinder with the valve wide open, down to a chamber
+//! length of 25 mm at dt = 1e-4 s and 10 mm at 5e-5 s (docs/model.md).
 //!
 //! # Validity
 //! Steady, one-dimensional flow of a perfect gas through a fixed restriction;
@@ -243,8 +246,12 @@ impl Iso6358 {
     /// absolute over p0 = 100 kPa), p_2 = p_1 - 1 bar, T_1 = T0 (VDI 3290,
     /// the "Normalnenndurchfluss" makers such as FESTO quote; ISO 6358
     /// itself reports (C, b)), so `C = (Qn/60000) / (p_1 φ(6/7))`.
-    /// Some makers reference gauge pressures to 101.3 kPa: the difference
-    /// is 0.2 % in C.
+    /// Some makers reference gauge pressures to 101.3 kPa (p_1 = 701.3 kPa,
+    /// p_2 = 601.3 kPa): C comes out 0.10-0.11 % lower (b from 0.2 to 0.5,
+    /// m = 0.5; measured with this function's formula). A Qn in Nl/min
+    /// (DIN 1343: 273.15 K, 101.325 kPa, ρ_N = 1.2922 kg/m³) is not ANR:
+    /// read as ANR it understates the mass flow by 9.1 % (ρ_N/ρ0 = 1.0905);
+    /// convert it first (Qn_ANR = 1.0905 Qn_N).
     pub fn from_qn(qn: f64, b: f64, m: f64) -> Result<Self> {
         crate::error::positive_at_most("qn", qn, 1.0e6, "l/min (ANR)")?;
         // b and m checked; the unit conductance gives the ratio factor.

@@ -98,8 +98,12 @@ impl Deadband {
 /// fractions of A_v,max: the chamber connects to supply through
 /// `supply A_v,max` and to exhaust through `exhaust A_v,max`, so a closed
 /// valve lets the chamber drift to the pressure where the two leaks
-/// balance. Typical proportional valves leak a few l/min ANR at centre
-/// (maker data, not verified here): a fraction of about 1e-3.
+/// balance. A fraction of 1e-3 on the paper's valve (A_v,max = 12.57 mm²,
+/// C_f = 0.8) leaks 0.785 l/min ANR through the supply port into any
+/// chamber below C_r P_s (choked from 653 kPa), and 0.36 l/min ANR to
+/// exhaust from a chamber at 3 bar absolute (0.785 from one at supply
+/// pressure). Maker data for proportional valves at centre were not
+/// verified here: set the fraction from the valve's own leakage figure.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Leakage {
     /// leakage area to supply over A_v,max, 1 (in [0, 1])
