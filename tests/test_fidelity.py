@@ -11,6 +11,7 @@ import hashlib
 import json
 import math
 import pickle
+import struct
 
 import numpy as np
 import pytest
@@ -500,3 +501,27 @@ def test_the_lugre_default_is_one_number() -> None:
     opts = pc.Fidelity(friction="lugre").options()
     assert opts["bristle_damping"] == 1e3 and opts["bristle_stiffness"] == 1e5
     assert "bristle_damping (float): lugre only: σ1, N s/m (default 1e3" in (pc.Fidelity.__doc__ or "")
+
+
+def test_a_restored_fidelity_plants_clock_is_bounded() -> None:
+    # Review (issue 21, item 8): a saved step count of 2^64 - 1 was restored (the clock read
+    # 1.8e15 s and wrapped 10 steps later). Bounded as Plant's: <= 2^53 steps, |t| <= t_max.
+    plant = pc.FidelityPlant(P, pc.Fidelity.full_plant(P))
+    fs = list(plant.full_state)
+    fs[9] = 1.2345678901  # a clock whose bytes are unique in the snapshot
+    plant.full_state = fs
+    plant.step(0.0, 0.0, n=300)
+    restore, (name, data) = plant.__reduce__()
+    anchor = struct.pack("<d", fs[9]) + bytes([0xAC, 0x02])  # t0, then the step count 300 (varint)
+    assert data.count(anchor) == 1
+    assert restore(name, data).t == plant.t  # untouched bytes restore
+    for steps in (2**64 - 1, 2**53 + 1):
+        varint = bytearray()
+        while True:
+            varint.append((steps & 0x7F) | (0x80 if steps > 0x7F else 0))
+            steps >>= 7
+            if not steps:
+                break
+        bad = data.replace(anchor, struct.pack("<d", fs[9]) + bytes(varint))
+        with pytest.raises(pc.InputError, match="cannot restore FidelityPlant"):
+            restore(name, bad)
