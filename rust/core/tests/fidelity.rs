@@ -1344,9 +1344,19 @@ fn a_steady_open_valve_settles_through_the_lumped_tube() {
     let p = Params::default();
     let tube = Fidelity { tube: Some(Tube::new(0.3, 4e-3).unwrap()), ..Fidelity::default() };
     let full = Fidelity::full(&p).unwrap();
-    for (name, fid, dt) in
-        [("tube", tube, 1e-4), ("tube", tube, 2e-5), ("full plant", full, 1e-4), ("full plant", full, 2e-5)]
-    {
+    // 1 m without resistance, with the energy equation: a 36 kPa limit cycle at 90 Hz before
+    let free = Fidelity {
+        tube: Some(Tube { resistance: false, ..Tube::new(1.0, 4e-3).unwrap() }),
+        heat: Some(HeatTransfer::new(&p)),
+        ..Fidelity::default()
+    };
+    for (name, fid, dt) in [
+        ("tube", tube, 1e-4),
+        ("tube", tube, 2e-5),
+        ("full plant", full, 1e-4),
+        ("full plant", full, 2e-5),
+        ("1 m free tube", free, 1e-4),
+    ] {
         let (ptp, mean, t_a) = held_open(fid, dt);
         let undelayed = Fidelity { tube: fid.tube.map(|t| Tube { delay: false, ..t }), ..fid };
         let (_, _, t_ref) = held_open(undelayed, dt);
