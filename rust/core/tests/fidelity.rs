@@ -1412,3 +1412,32 @@ fn an_open_port_at_its_source_keeps_the_first_law() {
         }
     }
 }
+
+#[test]
+fn the_documented_datasheet_figures() {
+    // Issue 20, item 11: the figures the docs state, from the code's own laws.
+    // A Qn referenced to 101.3 kPa gauge (p_1 = 701.325 kPa, p_2 = 601.325 kPa) against 100 kPa:
+    for b in [0.2, 0.3, 0.4, 0.5] {
+        let unit = Iso6358::new(1e-8, b, 0.5).unwrap();
+        let c_anr = 1.0 / (700e3 * unit.ratio_factor(600.0 / 700.0));
+        let c_gauge = 1.0 / (701.325e3 * unit.ratio_factor(601.325 / 701.325));
+        let d = c_gauge / c_anr - 1.0;
+        println!("b {b}: C from a 101.3 kPa-referenced Qn {:+.4} %", d * 100.0);
+        assert!(d < -1.0e-3 && d > -1.11e-3, "{d}");
+    }
+    // Leakage 1e-3 of the paper's valve, l/min ANR: 0.785 from supply (choked), 0.36 to
+    // exhaust from 3 bar absolute, 0.785 from supply pressure.
+    let p = Params::default();
+    let valve = Valve { leakage: Some(Leakage::symmetric(1e-3).unwrap()), ..Valve::default() };
+    let (a_s, a_e) = valve.openings(&p, 0.0);
+    let lpm = |q: f64| q / RHO0_ANR * 60_000.0;
+    let g3 = port_gains(&p, &valve.law, 3e5, p.t, p.t);
+    let gs = port_gains(&p, &valve.law, p.p_s, p.t, p.t);
+    let (supply, exhaust, at_supply) = (lpm(a_s * g3.g_s), lpm(-a_e * g3.g_e), lpm(-a_e * gs.g_e));
+    println!(
+        "leakage 1e-3: {supply:.4} l/min ANR from supply, {exhaust:.4} to exhaust at 3 bar, {at_supply:.4} at P_s"
+    );
+    assert!((supply - 0.785).abs() < 5e-4 && (exhaust - 0.361).abs() < 5e-4 && (at_supply - 0.785).abs() < 5e-4);
+    // a Qn in Nl/min (DIN 1343, 1.2922 kg/m^3) read as ANR: 9.1 % too little mass
+    assert!((1.2922 / RHO0_ANR - 1.0905).abs() < 5e-5);
+}
