@@ -290,3 +290,175 @@ def test_a_single_run_matches_the_batch() -> None:
     m = run_cells([Cell(CONTROLLERS["proposed"], 1e6, 7, cs)])[0]
     r = run_contact("proposed", 1e6, cs, seed=7)
     np.testing.assert_array_equal(r.f_env, m["trace"]["f_env"])
+
+
+# ----------------------------------------------- a cell's verdict: fractions, intervals, one rule
+
+def _fake_runs(*verdicts: str) -> list[dict]:
+    return [{"verdict": v, "contact": v != "no contact", "osc_amplitude": 1.0, "steady_force": 50.0}
+            for v in verdicts]
+
+
+def test_a_tie_or_a_plurality_is_not_stable() -> None:
+    from pneuctl.contact import summarize
+
+    tie = summarize(_fake_runs(*["stable"] * 5, *["sustained oscillation"] * 5))
+    assert tie["verdict"] != "stable" and tie["verdict"] == "sustained oscillation"
+    plural = summarize(_fake_runs(*["stable"] * 4, *["sustained oscillation"] * 3, *["unstable"] * 3))
+    assert plural["verdict"] != "stable" and plural["verdict"] == "unstable"  # a 3/3 tie goes to the worse
+    assert summarize(_fake_runs(*["stable"] * 6, *["unstable"] * 4))["verdict"] == "stable"
+    assert (tie["stable_seeds"], tie["seeds"], tie["fraction_stable"]) == (5, 10, 0.5)
+
+
+def test_wilson_interval_and_when_two_cells_differ() -> None:
+    from pneuctl.contact import fractions_differ, summarize, wilson_interval
+
+    # textbook values: 5/10 -> 0.2366-0.7634, 0/3 -> 0-0.5615, 10/10 -> 0.7225-1
+    assert wilson_interval(5, 10) == pytest.approx((0.23659, 0.76341), abs=1e-5)
+    assert wilson_interval(0, 3) == pytest.approx((0.0, 0.56150), abs=1e-5)
+    assert wilson_interval(10, 10) == pytest.approx((0.72246, 1.0), abs=1e-5)
+    half = summarize(_fake_runs(*["stable"] * 5, *["unstable"] * 5))
+    full = summarize(_fake_runs(*["stable"] * 10))
+    none = summarize(_fake_runs(*["unstable"] * 10))
+    assert half["fraction_stable_ci"] == pytest.approx(list(wilson_interval(5, 10)))
+    assert not fractions_differ(half, full) and not fractions_differ(half, none)  # 5/10 is no finding either way
+    assert fractions_differ(full, none)
+
+
+def test_the_analysis_counts_a_cell_stable_by_the_same_rule() -> None:
+    from pneuctl.contact import cell_verdict
+
+    assert cell_verdict({"stable": 5, "sustained oscillation": 5}) == "sustained oscillation"
+    assert cell_verdict({"stable": 3, "no contact": 0}) == "stable"
+    src = __import__("inspect").getsource(__import__("pneuctl.contact_analysis", fromlist=["x"]).study_predictions)
+    assert "fraction_stable\"] >= 0.5" not in src and "== \"stable\"" in src
+
+
+# ----------------------------------------------- the growth test
+
+def test_stationary_noise_is_not_growth() -> None:
+    """Issue 20's reproducer: the last 0.5 s at 4.07 N against 2.14 N before
+    is a wander of a stationary ripple (1.4-4.1 N over 10 s), not growth."""
+    from pneuctl.contact import CONTROLLERS
+
+    cs = ContactSetup(zeta_env=0.01)
+    r = run_contact(CONTROLLERS["proposed"], 3e6, cs, seed=617)
+    m = contact_metrics(r.t, r.f_env, cs.f_c, r.v, r.f)
+    assert m["osc_amplitude"] > 1.5 * m["osc_amplitude_before"]  # what the old test read as growth
+    assert m["verdict"] != "unstable"
+    long = run_contact(CONTROLLERS["proposed"], 3e6, replace_setup(cs, duration=10.0), seed=617)
+    assert contact_metrics(long.t, long.f_env, cs.f_c, long.v, long.f)["verdict"] != "unstable"
+
+
+def replace_setup(cs: ContactSetup, **kw) -> ContactSetup:
+    from dataclasses import replace
+
+    return replace(cs, **kw)
+
+
+def test_growth_trend_on_synthetic_ripples() -> None:
+    from pneuctl.contact import growth_trend
+
+    rng = np.random.default_rng(5)
+    t = np.arange(0.0, 5.0, 1e-3)
+    # a ripple whose amplitude wanders 1.4-4.1 N at random, no trend, the last window the largest
+    amps = np.repeat(rng.uniform(1.4, 4.1, 20), 250)
+    amps[-250:] = 4.1
+    y = 50.0 + amps * np.sin(2 * np.pi * 47 * t)
+    g = growth_trend(t, [y], 1.0)
+    assert not g["grows"]
+    assert contact_metrics(t, y, 50.0)["verdict"] == "sustained oscillation"
+    # a ripple that doubles every second grows
+    y = 50.0 + 1.0 * 2.0 ** (t - 3.0) * np.sin(2 * np.pi * 47 * t) + rng.normal(0, 0.05, t.size)
+    g = growth_trend(t, [y], 1.0)
+    assert g["grows"] and g["growth_factor"] == pytest.approx(2.0 ** 1.75, rel=0.1)
+    assert contact_metrics(t, y, 50.0)["verdict"] == "unstable"
+
+
+# ----------------------------------------------- tuning per rate, one B_d
+
+def test_a_retuned_500_hz_loop_is_stable_where_the_1_khz_gains_fail() -> None:
+    """At 500 Hz the 1 kHz boundary layer gives k1 T / phi1 = 1, the limit
+    with one sample of delay; scaled with the period (the same k T / phi) the
+    loop is stable."""
+    from pneuctl.contact import CONTROLLERS, Cell, run_cells, summarize
+
+    cs = ContactSetup()
+    slow = cs.retuned(2e-3)
+    assert slow.dt_control == 2e-3 and slow.boundary_layer == pytest.approx((20.0, 2000.0))
+    assert cs.retuned(1e-3) == cs
+    ms = run_cells([Cell(CONTROLLERS["proposed"], 1e5, s, c) for c in (slow, replace_setup(cs, dt_control=2e-3))
+                    for s in (1, 2)])
+    assert summarize(ms[:2])["verdict"] == "stable"
+    assert summarize(ms[2:])["fraction_stable"] == 0.0
+
+
+def test_every_law_gets_the_same_damping() -> None:
+    from pneuctl.contact import STRONGEST_BASELINE, Contender, build
+
+    cs = ContactSetup()
+    b_d = cs.approach_damping(P)
+    assert b_d == pytest.approx(cs.f_c / cs.v_approach - P.damping)
+    assert build(Contender("exogenous", "3-way x2", 6000.0, "kept"), cs, P, 1e6)["force_law"].damping == \
+        pytest.approx(b_d)
+    for c in (Contender("impedance", "4-way", "4-way", "kept"), STRONGEST_BASELINE):
+        stiffness, damping, *_ = build(c, cs, P, 1e6)["force_law"].gains
+        assert (stiffness, damping) == pytest.approx((cs.imp_stiffness, b_d))
+
+
+def test_lowest_stable_rate() -> None:
+    from pneuctl.contact import lowest_stable_rate
+
+    def row(var, rate, verdict):
+        return {var: rate, "controller": "c", "zeta_env": 0.1, "verdict": verdict}
+
+    sw = {"rate_hz": [row("rate_hz", 500.0, "unstable"), row("rate_hz", 1000.0, "stable"),
+                      row("rate_hz", 2000.0, "stable")],
+          "rate_hz_retuned": [row("rate_hz_retuned", 500.0, "stable"), row("rate_hz_retuned", 2000.0, "stable")]}
+    assert lowest_stable_rate(sw, "c", 0.1, retuned=False) == 1000.0
+    assert lowest_stable_rate(sw, "c", 0.1, retuned=True) == 500.0
+    sw["rate_hz"][1]["verdict"] = "sustained oscillation"
+    assert lowest_stable_rate(sw, "c", 0.1, retuned=False) == 2000.0
+    assert lowest_stable_rate(sw, "c", 0.01, retuned=False) is None
+
+
+# ----------------------------------------------- headlines follow their tables
+
+def _synthetic_study(prop_stable: int, four_stable: int) -> dict:
+    """A study whose ablation holds the proposed law at (3e6, ζ 0.01) with
+    ``prop_stable`` of 10 seeds stable and the 4-way with ``four_stable``;
+    every other cell of the two (and of the strongest baseline) all stable."""
+    from pneuctl.contact import CONTROLLERS, STRONGEST_BASELINE, ZETAS, Contender, summarize
+
+    prop, four = CONTROLLERS["proposed"], Contender("exogenous", "4-way", "4-way", "released")
+    rows = []
+    for c in (prop, four, STRONGEST_BASELINE):
+        for z in ZETAS:
+            for k in (1e4, 3e6):
+                n = 10
+                if (k, z) == (3e6, 0.01):
+                    n = prop_stable if c == prop else four_stable if c == four else 10
+                runs = _fake_runs(*["stable"] * n, *["sustained oscillation"] * (10 - n))
+                rows.append({"contender": c, "cs": ContactSetup(zeta_env=z), "k_env": k, "summary": summarize(runs),
+                             "runs": runs})
+    return {"ablation_rows": rows, "k_env": [1e4, 3e6], "disturbance": [], "impacts": [], "sweeps": {},
+            "pi_tuning": {"chosen": (0.0, 1.0), "grid": [{"k_p": 0.0, "k_i": 1.0, "walls_stable": 4, "walls": 4}]}}
+
+
+def test_finding_one_says_what_its_table_says() -> None:
+    from pneuctl.contact import findings
+
+    tie = findings(_synthetic_study(5, 5))[0]
+    assert "every wall" not in tie
+    assert "stable (more than half of its seeds) on 3 of 4 cells" in tie
+    assert "K_env 3e+06 at ζ 0.01 (5/10 seeds stable, 95 % interval 24-76 %)" in tie
+    assert tie.startswith("**The second valve does not give contact stability")
+    # 10/10 on the 4-way against 1/10 on the two 3-way valves: the intervals separate, and the headline says so
+    apart = findings(_synthetic_study(1, 10))[0]
+    assert not apart.startswith("**The second valve gives a higher stable fraction")
+    assert "they separate at K_env 3e+06 at ζ 0.01" in apart and "in 3 of 4 cells" in apart
+    better = findings(_synthetic_study(10, 1))[0]
+    assert better.startswith("**The second valve gives a higher stable fraction on some walls.**")
+    # the baseline finding compares fractions the same way
+    assert "within the proposed's 95 % interval in 3 of 4 cells" in findings(_synthetic_study(1, 10))[1]
+    assert "within the proposed's 95 % interval in 4 of 4 cells" in findings(_synthetic_study(5, 5))[1]

@@ -500,3 +500,20 @@ def test_config_validation() -> None:
         predict(LoopConfig(), -1.0)
     with pytest.raises(ValueError, match="unstable"):
         disturbance_ripple(study_config("proposed_damping_kept"), 3e6, [10.0], zeta_env=0.01)
+
+
+def test_agreement_scores_against_the_base_rate() -> None:
+    from pneuctl.contact_analysis import agreement_scores
+
+    # "always stable" on 80 stable and 20 not: 80 % right, no better than the base rate
+    always = agreement_scores([(True, True)] * 80 + [(True, False)] * 20)
+    assert always["accuracy"] == pytest.approx(0.8) and always["base_rate"] == pytest.approx(0.8)
+    assert always["balanced_accuracy"] == pytest.approx(0.5) and always["kappa"] == pytest.approx(0.0)
+    assert (always["pred_stable_sim_stable"], always["pred_stable_sim_not"], always["pred_not_sim_stable"],
+            always["pred_not_sim_not"]) == (80, 20, 0, 0)
+    # 70 + 15 right of 100: kappa = (0.85 - 0.65) / 0.35 by hand
+    some = agreement_scores([(True, True)] * 70 + [(True, False)] * 5 + [(False, True)] * 10 + [(False, False)] * 15)
+    chance = 0.75 * 0.8 + 0.25 * 0.2
+    assert some["kappa"] == pytest.approx((0.85 - chance) / (1 - chance))
+    assert some["balanced_accuracy"] == pytest.approx(0.5 * (70 / 80 + 15 / 20))
+    assert math.isnan(agreement_scores([(True, True)] * 3)["balanced_accuracy"])

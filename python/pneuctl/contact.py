@@ -30,7 +30,7 @@ knowledge of K_env):
   the minimum or the maximum of the feasible band, and on one 4-way valve
   (the same law, one control degree of freedom);
 - the **impedance law** ``F_d = K_d (x_0 - x̂) + w B_d (ẋ_0 - v̂) + k_f (F_c -
-  F_meas)`` (An and Hollerbach's setting, K_d = 6 kN/m, B_d for ζ = 0.7),
+  F_meas)`` (An and Hollerbach's setting, K_d = 6 kN/m, the exogenous law's B_d),
   with x_0 placed for a rigid wall or for the known K_env, with and without
   explicit force feedback (k_f = 0, 1);
 - an explicit **PI force controller on the load cell**: the exogenous law
@@ -47,15 +47,30 @@ at the samples and at the plant's fine steps. Verdict (on the larger of the
 wall's and the actuator's amplitudes: a limit cycle of the actuator that a
 soft wall filters out is not stable): **stable** when the steady amplitude
 is below max(5 % of F_c, 0.5 N) and no contact is lost in the last second;
-**unstable** when it grows (the last 0.5 s above 1.5x the
-0.5 s before) or contact is lost in the last second; **sustained
-oscillation** otherwise. A cell's verdict is the fraction of seeds in each
-class; amplitudes are the median and range over seeds.
+**unstable** when contact is lost in the last second or the amplitude
+grows: a line through log(amplitude) in eight 0.25 s windows ending at the
+run's end (from 0.5 s after first contact) rises by more than 1.5x over
+them and its slope is more than 3 standard errors above zero, the windows'
+own scatter being the cell's noise floor (a stationary ripple from sensor
+noise wanders from window to window without a trend); **sustained
+oscillation** otherwise. A cell is reported as the fraction of its seeds
+stable with its 95 % Wilson interval; its word verdict has one rule,
+used by the study, the analysis and every report: **stable** when more
+than half of its seeds are stable (a tie is not), else the most common of
+the other verdicts (a tie to the worse). Two contenders differ on a cell
+only where their intervals do not overlap. Amplitudes are the median and
+range over seeds.
+
+Every law has the same B_d = F_c/v_a - B (987 N s/m), in free space and,
+when kept, in contact. The rate sweep runs with the 1 kHz boundary layers
+(fixed gains) and retuned (boundary layers scaled with the period, the same
+k T / phi), the rate and valve-lag sweeps at both ζ_env.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -96,8 +111,8 @@ __all__ = [
 
 #: Wall stiffnesses of the study, N/m: a 1-3-10 grid (labels are the values).
 K_GRID = (1e3, 3e3, 1e4, 3e4, 1e5, 3e5, 1e6, 3e6, 1e7)
-#: The reduced grid of ``--quick``.
-QUICK_GRID = (1e4, 3e5, 3e6)
+#: The reduced grid of ``--quick`` (a smoke test: two walls, two seeds).
+QUICK_GRID = (1e4, 3e6)
 #: Walls of the impact study, down to the actuator's own stiffness (~3-12 kN/m) and below.
 IMPACT_GRID = (1e2, 3e2, 1e3, 3e3, 1e4, 3e4, 1e5, 3e5, 1e6, 3e6, 1e7)
 #: Wall damping ratios.
@@ -125,7 +140,9 @@ class ContactSetup:
     release: float = 0.9
     hold: float = 0.05                # time below it that counts as contact lost, s
     imp_stiffness: float = 6000.0     # impedance law: K_d, N/m (the same stiffness as the proposed's)
-    imp_zeta: float = 0.7             # impedance law: free-space damping ratio of K_d on M
+    # sliding-mode boundary layers (phi1 N, phi2 N/m; the 4-way uses phi1): the controller's defaults at 1 kHz;
+    # `retuned` scales them with the period so that k T / phi stays as at 1 kHz
+    boundary_layer: tuple[float, float] = (10.0, 1000.0)
     sensors: dict[str, Any] = field(default_factory=lambda: {
         "pressure_noise": 200.0, "pressure_resolution": 50.0, "encoder_resolution": 1e-6,
         "velocity_cutoff": 200.0, "force_noise": 0.2, "force_resolution": 0.05, "delay": True, "seed": 1,
@@ -161,8 +178,20 @@ class ContactSetup:
         return max(self.duration, (self.wall_position(k_env) - self.x_start) / self.v_approach + 3.0)
 
     def approach_damping(self, p: ActuatorParams) -> float:
-        """B_d of the exogenous law: F_c / v_a - B, so that free space is a velocity loop at v_a."""
+        """B_d, N s/m, of every law (the exogenous law's and the impedance
+        law's, in free space and when kept in contact): F_c / v_a - B, so that
+        the exogenous law's free space is a velocity loop at v_a. One B_d for
+        all, so that "damping kept" compares the same damping."""
         return self.f_c / self.v_approach - p.damping
+
+    def retuned(self, dt_control: float) -> ContactSetup:
+        """This setup at controller period ``dt_control`` s with the
+        boundary layers scaled by dt_control / 1 ms: the same k T / phi as
+        the defaults at 1 kHz (the gains k stay), so that a slower rate does
+        not bring the sampled sliding loop to its one-sample limit k T / phi = 1."""
+        scale = dt_control / 1e-3
+        return replace(self, dt_control=dt_control,
+                       boundary_layer=(10.0 * scale, 1000.0 * scale))
 
 
 @dataclass(frozen=True)
@@ -238,13 +267,14 @@ def ablation_contenders(pi_gains: tuple[float, float] = (0.05, 5.0)) -> list[Con
 def build(c: Contender, cs: ContactSetup, p: ActuatorParams, k_env: float) -> dict[str, Any]:
     """simulate() keywords of contender ``c`` on a wall of stiffness k_env (placed by ``cs``)."""
     x_w = cs.wall_position(k_env)
+    phi = cs.boundary_layer
     if c.valves == "4-way":
-        ctrl: SlidingModeController | FourWayForceController = FourWayForceController(p)
+        ctrl: SlidingModeController | FourWayForceController = FourWayForceController(p, phi=phi[0])
         k_ref = 0.0
     else:
         mode: Literal["track", "max_stiffness", "min_stiffness"] = (
             "min_stiffness" if c.stiffness == "min" else "max_stiffness" if c.stiffness == "max" else "track")
-        ctrl = SlidingModeController(p, mode=mode)
+        ctrl = SlidingModeController(p, phi=phi, mode=mode)
         k_ref = float(c.stiffness) if mode == "track" else 0.0
     release = cs.release
     if c.law in ("exogenous", "pi"):
@@ -255,8 +285,7 @@ def build(c: Contender, cs: ContactSetup, p: ActuatorParams, k_env: float) -> di
         x_end = x_w + cs.f_c / cs.imp_stiffness + (cs.f_c / k_env if c.x0 == "known" else 0.0)
         t_end = (x_end - cs.x_start) / cs.v_approach
         x0 = Reference.linear([0.0, t_end], [cs.x_start, x_end])
-        b_imp = 2.0 * cs.imp_zeta * math.sqrt(cs.imp_stiffness * p.mass)
-        law = ImpedanceLaw(p, x0, cs.imp_stiffness, b_imp, c.k_f, cs.f_c,
+        law = ImpedanceLaw(p, x0, cs.imp_stiffness, cs.approach_damping(p), c.k_f, cs.f_c,
                            release=release if c.damping == "released" else 0.0, hold=cs.hold)
     else:
         raise _core.InputError(f"unknown contact law {c.law!r}: expected exogenous, impedance or pi")
@@ -265,14 +294,64 @@ def build(c: Contender, cs: ContactSetup, p: ActuatorParams, k_env: float) -> di
 
 # ------------------------------------------------------------------------------------------------ metrics
 
-def verdict(a_last: float, a_prev: float, lost_contact_late: bool, f_c: float) -> str:
-    """'stable', 'sustained oscillation' or 'unstable' (thresholds in the module doc)."""
+#: Windows of the growth test: their length, s, and how many, ending at the run's end.
+GROWTH_WINDOW = 0.25
+GROWTH_WINDOWS = 8
+#: A trend counts as growth when the amplitude grows by this factor over the windows' span ...
+GROWTH_FACTOR = 1.5
+#: ... and the fitted slope stands this many standard errors above zero (the windows' own scatter).
+GROWTH_T = 3.0
+
+
+def verdict(a_last: float, grows: bool, lost_contact_late: bool, f_c: float) -> str:
+    """'stable', 'sustained oscillation' or 'unstable' (thresholds in the
+    module doc): ``a_last`` the steady amplitude (N), ``grows`` the growth
+    test of :func:`growth_trend`."""
     small = max(0.05 * f_c, 0.5)
     if a_last < small and not lost_contact_late:
         return "stable"
-    if lost_contact_late or (a_last > 1.5 * a_prev and a_last >= small):
+    if lost_contact_late or (grows and a_last >= small):
         return "unstable"
     return "sustained oscillation"
+
+
+def growth_trend(t: np.ndarray, signals: Sequence[np.ndarray], t_from: float,
+                 window: float = GROWTH_WINDOW, n_windows: int = GROWTH_WINDOWS) -> dict[str, float | bool]:
+    """The growth test: the oscillation amplitude (half the peak-to-peak,
+    the largest over ``signals``) in up to ``n_windows`` windows of
+    ``window`` s ending at the run's end and starting no earlier than
+    ``t_from``; a least-squares line through log(amplitude) against time.
+    Its residual scatter is the cell's own noise floor: how much the
+    amplitude of a stationary ripple (sensor noise through a stable loop)
+    wanders from window to window. "Grows" when the line rises by more than
+    GROWTH_FACTOR over the windows' span and its slope is more than GROWTH_T
+    standard errors above zero, so that a ripple that wanders without a
+    trend is not read as growth. Fewer than 3 windows: no trend (never grows).
+
+    Returns:
+        ``growth_factor`` (the line's rise over the span), ``growth_t`` (its
+        slope over its standard error), ``windows`` and ``grows``.
+    """
+    dt = float(t[1] - t[0])
+    end = float(t[-1]) + dt
+    n = int(min(n_windows, math.floor((end - t_from) / window + 1e-9)))
+    if n < 3:
+        return {"growth_factor": float("nan"), "growth_t": float("nan"), "windows": max(n, 0), "grows": False}
+    amps, mids = [], []
+    for i in range(n):
+        lo, hi = end - (n - i) * window, end - (n - i - 1) * window
+        sel = (t >= lo - 1e-12) & (t < hi - 1e-12)
+        amps.append(max(0.5 * float(np.ptp(y[sel])) for y in signals))
+        mids.append(0.5 * (lo + hi))
+    la = np.log(np.maximum(np.array(amps), 1e-9))
+    tm = np.array(mids) - np.mean(mids)
+    slope = float(np.dot(tm, la - la.mean()) / np.dot(tm, tm))
+    resid = la - la.mean() - slope * tm
+    se = math.sqrt(float(np.dot(resid, resid)) / (n - 2) / float(np.dot(tm, tm)))
+    t_stat = slope / se if se > 0 else (math.inf if slope > 0 else 0.0)
+    factor = math.exp(slope * (mids[-1] - mids[0]))
+    return {"growth_factor": factor, "growth_t": t_stat, "windows": n,
+            "grows": bool(factor > GROWTH_FACTOR and t_stat > GROWTH_T)}
 
 
 def contact_metrics(t: np.ndarray, f_env: np.ndarray, f_c: float, v: np.ndarray | None = None,
@@ -290,7 +369,7 @@ def contact_metrics(t: np.ndarray, f_env: np.ndarray, f_c: float, v: np.ndarray 
         out |= {"t_contact": float("nan"), "peak_overshoot": float("nan"), "peak_force": 0.0,
                 "settling_time": float("inf"), "osc_amplitude": float("nan"), "osc_amplitude_before": float("nan"),
                 "steady_force": 0.0, "actuator_amplitude": float("nan"), "bounces": 0, "lost_contact_late": False,
-                "v_contact": float("nan"),
+                "v_contact": float("nan"), "growth_factor": float("nan"), "growth_t": float("nan"),
                 "verdict": "no contact"}
         return out
     i0 = int(idx[0])
@@ -307,9 +386,10 @@ def contact_metrics(t: np.ndarray, f_env: np.ndarray, f_c: float, v: np.ndarray 
     a_last = 0.5 * float(np.ptp(f_env[last]))
     a_prev = 0.5 * float(np.ptp(f_env[prev]))
     act_last = 0.5 * float(np.ptp(f_act[last])) if f_act is not None else 0.0
-    act_prev = 0.5 * float(np.ptp(f_act[prev])) if f_act is not None else 0.0
     losses = np.flatnonzero(in_contact[i0:-1] & ~in_contact[i0 + 1:]) + i0 + 1
     lost_late = bool(np.any(t[losses] >= end - 1.0)) if losses.size else False
+    # the growth windows open 0.5 s after first contact (past the impact)
+    trend = growth_trend(t, [f_env] if f_act is None else [f_env, f_act], float(t[i0]) + 0.5)
     out |= {
         "t_contact": float(t[i0]),
         "v_contact": float(v[i0 - 1]) if v is not None and i0 > 0 else float("nan"),
@@ -322,8 +402,10 @@ def contact_metrics(t: np.ndarray, f_env: np.ndarray, f_c: float, v: np.ndarray 
         "actuator_amplitude": act_last,
         "bounces": int(losses.size),
         "lost_contact_late": lost_late,
+        "growth_factor": trend["growth_factor"],
+        "growth_t": trend["growth_t"],
     }
-    out["verdict"] = verdict(max(a_last, act_last), max(a_prev, act_prev), lost_late, f_c)
+    out["verdict"] = verdict(max(a_last, act_last), bool(trend["grows"]), lost_late, f_c)
     return out
 
 
@@ -380,9 +462,49 @@ def impact_metrics(r: dict[str, np.ndarray], k_env: float, m: float, dt: float) 
     return out
 
 
+#: The verdicts a run can get, the worse first (a tie between two of them goes to the worse).
+VERDICTS = ("unstable", "sustained oscillation", "no contact", "stable")
+#: z of the two-sided 95 % interval.
+Z95 = 1.959963984540054
+
+
+def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """The Wilson score interval of a proportion: k successes of n trials,
+    95 % by default (Wilson 1927). n = 0 gives (0, 1)."""
+    if n <= 0:
+        return 0.0, 1.0
+    ph = k / n
+    den = 1.0 + z * z / n
+    mid = (ph + z * z / (2 * n)) / den
+    half = z * math.sqrt(ph * (1.0 - ph) / n + z * z / (4 * n * n)) / den
+    return max(0.0, mid - half), min(1.0, mid + half)
+
+
+def cell_verdict(counts: dict[str, int]) -> str:
+    """The one rule for a cell's word verdict, used by the study, the
+    analysis and the reports: **stable** when more than half of its seeds
+    are stable (a tie is not stable); otherwise the most common of the other
+    verdicts, a tie going to the worse (unstable, then sustained
+    oscillation, then no contact)."""
+    n = sum(counts.values())
+    if counts.get("stable", 0) * 2 > n:
+        return "stable"
+    rest = [v for v in VERDICTS if v != "stable"]
+    return max(rest, key=lambda v: (counts.get(v, 0), -rest.index(v)))
+
+
+def fractions_differ(a: dict[str, Any], b: dict[str, Any]) -> bool:
+    """Whether two cells' fractions of stable seeds differ: their 95 %
+    Wilson intervals do not overlap (a difference inside them is no finding)."""
+    (alo, ahi), (blo, bhi) = a["fraction_stable_ci"], b["fraction_stable_ci"]
+    return bool(ahi < blo or bhi < alo)
+
+
 def summarize(ms: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """A cell over its seeds: verdict fractions, amplitude and steady force
-    median and range (only seeds that made contact count)."""
+    """A cell over its seeds: the fraction of seeds in each verdict, the
+    fraction stable's 95 % Wilson interval, the word verdict of
+    :func:`cell_verdict`, amplitude and steady force median and range (only
+    seeds that made contact count)."""
     n = len(ms)
     verdicts = [m["verdict"] for m in ms]
     amp = np.array([m["osc_amplitude"] for m in ms if m["contact"]], dtype=float)
@@ -391,10 +513,13 @@ def summarize(ms: Sequence[dict[str, Any]]) -> dict[str, Any]:
     def stat(a: np.ndarray, f: Callable[[np.ndarray], Any]) -> float:
         return float(f(a)) if a.size else float("nan")
 
-    frac = {v: verdicts.count(v) / n for v in ("stable", "sustained oscillation", "unstable", "no contact")}
-    majority = max(frac, key=lambda v: frac[v])
-    return {"seeds": n, "fraction_stable": frac["stable"], "fraction_oscillating": frac["sustained oscillation"],
-            "fraction_unstable": frac["unstable"], "fraction_no_contact": frac["no contact"], "verdict": majority,
+    counts = {v: verdicts.count(v) for v in VERDICTS}
+    frac = {v: c / n if n else float("nan") for v, c in counts.items()}
+    return {"seeds": n, "stable_seeds": counts["stable"], "fraction_stable": frac["stable"],
+            "fraction_stable_ci": list(wilson_interval(counts["stable"], n)),
+            "fraction_oscillating": frac["sustained oscillation"],
+            "fraction_unstable": frac["unstable"], "fraction_no_contact": frac["no contact"],
+            "verdict": cell_verdict(counts),
             "osc_amplitude_median": stat(amp, np.median), "osc_amplitude_min": stat(amp, np.min),
             "osc_amplitude_max": stat(amp, np.max), "steady_force_median": stat(sf, np.median),
             "steady_force_min": stat(sf, np.min), "steady_force_max": stat(sf, np.max)}
@@ -546,14 +671,15 @@ def pi_tuning(k_envs: Sequence[float], n_seeds: int, progress: _Progress,
     table = []
     for kp, ki in grid:
         mine = [r for r in rows if (r["contender"].k_p, r["contender"].k_i) == (kp, ki)]
-        stable = [r["k_env"] for r in mine if r["summary"]["fraction_stable"] >= 0.5]
+        stable = [r["k_env"] for r in mine if r["summary"]["verdict"] == "stable"]
         errs = [abs(r["summary"]["steady_force_median"] - cs.f_c) for r in mine
-                if r["summary"]["fraction_stable"] >= 0.5]
+                if r["summary"]["verdict"] == "stable"]
         table.append({"k_p": kp, "k_i": ki, "walls_stable": len(stable), "walls": len(mine),
                       "worst_steady_error_where_stable": max(errs) if errs else float("nan")})
     best = max(table, key=lambda r: (r["walls_stable"], r["k_i"], r["k_p"]))
     return {"grid": table, "chosen": (best["k_p"], best["k_i"]),
-            "rule": "the gains stable (in most seeds) on the most walls x ζ_env, ties to the larger k_i, then k_p"}
+            "rule": "the gains stable (in more than half the seeds) on the most walls x ζ_env, ties to the larger "
+                    "k_i, then k_p"}
 
 
 def ablation(k_envs: Sequence[float], n_seeds: int, pi_gains: tuple[float, float], progress: _Progress
@@ -649,35 +775,65 @@ def impacts(k_envs: Sequence[float], n_seeds: int, progress: _Progress) -> list[
     return rows
 
 
-#: Swept variables: name, values, how a value changes the setup.
+#: Swept variables: name, values, how a value changes the setup. ``rate_hz``
+#: keeps the 1 kHz boundary layers (fixed gains); ``rate_hz_retuned`` scales
+#: them with the period (:meth:`ContactSetup.retuned`: the same k T / phi).
 SWEEPS: dict[str, tuple[tuple[float, ...], Callable[[ContactSetup, float], ContactSetup]]] = {
     "rate_hz": ((500.0, 1000.0, 2000.0, 5000.0), lambda cs, v: replace(cs, dt_control=1.0 / v)),
+    "rate_hz_retuned": ((500.0, 2000.0, 5000.0), lambda cs, v: cs.retuned(1.0 / v)),
     "valve_time_constant_ms": ((0.1, 0.3, 1.0, 1.6, 3.0, 5.0),
                                lambda cs, v: replace(cs, valve_time_constant=v * 1e-3)),
     "f_c_n": ((10.0, 20.0, 50.0, 100.0, 200.0), lambda cs, v: replace(cs, f_c=v)),
     "approach_speed_m_s": ((0.01, 0.02, 0.05, 0.1, 0.2), lambda cs, v: replace(cs, v_approach=v)),
 }
-QUICK_SWEEPS = {"rate_hz": (500.0, 1000.0), "valve_time_constant_ms": (1.6, 5.0), "f_c_n": (20.0, 100.0),
-                "approach_speed_m_s": (0.02, 0.2)}
+#: The wall damping ratios each sweep runs at: the rate and lag sweeps at both (ζ_env 0.01 holds the
+#: knife-edge cells), the others at 0.1.
+SWEEP_ZETAS: dict[str, tuple[float, ...]] = {"rate_hz": ZETAS, "rate_hz_retuned": ZETAS,
+                                             "valve_time_constant_ms": ZETAS, "f_c_n": (0.1,),
+                                             "approach_speed_m_s": (0.1,)}
+QUICK_SWEEPS = {"rate_hz": (500.0, 1000.0), "rate_hz_retuned": (500.0,), "valve_time_constant_ms": (1.6, 5.0),
+                "f_c_n": (20.0, 100.0), "approach_speed_m_s": (0.02, 0.2)}
+
+
+def sweep_setup(var: str, value: float, zeta_env: float = 0.1) -> ContactSetup:
+    """The setup of one sweep cell: ``var`` at ``value`` on a wall damped at ζ_env."""
+    return SWEEPS[var][1](ContactSetup(zeta_env=zeta_env), value)
 
 
 def sweeps(k_envs: Sequence[float], n_seeds: int, contenders: Sequence[Contender], values: dict[str, Sequence[float]],
            progress: _Progress) -> dict[str, list[dict[str, Any]]]:
-    """Each swept variable on the wall grid, every seed, for each contender."""
+    """Each swept variable on the wall grid at its ζ_env (SWEEP_ZETAS), every
+    seed, for each contender."""
     out: dict[str, list[dict[str, Any]]] = {}
     for var, vals in values.items():
-        change = SWEEPS[var][1]
-        setups = [change(ContactSetup(), v) for v in vals]
+        keys = [(v, z) for z in SWEEP_ZETAS[var] for v in vals]
+        setups = [sweep_setup(var, v, z) for v, z in keys]
         rows = _grid_runs(contenders, k_envs, setups, n_seeds, progress.phase(f"sweep {var}"))
         out[var] = []
         for r in rows:
-            v = vals[setups.index(r["cs"])]
+            v, z = keys[setups.index(r["cs"])]
             s = r["summary"]
-            out[var].append({var: v, "controller": r["contender"].name, "k_env": r["k_env"], **{
-                k: s[k] for k in ("seeds", "fraction_stable", "fraction_oscillating", "fraction_unstable",
+            out[var].append({var: v, "zeta_env": z, "controller": r["contender"].name, "k_env": r["k_env"], **{
+                k: s[k] for k in ("seeds", "stable_seeds", "fraction_stable", "fraction_stable_ci",
+                                  "fraction_oscillating", "fraction_unstable", "fraction_no_contact",
                                   "osc_amplitude_median", "osc_amplitude_min", "osc_amplitude_max",
                                   "steady_force_median", "verdict")}})
     return out
+
+
+def lowest_stable_rate(sweep_rows: dict[str, list[dict[str, Any]]], controller: str, zeta_env: float,
+                       retuned: bool) -> float | None:
+    """The lowest controller rate, Hz, at which ``controller`` is stable
+    (:func:`cell_verdict`) on every wall at ζ_env, with the 1 kHz gains or
+    retuned (1 kHz itself counts for both); None when no rate tried is."""
+    rows = [r for r in sweep_rows.get("rate_hz", []) if r["controller"] == controller
+            and r["zeta_env"] == zeta_env and (not retuned or r["rate_hz"] == 1000.0)]
+    if retuned:
+        rows += [{**r, "rate_hz": r["rate_hz_retuned"]} for r in sweep_rows.get("rate_hz_retuned", [])
+                 if r["controller"] == controller and r["zeta_env"] == zeta_env]
+    rates = sorted({r["rate_hz"] for r in rows})
+    ok = [f for f in rates if all(r["verdict"] == "stable" for r in rows if r["rate_hz"] == f)]
+    return ok[0] if ok else None
 
 
 def k_f_sweep(k_envs: Sequence[float], n_seeds: int, progress: _Progress,
@@ -716,21 +872,25 @@ def substep_check(k_env: float = 1e7, cs: ContactSetup | None = None) -> dict[st
 def run_study(quick: bool = False, quiet: bool = False, seeds: int | None = None,
               k_envs: Sequence[float] | None = None) -> dict[str, Any]:
     """Every part of the study (see the module doc); ``quick`` runs a reduced
-    grid (3 walls, 3 seeds, fewer sweep values and frequencies)."""
+    grid (2 walls, 2 seeds, fewer sweep values and frequencies)."""
     prog = _Progress(quiet)
+    cpu0, mach = time.process_time(), machine()
     k_envs = tuple(k_envs) if k_envs is not None else (QUICK_GRID if quick else K_GRID)
-    n = seeds if seeds is not None else (3 if quick else 10)
+    n = seeds if seeds is not None else (2 if quick else 10)
     prog.say(f"contact study: {len(k_envs)} walls x {n} seeds{' (quick)' if quick else ''}")
-    tuning = pi_tuning(k_envs, max(2, n // 3), prog)
+    tuning = pi_tuning(k_envs, max(1 if quick else 2, n // 3), prog)
     abl = ablation(k_envs, n, tuning["chosen"], prog)
     freqs = (2.0, 20.0, 200.0) if quick else (1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 400.0)
     dist_walls = ((1e5, 5e-5),) if quick else ((1e4, 5e-4), (1e5, 5e-5), (1e6, 5e-6))
     dist = disturbance(freqs, dist_walls, 1 if quick else 3, prog)
     imp = impacts((1e3, 1e5, 1e7) if quick else IMPACT_GRID, 2 if quick else 5, prog)
     values: dict[str, Sequence[float]] = dict(QUICK_SWEEPS) if quick else {k: v[0] for k, v in SWEEPS.items()}
-    sw = sweeps(k_envs, n, (CONTROLLERS["proposed"], STRONGEST_BASELINE), values, prog)
-    kf = k_f_sweep(k_envs, max(2, n // 3), prog)
-    study = {"quick": quick, "seeds": n, "k_env": list(k_envs), "setup": asdict(ContactSetup()),
+    # The sweeps run half the ablation's seeds (at least 2): they cover 2x more cells (the rate and lag sweeps at
+    # both ζ_env, the rate retuned) in the same compute.
+    n_sweep = max(2, n // 2)
+    sw = sweeps(k_envs, n_sweep, (CONTROLLERS["proposed"], STRONGEST_BASELINE), values, prog)
+    kf = k_f_sweep(k_envs, max(1 if quick else 2, n // 3), prog)
+    study = {"quick": quick, "seeds": n, "sweep_seeds": n_sweep, "k_env": list(k_envs), "setup": asdict(ContactSetup()),
              "pi_tuning": tuning, "ablation_rows": abl, "disturbance": dist, "impacts": imp, "sweeps": sw,
              "k_f_sweep": kf, "elapsed_s": time.perf_counter() - prog.t0}
     try:
@@ -741,6 +901,8 @@ def run_study(quick: bool = False, quiet: bool = False, seeds: int | None = None
         prog.say("  analysis: linearised sampled-data loops")
         study["analysis"] = analyse(study)
     study["elapsed_s"] = time.perf_counter() - prog.t0
+    study["cpu_s"] = time.process_time() - cpu0
+    study["machine"] = mach
     return study
 
 
@@ -790,45 +952,105 @@ def _cell(rows: Sequence[dict[str, Any]], c: Contender, k: float, z: float) -> d
     return None
 
 
+def machine() -> dict[str, Any]:
+    """The machine a study ran on: CPU model (``lscpu``'s model name, from
+    /proc/cpuinfo), logical CPUs and the 1-minute load average when it
+    started (other work competes for the CPUs: wall time is not CPU time)."""
+    model = "unknown CPU"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        load = os.getloadavg()[0]
+    except OSError:
+        load = float("nan")
+    return {"cpu": model, "cpus": os.cpu_count() or 1, "load_avg_1min": load}
+
+
+def _time_line(study: dict[str, Any]) -> str:
+    m = study.get("machine")
+    if not m or "cpu_s" not in study:
+        return f"Study time {study['elapsed_s']:.0f} s."
+    return (f"Study time {study['elapsed_s']:.0f} s wall, {study['cpu_s']:.0f} s CPU (this process, every thread) on "
+            f"{m['cpus']} x {m['cpu']}, load average {m['load_avg_1min']:.1f} when it started.")
+
+
 def _fk(k: float) -> str:
     return f"{k:.3g}"
 
 
+def _frac(s: dict[str, Any]) -> str:
+    """A cell's stable seeds as 'k/n (lo-hi %)': the fraction and its 95 % Wilson interval."""
+    lo, hi = s["fraction_stable_ci"]
+    return f"{s['stable_seeds']}/{s['seeds']} seeds stable, 95 % interval {lo * 100:.0f}-{hi * 100:.0f} %"
+
+
+def _where(cells: Sequence[tuple[float, float, dict[str, Any]]]) -> str:
+    return "; ".join(f"K_env {_fk(k)} at ζ {z:g} ({_frac(s)})" for k, z, s in cells)
+
+
+def compare_cells(rows: Sequence[dict[str, Any]], a: Contender, b: Contender, ks: Sequence[float]
+                  ) -> dict[str, Any]:
+    """Two contenders cell by cell (walls x ζ_env) by their fractions of
+    stable seeds: ``cells`` compared, ``separate`` the cells where the 95 %
+    Wilson intervals do not overlap as (K_env, ζ, a's summary, b's summary),
+    ``a_better`` / ``b_better`` those of them where a's / b's fraction is the
+    larger, ``amplitude_gap`` the largest difference of median amplitudes, N."""
+    pairs = [(k, z, sa, sb) for z in ZETAS for k in ks
+             if (sa := _cell(rows, a, k, z)) is not None and (sb := _cell(rows, b, k, z)) is not None]
+    sep = [(k, z, sa, sb) for k, z, sa, sb in pairs if fractions_differ(sa, sb)]
+    gaps = [abs(sa["osc_amplitude_median"] - sb["osc_amplitude_median"]) for _, _, sa, sb in pairs
+            if np.isfinite(sa["osc_amplitude_median"]) and np.isfinite(sb["osc_amplitude_median"])]
+    return {"cells": len(pairs), "separate": sep,
+            "a_better": [x for x in sep if x[2]["fraction_stable"] > x[3]["fraction_stable"]],
+            "b_better": [x for x in sep if x[3]["fraction_stable"] > x[2]["fraction_stable"]],
+            "amplitude_gap": max(gaps) if gaps else float("nan")}
+
+
+def _separations(cmp: dict[str, Any], na: str, nb: str) -> str:
+    return "; ".join(f"K_env {_fk(k)} at ζ {z:g}: {na} {_frac(sa)}, {nb} {_frac(sb)}"
+                     for k, z, sa, sb in cmp["separate"])
+
+
 def findings(study: dict[str, Any]) -> list[str]:
-    """The study's findings in plain words, each computed from the runs."""
+    """The study's findings in plain words, each computed from the runs, so
+    that no headline can say more than its table: cells are compared by
+    their fractions of stable seeds (a difference counts only where the 95 %
+    Wilson intervals separate), and a cell is "stable" by :func:`cell_verdict`."""
     rows, ks = study["ablation_rows"], study["k_env"]
     f_c = ContactSetup().f_c
     out = []
     prop = CONTROLLERS["proposed"]
     four = Contender("exogenous", "4-way", "4-way", "released")
-    same, diffs, n = 0, [], 0
-    for z in ZETAS:
-        for k in ks:
-            a, b = _cell(rows, prop, k, z), _cell(rows, four, k, z)
-            if a is None or b is None:
-                continue
-            n += 1
-            same += a["verdict"] == b["verdict"]
-            diffs.append(abs(a["osc_amplitude_median"] - b["osc_amplitude_median"]))
-    unstable_prop = [(k, z) for z in ZETAS for k in ks if (s := _cell(rows, prop, k, z)) and s["verdict"] != "stable"]
+    cmp4 = compare_cells(rows, prop, four, ks)
+    not_stable = [(k, z, s) for z in ZETAS for k in ks if (s := _cell(rows, prop, k, z)) and s["verdict"] != "stable"]
+    n_prop = sum(1 for z in ZETAS for k in ks if _cell(rows, prop, k, z))
+    head = ("**The second valve does not give contact stability; the outer law does.**" if not cmp4["a_better"] else
+            "**The second valve gives a higher stable fraction on some walls.**")
     out.append(
-        f"**The second valve does not give contact stability; the outer law does.** The exogenous law on one 4-way "
-        f"valve has the same majority verdict as on two 3-way valves in {same} of {n} cells (walls x ζ_env), with "
-        f"median oscillation amplitudes within {max(diffs):.2f} N of each other. The proposed controller "
-        + ("is stable on every wall tested" if not unstable_prop else
-           "is not stable at " + ", ".join(f"K_env {_fk(k)} (ζ {z:g})" for k, z in unstable_prop)) + ".")
+        f"{head} The exogenous law's fractions of stable seeds on one 4-way valve and on two 3-way valves are within "
+        f"each other's 95 % intervals in {cmp4['cells'] - len(cmp4['separate'])} of {cmp4['cells']} cells (walls x "
+        f"ζ_env)" + (f"; they separate at {_separations(cmp4, 'two 3-way', '4-way')}" if cmp4["separate"] else "")
+        + f"; median oscillation amplitudes within {cmp4['amplitude_gap']:.2f} N of each other. The proposed "
+        f"controller is stable (more than half of its seeds) on {n_prop - len(not_stable)} of {n_prop} cells"
+        + (f", not on {_where(not_stable)}" if not_stable else "") + ".")
     strong = STRONGEST_BASELINE
-    pairs = [(k, z, a, b) for z in ZETAS for k in ks
-             if (a := _cell(rows, prop, k, z)) is not None and (b := _cell(rows, strong, k, z)) is not None]
-    agree = sum(a["verdict"] == b["verdict"] for _, _, a, b in pairs)
-    differ = [f"K_env {_fk(k)} at ζ {z:g} ({a['fraction_stable'] * 100:.0f} % vs {b['fraction_stable'] * 100:.0f} % "
-              f"of seeds stable)" for k, z, a, b in pairs if a["verdict"] != b["verdict"]]
-    strong_err = max((abs(b["steady_force_median"] - f_c) for _, _, _, b in pairs if b["verdict"] == "stable"),
+    cmps = compare_cells(rows, prop, strong, ks)
+    pairs = [(k, z, b) for z in ZETAS for k in ks if (b := _cell(rows, strong, k, z)) is not None]
+    strong_err = max((abs(b["steady_force_median"] - f_c) for _, _, b in pairs if b["verdict"] == "stable"),
                      default=float("nan"))
+    head = ("**A classic impedance controller does as well when it is given the same advantages.**"
+            if not cmps["a_better"] else
+            "**A classic impedance controller given the same advantages does as well on most walls, not all.**")
     out.append(
-        "**A classic impedance controller does as well when it is given the same advantages.** With x_0 placed for "
-        f"the known K_env, no force feedback and its damping released on contact, it has the proposed's verdict in "
-        f"{agree} of {len(pairs)} cells" + (f" (they differ at {'; '.join(differ)})" if differ else "")
+        f"{head} With x_0 placed for the known K_env, no force feedback, the same B_d and its damping released on "
+        f"contact, its fraction of stable seeds is within the proposed's 95 % interval in "
+        f"{cmps['cells'] - len(cmps['separate'])} of {cmps['cells']} cells"
+        + (f" (they separate at {_separations(cmps, 'proposed', 'impedance')})" if cmps["separate"] else "")
         + f", with a worst steady error of {strong_err:.2f} N where stable. What it needs that the exogenous law "
         "does not is K_env: with x_0 placed for a rigid wall it misses F_c on soft walls by up to "
         + f"{_worst_error(rows, Contender('impedance', '4-way', '4-way', 'released', x0='rigid'), ks, f_c):.1f} N.")
@@ -838,27 +1060,43 @@ def findings(study: dict[str, Any]) -> list[str]:
                  for c in kf1]
     fb = [k for k in first_bad if k is not None]
     out.append(
-        "**Explicit force feedback through the load cell is what destabilizes.** The impedance law with k_f = 1 "
+        ("**Explicit force feedback through the load cell is what destabilizes.** " if fb else
+         "**Explicit force feedback through the load cell stays stable here.** ")
+        + "The impedance law with k_f = 1 "
         + (f"loses stability from K_env = {_fk(min(fb))} N/m" if fb else "stays stable")
         + " (ζ_env 0.1) whatever its x_0 and its damping switch: its force term is a position feedback of gain "
         "k_f K_env. " + _pi_sentence(study, rows, ks))
+    cs0 = ContactSetup()
+    b_d = cs0.approach_damping(ActuatorParams())
     kept = Contender("exogenous", "3-way x2", 6000.0, "kept")
-    kept_bad = [(k, z) for z in ZETAS for k in ks if (s := _cell(rows, kept, k, z)) and s["verdict"] != "stable"]
+    kept_bad = [(k, z, s) for z in ZETAS for k in ks if (s := _cell(rows, kept, k, z)) and s["verdict"] != "stable"]
+    imp_kept = Contender("impedance", "4-way", "4-way", "kept", x0="known", k_f=0.0)
+    imp_bad = [(k, z, s) for z in ZETAS for k in ks if (s := _cell(rows, imp_kept, k, z)) and s["verdict"] != "stable"]
+    released_too = [1 for k, z, _ in kept_bad if (s := _cell(rows, prop, k, z)) and s["verdict"] != "stable"]
     out.append(
-        "**Keeping the sampled velocity damping in contact destabilizes the stiff walls**: the exogenous law with "
-        "its damping kept is "
-        + ("stable everywhere" if not kept_bad else "not stable at " + ", ".join(
-            f"{_fk(k)} (ζ {z:g})" for k, z in kept_bad))
-        + ", where the same law with it released is " + ("stable" if not [
-            1 for k, z in kept_bad if (s := _cell(rows, prop, k, z)) and s["verdict"] != "stable"] else
-            "not always stable either") + ". The damping term acts through the delayed, filtered velocity estimate; "
-        "near the wall mode its phase lag passes 90° and it pumps energy in (see the analysis).")
+        ("**Keeping the sampled velocity damping in contact destabilizes the stiff walls**: " if kept_bad else
+         "**Keeping the sampled velocity damping in contact costs nothing here**: ")
+        + f"with the same B_d = {b_d:.0f} N s/m for every law (F_c/v_a - B), the exogenous law with its damping "
+        "kept is " + ("stable everywhere" if not kept_bad else "not stable at " + _where(kept_bad))
+        + ", where the same law with it released is " + ("stable" if not released_too else "not always stable either")
+        + "; the impedance law (x_0 for the known K_env, k_f 0) with it kept is "
+        + ("stable everywhere" if not imp_bad else "not stable at " + _where(imp_bad))
+        + ". The damping term acts through the delayed, filtered velocity estimate; near the wall mode its phase lag "
+        "passes 90° and it pumps energy in (see the analysis).")
     out += _stiffness_findings(study)
     out += _sweep_findings(study)
     if "analysis" in study:
         a = study["analysis"]
-        out.append(f"**The linear analysis predicts {a['agreement'] * 100:.0f} % of the simulated verdicts** "
-                   f"({a['agreeing']} of {a['cells']} cells); where it disagrees, see the analysis section.")
+        sc = a["scores"]["all"]
+        good = np.isfinite(sc["kappa"]) and sc["kappa"] >= 0.6
+        out.append(
+            (f"**The linear analysis predicts {a['agreement'] * 100:.0f} % of the simulated verdicts**" if good else
+             f"**The linear analysis' {a['agreement'] * 100:.0f} % agreement is little above the base rate**")
+            + f" ({a['agreeing']} of {a['cells']} cells; always predicting \"{sc['base_verdict']}\" scores "
+            f"{sc['base_rate'] * 100:.0f} %): Cohen's kappa {sc['kappa']:.2f}, balanced accuracy "
+            f"{sc['balanced_accuracy'] * 100:.0f} %; of its misses {sc['pred_stable_sim_not']} are predicted stable "
+            f"and simulated not, {sc['pred_not_sim_stable']} the reverse, {a['min_max_misses']} in the min/max "
+            "stiffness modes (whose one-sided open valve the model does not capture). See the analysis section.")
     return out
 
 
@@ -911,6 +1149,7 @@ def _stiffness_findings(study: dict[str, Any]) -> list[str]:
         "mode in "
         f"{stable['min']} (worst {worst['min']:.1f} N) and the maximum-stiffness mode in {stable['max']} (worst "
         f"{worst['max']:.1f} N): holding one valve fully open at a reservoir leaves the force loop one-sided.")
+    out += _stiffness_cost_benefit(study)
     dist = study["disturbance"]
     if dist:
         top_f = max(r["freq_hz"] for r in dist)
@@ -929,7 +1168,8 @@ def _stiffness_findings(study: dict[str, Any]) -> list[str]:
         reg = {str(r["stiffness"]): r["actuator_force_ripple"] for r in dist
                if r["freq_hz"] in low and r["k_env"] == soft}
         air = {str(r["stiffness"]): r["air_spring_ripple"] for r in dist if r["freq_hz"] in low and r["k_env"] == soft}
-        out.append(f"**What the stiffness degree of freedom buys under a moving wall:** above the force loop's "
+        out.append(f"**Under a moving wall the stiffness setting shapes the actuator force, not the contact "
+                   "force:** above the force loop's "
                    f"bandwidth the actuator force follows its air spring, so the ripple scales with K "
                    f"({top_f:g} Hz: " + "; ".join(lines) + "). The contact force, which the environment feels, is "
                    "set by the environment's own stiffness and damping against the moving mass and barely changes. "
@@ -967,6 +1207,47 @@ def _stiffness_findings(study: dict[str, Any]) -> list[str]:
     return out
 
 
+def _stiffness_cost_benefit(study: dict[str, Any]) -> list[str]:
+    """What the stiffness degree of freedom costs (the min/max modes' force
+    and ripple on a stiff wall against tracking 6 kN/m) and buys (the moving
+    wall's actuator-force ripple at 3 against 12 kN/m, and the contact force's)."""
+    rows, ks = study["ablation_rows"], study["k_env"]
+    wall = 1e6 if 1e6 in ks else max(ks)
+    track = _cell(rows, CONTROLLERS["proposed"], wall, 0.1)
+    mx = _cell(rows, Contender("exogenous", "3-way x2", "max", "released"), wall, 0.1)
+    mn = _cell(rows, Contender("exogenous", "3-way x2", "min", "released"), wall, 0.1)
+    if track is None or mx is None or mn is None:
+        return []
+    seeds = track["seeds"]
+
+    def held(s: dict[str, Any]) -> str:
+        return f"{s['steady_force_median']:.2f} N with {2 * s['osc_amplitude_median']:.1f} N peak to peak"
+
+    cost = (f"**What the stiffness degree of freedom costs and buys.** Cost: on K_env {_fk(wall)} N/m (ζ_env 0.1, "
+            f"medians over {seeds} seeds, last 0.5 s) holding the band's maximum holds {held(mx)} "
+            f"and its minimum {held(mn)}, against {held(track)} when tracking 6 kN/m.")
+    dist = study["disturbance"]
+    gains = []
+    for r in dist:
+        if r["stiffness"] != 3000.0:
+            continue
+        hi = next((x for x in dist if x["stiffness"] == 12000.0 and x["k_env"] == r["k_env"]
+                   and x["freq_hz"] == r["freq_hz"]), None)
+        if hi is not None:
+            gains.append((hi["actuator_force_ripple"] - r["actuator_force_ripple"],
+                          abs(hi["contact_force_ripple"] - r["contact_force_ripple"]), r))
+    if not gains:
+        return [cost]
+    d_act, _, at = max(gains, key=lambda g: g[0])
+    d_con = max(g[1] for g in gains)
+    n_dist = at["seeds"]
+    return [cost + f" Benefit: under a moving wall, 3 kN/m instead of 12 kN/m lowers the actuator force's ripple by "
+            f"at most {d_act * 1e3:.0f} mN (K_env {_fk(at['k_env'])} at {at['freq_hz']:g} Hz, "
+            f"{at['actuator_force_ripple'] * 1e3:.0f} against {(at['actuator_force_ripple'] + d_act) * 1e3:.0f} mN "
+            f"peak to peak; medians over {n_dist} seeds), while the contact force's ripple, what the environment "
+            f"feels, changes by at most {d_con:.3f} N across every wall and frequency."]
+
+
 def _sample_miss(imp: Sequence[dict[str, Any]]) -> float:
     stiff = [r for r in imp if r["k_env"] == max(x["k_env"] for x in imp)]
     return float(max(1.0 - r["impact_peak_sampled"] / r["impact_peak_fine"] for r in stiff
@@ -974,38 +1255,71 @@ def _sample_miss(imp: Sequence[dict[str, Any]]) -> float:
 
 
 #: How the sweeps read in words: the variable's name and unit.
-SWEEP_WORDS = {"rate_hz": ("controller rate", "Hz"), "valve_time_constant_ms": ("valve time constant", "ms"),
+SWEEP_WORDS = {"rate_hz": ("controller rate, 1 kHz gains", "Hz"),
+               "rate_hz_retuned": ("controller rate, retuned (same k T / phi)", "Hz"),
+               "valve_time_constant_ms": ("valve time constant", "ms"),
                "f_c_n": ("contact force F_c", "N"), "approach_speed_m_s": ("approach speed", "m/s")}
+SWEEP_NAMES = {CONTROLLERS["proposed"].name: "proposed", STRONGEST_BASELINE.name: "strongest baseline"}
+
+
+def _rate_finding(sw: dict[str, list[dict[str, Any]]]) -> str | None:
+    """The lowest stable rate per contender and ζ_env, with the 1 kHz gains and retuned."""
+    if "rate_hz" not in sw:
+        return None
+    items = []
+    for cname, short in SWEEP_NAMES.items():
+        for z in sorted({r["zeta_env"] for r in sw["rate_hz"]}, reverse=True):
+            got = [lowest_stable_rate(sw, cname, z, retuned) for retuned in (False, True)]
+            tried = sorted({r["rate_hz"] for r in sw["rate_hz"]} | {r["rate_hz_retuned"] for r in sw.get(
+                "rate_hz_retuned", [])})
+            txt = ["none of " + ", ".join(f"{f:g}" for f in tried) + " Hz" if g is None else f"{g:g} Hz" for g in got]
+            items.append(f"{short} at ζ {z:g}: {txt[0]} with the 1 kHz gains, {txt[1]} retuned")
+    return ("**The lowest controller rate stable on every wall** (a cell stable when more than half its seeds are; "
+            "retuned: the boundary layers scaled with the period, the same k T / phi as at 1 kHz, so that a slower "
+            "rate does not reach the one-sample limit k T / phi = 1): " + "; ".join(items) + ".")
 
 
 def _sweep_findings(study: dict[str, Any]) -> list[str]:
     parts = []
-    names = {CONTROLLERS["proposed"].name: "proposed", STRONGEST_BASELINE.name: "strongest baseline"}
-    for var, rows in study["sweeps"].items():
+    sw = study["sweeps"]
+    for var, rows in sw.items():
         words, unit = SWEEP_WORDS[var]
         per = []
-        for cname, short in names.items():
-            mine = [r for r in rows if r["controller"] == cname]
-            vals = sorted({r[var] for r in mine})
-            items = []
-            for v in vals:
-                cells = [r for r in mine if r[var] == v]
-                frac = float(np.mean([r["fraction_stable"] for r in cells]))
-                bad = [_fk(r["k_env"]) for r in cells if r["fraction_stable"] < 0.5]
-                none = sum(r["verdict"] == "no contact" for r in cells)
-                note = (f" (never touched {none} of {len(cells)} walls: the free-space velocity loop oscillated)"
-                        if none else f" (not stable at {', '.join(bad)})" if bad and len(bad) < len(cells) else "")
-                items.append(f"{v:g} {unit}: {frac * 100:.0f} %{note}")
-            per.append(f"{short} " + ", ".join(items))
-        parts.append(f"{words}, runs stable: " + "; ".join(per))
-    out = ["**Sweeps (every wall, every seed):** " + ". ".join(parts) + "."]
-    fc = [r for r in study["sweeps"].get("f_c_n", []) if r["f_c_n"] < 50.0 and r["fraction_stable"] < 0.5]
+        for z in sorted({r["zeta_env"] for r in rows}, reverse=True):
+            for cname, short in SWEEP_NAMES.items():
+                mine = [r for r in rows if r["controller"] == cname and r["zeta_env"] == z]
+                items = []
+                for v in sorted({r[var] for r in mine}):
+                    cells = [r for r in mine if r[var] == v]
+                    bad = [_fk(r["k_env"]) for r in cells if r["verdict"] != "stable"]
+                    none = sum(r["verdict"] == "no contact" for r in cells)
+                    note = (f" (never touched {none} of {len(cells)} walls: the free-space velocity loop oscillated)"
+                            if none else f" (not at {', '.join(bad)})" if bad and len(bad) < len(cells) else "")
+                    items.append(f"{v:g} {unit}: {len(cells) - len(bad)}/{len(cells)}{note}")
+                if items:
+                    per.append(f"{short} at ζ {z:g} " + ", ".join(items))
+        parts.append(f"{words}, walls stable: " + "; ".join(per))
+    out = []
+    rate = _rate_finding(sw)
+    if rate:
+        out.append(rate)
+    out.append("**Sweeps (walls where more than half the seeds are stable, of the walls run):** "
+               + ". ".join(parts) + ".")
+    fc = [r for r in sw.get("f_c_n", []) if r["f_c_n"] < 50.0 and r["verdict"] != "stable"]
     if fc:
         out.append("At small F_c the verdict is strict by construction: the residual ripple on stiff walls (median "
                    f"{np.median([r['osc_amplitude_median'] for r in fc]):.1f} N where not stable) is set by the "
-                   "sensors and the valves, not by F_c, and exceeds max(5 % of F_c, 0.5 N). The approach speed is "
-                   "the exogenous law's B_d = F_c/v_a - B: a slow approach needs a large B_d, which the sampled, "
-                   "delayed velocity loop cannot carry in free space (the impedance law approaches on x_0 instead).")
+                   "sensors and the valves, not by F_c, and exceeds max(5 % of F_c, 0.5 N).")
+    speed = sw.get("approach_speed_m_s", [])
+    if speed:
+        slow = min(r["approach_speed_m_s"] for r in speed)
+        at = {n: [r for r in speed if r["approach_speed_m_s"] == slow and r["controller"] == n] for n in SWEEP_NAMES}
+        prop_ok = [sum(r["verdict"] == "stable" for r in rs) for rs in at.values()]
+        if prop_ok[0] < prop_ok[1]:
+            out.append(f"At {slow:g} m/s the exogenous law is stable on fewer walls ({prop_ok[0]}) than the impedance "
+                       f"law ({prop_ok[1]}): its approach speed is B_d = F_c/v_a - B, so a slow approach needs a "
+                       "large B_d, which the sampled, delayed velocity loop cannot carry in free space; the impedance "
+                       "law approaches on x_0 instead.")
     return out
 
 
@@ -1018,8 +1332,9 @@ def _cell_text(s: dict[str, Any] | None) -> str:
     if s is None:
         return "n/a"
     tag = {"stable": "", "sustained oscillation": "osc ", "unstable": "**UNST** ", "no contact": "none "}
-    frac = f"{s['fraction_stable'] * 100:.0f}%"
-    return f"{tag[s['verdict']]}{frac} {s['osc_amplitude_median']:.1f} N"
+    lo, hi = s["fraction_stable_ci"]
+    return (f"{tag[s['verdict']]}{s['stable_seeds']}/{s['seeds']} [{lo * 100:.0f}-{hi * 100:.0f}%] "
+            f"{s['osc_amplitude_median']:.1f} N")
 
 
 def report(study: dict[str, Any]) -> str:
@@ -1030,12 +1345,14 @@ def report(study: dict[str, Any]) -> str:
           f"{'Quick run (reduced grid). ' if study['quick'] else ''}Approach at {cs.v_approach} m/s, F_c = "
           f"{cs.f_c:g} N, controller {1 / cs.dt_control:g} Hz with one sample of delay, valve lag "
           f"{cs.valve_time_constant * 1e3:g} ms, plant step {cs.plant_step * 1e6:g} µs, {cs.duration:g} s per run, "
-          f"{study['seeds']} noise seeds per cell, walls K_env = {', '.join(map(_fk, ks))} N/m. Study time "
-          f"{study['elapsed_s']:.0f} s.", "", "## Findings", ""]
+          f"{study['seeds']} noise seeds per cell ({study.get('sweep_seeds', study['seeds'])} in the sweeps), "
+          f"walls K_env = {', '.join(map(_fk, ks))} N/m. {_time_line(study)}", "", "## Findings", ""]
     md += [f"{i}. {f}" for i, f in enumerate(findings(study), 1)]
     md += ["", "## Ablation", "",
-           "Each cell: verdict tag (osc: sustained oscillation, UNST: unstable), the fraction of seeds stable, the "
-           "median steady oscillation amplitude.", ""]
+           "Each cell: the word verdict's tag (none: stable, more than half the seeds stable; osc: sustained "
+           "oscillation; UNST: unstable; the most common of them where half or fewer seeds are stable, a tie to the "
+           "worse), stable seeds of seeds run, the 95 % Wilson interval of the fraction stable, the median steady "
+           "oscillation amplitude. Two cells differ only where their intervals do not overlap.", ""]
     rows = study["ablation_rows"]
     contenders = list(dict.fromkeys(r["contender"] for r in rows))
     for z in ZETAS:
@@ -1086,16 +1403,19 @@ def report(study: dict[str, Any]) -> str:
         f"{r['bounces_median']:g}",
         "-" if not np.isfinite(r["reimpact_peak_fine"]) else
         f"{r['reimpact_peak_fine']:.0f} N after {r['reimpact_after'] * 1e3:.0f} ms"] for r in imp])
-    md += ["", "## Sweeps (fraction of seeds stable per wall)", ""]
+    md += ["", "## Sweeps (per wall: tag, stable seeds, 95 % interval, median amplitude)", "",
+           "`rate_hz` keeps the 1 kHz boundary layers (10 N, 1000 N/m); `rate_hz_retuned` scales them with the "
+           "period (the same k T / phi as at 1 kHz). n/a: the wall does not fit the stroke at that setting.", ""]
     for var, rows_v in study["sweeps"].items():
-        for cname in dict.fromkeys(r["controller"] for r in rows_v):
-            mine = [r for r in rows_v if r["controller"] == cname]
-            vals = sorted({r[var] for r in mine})
-            md += [f"{var}, {cname}:", ""]
-            md += _table([var, *map(_fk, ks)], [[f"{v:g}", *(
-                next((f"{r['fraction_stable'] * 100:.0f}% ({r['osc_amplitude_median']:.1f} N)" for r in mine
-                      if r[var] == v and r["k_env"] == k), "n/a") for k in ks)] for v in vals])
-            md.append("")
+        for z in sorted({r["zeta_env"] for r in rows_v}, reverse=True):
+            for cname in dict.fromkeys(r["controller"] for r in rows_v):
+                mine = [r for r in rows_v if r["controller"] == cname and r["zeta_env"] == z]
+                vals = sorted({r[var] for r in mine})
+                md += [f"{var} [{SWEEP_WORDS[var][1]}], {SWEEP_NAMES.get(cname, cname)}, ζ_env {z:g}:", ""]
+                md += _table([var, *map(_fk, ks)], [[f"{v:g}", *(
+                    next((_cell_text(r) for r in mine if r[var] == v and r["k_env"] == k), "n/a") for k in ks)]
+                    for v in vals])
+                md.append("")
     md += ["## Impedance force-feedback gain (x_0 for the known K_env, damping released, ζ_env 0.1)", ""]
     kf = study["k_f_sweep"]
     md += _table(["k_f", *map(_fk, ks)], [[f"{g:g}", *(
@@ -1117,8 +1437,9 @@ def to_json(study: dict[str, Any]) -> dict[str, Any]:
             "ablation": _ablation_json(study["ablation_rows"]), "disturbance": study["disturbance"],
             "sweeps": study["sweeps"], "analysis": study.get("analysis", {}), "impacts": study["impacts"],
             "pi_tuning": study["pi_tuning"], "k_f_sweep": study["k_f_sweep"],
-            "setup": study["setup"], "k_env": study["k_env"], "seeds": study["seeds"], "quick": study["quick"],
-            "elapsed_s": study["elapsed_s"]}
+            "setup": study["setup"], "k_env": study["k_env"], "seeds": study["seeds"],
+            "sweep_seeds": study.get("sweep_seeds", study["seeds"]), "quick": study["quick"],
+            "elapsed_s": study["elapsed_s"], "cpu_s": study.get("cpu_s"), "machine": study.get("machine")}
 
 
 def write_study(out: str | Path = "pneuctl-results", quick: bool = False, quiet: bool = False, plots: bool = True,

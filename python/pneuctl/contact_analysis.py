@@ -527,7 +527,7 @@ def study_config(name: str, dt_control: float = 1e-3, **changes: Any) -> LoopCon
         base |= {"controller": "track", "k_d": cs.k_d, "law": "pi", "damping": b_d, "k_p": k_p, "k_i": k_i}
     elif name in ("impedance", "impedance_force_feedback"):
         base |= {"controller": "4-way", "k_d": four_way_k, "law": "impedance",
-                 "damping": 2.0 * cs.imp_zeta * math.sqrt(cs.imp_stiffness * p.mass),
+                 "damping": cs.approach_damping(p),
                  "imp_stiffness": cs.imp_stiffness,
                  "force_gain": 1.0 if name == "impedance_force_feedback" else 0.0}
     else:
@@ -1374,7 +1374,7 @@ def _sim_cell(name: str, k_env: float, zeta_env: float, dt_control: float, from_
             over["force_law"] = ImpedanceLaw(p, eq.x_wall + cs.f_c / cs.imp_stiffness, cfg.imp_stiffness,
                                              cfg.damping, cfg.force_gain, cs.f_c)
     if not noise:
-        exact = {"pressure_noise": 0.0, "pressure_resolution": 0.0, "encoder_resolution": 0.0,
+        exact: dict[str, Any] = {"pressure_noise": 0.0, "pressure_resolution": 0.0, "encoder_resolution": 0.0,
                  "force_noise": 0.0, "force_resolution": 0.0}
         over["sensors"] = Sensors(**(cs.sensors | exact))
     r = run_contact(sim, k_env, cs, **over)
@@ -1876,11 +1876,12 @@ def config_for(contender: Any, cs: Any) -> LoopConfig:
         controller, k_d = "track", float(contender.stiffness)
     base: dict[str, Any] = {"controller": controller, "k_d": k_d, "dt_control": cs.dt_control,
                             "delay": bool(cs.sensors["delay"]), "valve_tau": cs.valve_time_constant,
-                            "velocity_cutoff": float(cs.sensors["velocity_cutoff"]), "f_c": cs.f_c, "params": p}
+                            "velocity_cutoff": float(cs.sensors["velocity_cutoff"]), "f_c": cs.f_c, "params": p,
+                            "smc_phi": tuple(cs.boundary_layer)}
     kept = contender.damping == "kept"
     if contender.law == "impedance":
-        b_imp = 2.0 * cs.imp_zeta * math.sqrt(cs.imp_stiffness * p.mass)
-        base |= {"law": "impedance", "damping": b_imp if kept else 0.0, "imp_stiffness": cs.imp_stiffness,
+        base |= {"law": "impedance", "damping": cs.approach_damping(p) if kept else 0.0,
+                 "imp_stiffness": cs.imp_stiffness,
                  "force_gain": contender.k_f}
     else:
         base |= {"law": "pi" if contender.law == "pi" else "contact", "damping": cs.approach_damping(p),
@@ -1915,15 +1916,52 @@ def _likely_cause(c: dict[str, Any]) -> str:
     return "a nonlinear limit cycle (saturation, contact latch)"
 
 
+def agreement_scores(pairs: Sequence[tuple[bool, bool]]) -> dict[str, Any]:
+    """How well predicted verdicts match simulated ones, against the base
+    rate: ``pairs`` of (predicted stable, simulated stable). Returns the
+    confusion matrix (``pred_stable_sim_stable``, ``pred_stable_sim_not``,
+    ``pred_not_sim_stable``, ``pred_not_sim_not``), the ``accuracy``, the
+    ``base_rate`` (the accuracy of always predicting the more common
+    simulated verdict, and ``base_verdict`` which that is), the
+    ``balanced_accuracy`` (the mean of the hit rates on simulated-stable and
+    simulated-not cells; nan when one class is empty) and Cohen's ``kappa``
+    (agreement beyond chance: 0 is no better than guessing with the same
+    rates, 1 perfect; nan when chance agreement is 1)."""
+    n = len(pairs)
+    tt = sum(p and q for p, q in pairs)
+    tf = sum(p and not q for p, q in pairs)
+    ft = sum(q and not p for p, q in pairs)
+    ff = n - tt - tf - ft
+    nan = float("nan")
+    out: dict[str, Any] = {"cells": n, "pred_stable_sim_stable": tt, "pred_stable_sim_not": tf,
+                           "pred_not_sim_stable": ft, "pred_not_sim_not": ff}
+    if not n:
+        return out | {"accuracy": nan, "base_rate": nan, "base_verdict": "-", "balanced_accuracy": nan, "kappa": nan}
+    sim_stable = tt + ft
+    acc = (tt + ff) / n
+    base = max(sim_stable, n - sim_stable) / n
+    bal = (0.5 * (tt / sim_stable + ff / (n - sim_stable)) if 0 < sim_stable < n else nan)
+    chance = ((tt + tf) * sim_stable + (ft + ff) * (n - sim_stable)) / (n * n)
+    kappa = (acc - chance) / (1.0 - chance) if chance < 1.0 else nan
+    return out | {"accuracy": acc, "base_rate": base,
+                  "base_verdict": "stable" if sim_stable * 2 >= n else "not stable",
+                  "balanced_accuracy": bal, "kappa": kappa}
+
+
+def sweep_key(value: float, k_env: float, zeta_env: float) -> str:
+    """The key of a sweep cell in ``sweep_predictions``: value, K_env and ζ_env."""
+    return f"{value:g}|{k_env:g}|{zeta_env:g}"
+
+
 def study_predictions(study: dict[str, Any]) -> dict[str, Any]:
     """The analysis of a :func:`pneuctl.contact.run_study` result: the
     predicted verdict of every simulated cell of the ablation and the
     sweeps (stable iff the linearised loop's spectral radius < 1; a
-    simulated cell counts as stable when most of its seeds are), the
+    simulated cell counts as stable by :func:`pneuctl.contact.cell_verdict`: more than half its seeds), the
     agreement, the disagreeing cells, the impedance law's predicted k_f
     boundary and the wall mode's predicted damping with the velocity damping
     released and kept."""
-    from .contact import CONTROLLERS, STRONGEST_BASELINE, SWEEPS, ContactSetup, Contender
+    from .contact import CONTROLLERS, STRONGEST_BASELINE, ContactSetup, Contender, sweep_setup
 
     cells: list[dict[str, Any]] = []
     for r in study["ablation_rows"]:
@@ -1941,26 +1979,26 @@ def study_predictions(study: dict[str, Any]) -> dict[str, Any]:
     sweep_pred: dict[str, dict[str, dict[str, bool]]] = {}
     contenders = {c.name: c for c in (CONTROLLERS["proposed"], STRONGEST_BASELINE)}
     for var, rows in study["sweeps"].items():
-        change = SWEEPS[var][1]
         for r in rows:
             who = contenders.get(r["controller"])
             if who is None:
                 continue
-            cs = change(ContactSetup(), r[var])
+            cs = sweep_setup(var, r[var], r.get("zeta_env", 0.1))
             stable, rho = _predict_stable(who, cs, r["k_env"])
             if stable is None:
                 continue
-            sweep_pred.setdefault(var, {}).setdefault(who.name, {})[f"{r[var]:g}|{r['k_env']:g}"] = stable
+            sweep_pred.setdefault(var, {}).setdefault(who.name, {})[sweep_key(r[var], r["k_env"], cs.zeta_env)] = stable
             cells.append({"part": f"sweep {var}", "contender": who.name, var: r[var], "k_env": r["k_env"],
                           "zeta_env": cs.zeta_env, "spectral_radius": rho, "predicted_stable": stable,
                           "simulated": r["verdict"], "fraction_stable": r["fraction_stable"],
                           "amplitude": r["osc_amplitude_median"], "f_c": cs.f_c, "stiffness": str(who.stiffness)})
     for cell in cells:
-        cell["agrees"] = cell["predicted_stable"] == (cell["fraction_stable"] >= 0.5)
+        cell["agrees"] = cell["predicted_stable"] == (cell["simulated"] == "stable")
         if not cell["agrees"]:
             cell["cause"] = _likely_cause(cell)
     agreeing = sum(cell["agrees"] for cell in cells)
-    ks = np.logspace(3, 7, 41)
+    # the predicted boundaries on 41 walls (9 on a quick run: the k_f boundary's bisection is most of its cost)
+    ks = np.logspace(3, 7, 9 if study.get("quick") else 41)
     cs0 = ContactSetup()
     kf = stability_boundary_k_f(config_for(STRONGEST_BASELINE, cs0), ks, cs0.zeta_env)
     lag = {"k_env": ks.tolist(), "damping_released": [], "damping_kept": []}
@@ -1972,23 +2010,46 @@ def study_predictions(study: dict[str, Any]) -> dict[str, Any]:
         by_part.setdefault(cell["part"], [0, 0])
         by_part[cell["part"]][0] += cell["agrees"]
         by_part[cell["part"]][1] += 1
+    pairs = [(c["predicted_stable"], c["simulated"] == "stable") for c in cells]
+    parts = dict.fromkeys(c["part"] for c in cells)
+    scores = {"all": agreement_scores(pairs),
+              "without the min/max modes": agreement_scores(
+                  [(c["predicted_stable"], c["simulated"] == "stable") for c in cells
+                   if c["stiffness"] not in ("min", "max")]),
+              **{part: agreement_scores([(c["predicted_stable"], c["simulated"] == "stable") for c in cells
+                                         if c["part"] == part]) for part in parts}}
     return {"cells": len(cells), "agreeing": agreeing, "agreement": agreeing / len(cells) if cells else float("nan"),
-            "agreement_by_part": {k: v[0] / v[1] for k, v in by_part.items()},
+            "agreement_by_part": {k: v[0] / v[1] for k, v in by_part.items()}, "scores": scores,
+            "min_max_misses": sum(not c["agrees"] for c in cells if c["stiffness"] in ("min", "max")),
             "disagreements": [cell for cell in cells if not cell["agrees"]], "predictions": cells,
             "sweep_predictions": sweep_pred,
             "k_f_boundary": {"k_env": ks.tolist(), "k_f_max": [float(v) for v in np.asarray(kf)]},
             "velocity_lag": lag,
             "mapping": "predicted stable iff the spectral radius of the linearised sampled-data loop is < 1; a "
-                       "simulated cell is stable when at least half its seeds are"}
+                       "simulated cell is stable when more than half its seeds are (pneuctl.contact.cell_verdict, the "
+                       "rule of the whole study)"}
 
 
 def report_lines(a: dict[str, Any]) -> list[str]:
     """The analysis section of contact.md."""
+    sc = a["scores"]
+    al = sc["all"]
     out = [f"The linearised sampled-data model of each loop (module `pneuctl.contact_analysis`: the plant in contact "
            f"at its operating point, the valve lag, the sampled controller with its delay, velocity filter and "
-           f"outer law) predicts {a['agreeing']} of {a['cells']} simulated cells ({a['agreement'] * 100:.0f} %): "
-           + ", ".join(f"{part} {frac * 100:.0f} %" for part, frac in a["agreement_by_part"].items()) + ". "
+           f"outer law) predicts {a['agreeing']} of {a['cells']} simulated cells ({a['agreement'] * 100:.0f} %), "
+           f"against a base rate of {al['base_rate'] * 100:.0f} % (always predicting \"{al['base_verdict']}\"): "
+           f"balanced accuracy {_pct(al['balanced_accuracy'])}, Cohen's kappa {_num(al['kappa'])}. "
            + a["mapping"] + ".", "",
+           "| cells | n | predicted stable, simulated stable | predicted stable, simulated not | predicted not, "
+           "simulated stable | predicted not, simulated not | accuracy | base rate | balanced accuracy | kappa |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
+    out += [f"| {part} | {v['cells']} | {v['pred_stable_sim_stable']} | {v['pred_stable_sim_not']} | "
+            f"{v['pred_not_sim_stable']} | {v['pred_not_sim_not']} | {_pct(v['accuracy'])} | {_pct(v['base_rate'])} | "
+            f"{_pct(v['balanced_accuracy'])} | {_num(v['kappa'])} |" for part, v in sc.items()]
+    out += ["", "Where the base rate equals the accuracy the model adds nothing over guessing the common verdict. The "
+            "minimum- and maximum-stiffness modes are modelled with the chamber whose valve is held open at a "
+            "reservoir pinned at that reservoir's pressure; the one-sided flow of that valve is not modelled, and "
+            f"{a['min_max_misses']} of the misses are in those modes.", "",
            "Where they disagree, the linear model cannot see: impacts and loss of contact after them (a cell "
            "predicted stable that bounces), the valves' saturation and port kink that bound a linearly unstable "
            "loop into a limit cycle, sensor noise exciting a lightly damped but stable mode, the contact latch "
@@ -2019,6 +2080,14 @@ def report_lines(a: dict[str, Any]) -> list[str]:
                + "; released, it stays " + ("positive" if min(lag["damping_released"]) > 0 else "negative somewhere")
                + " (the delayed, filtered velocity estimate's phase lag passes 90 degrees near the wall mode).")
     return out
+
+
+def _pct(v: float) -> str:
+    return "-" if not np.isfinite(v) else f"{v * 100:.0f} %"
+
+
+def _num(v: float) -> str:
+    return "-" if not np.isfinite(v) else f"{v:.2f}"
 
 
 def _main(argv: Sequence[str] | None = None) -> int:

@@ -111,18 +111,38 @@ def plot_impacts(study: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
+#: The sweep variables' axis labels, with their units.
+SWEEP_LABELS = {"rate_hz": "controller rate [Hz]\n(1 kHz gains)", "rate_hz_retuned": "controller rate [Hz]\n(retuned)",
+                "valve_time_constant_ms": "valve time constant [ms]", "f_c_n": "F_c [N]",
+                "approach_speed_m_s": "approach speed [m/s]"}
+
+
+def sweep_panels(study: dict[str, Any]) -> list[tuple[str, float]]:
+    """The (variable, ζ_env) rows of the sweep figure, in the study's order."""
+    return [(var, z) for var, rows in study["sweeps"].items()
+            for z in sorted({r.get("zeta_env", 0.1) for r in rows}, reverse=True)]
+
+
 def plot_sweeps(study: dict[str, Any], path: Path) -> None:
-    """Verdict maps (variable x K_env): colour the fraction of seeds stable,
-    text the fraction and amplitude range; with the analysis' predicted
-    stable/unstable cells marked (o predicted stable, x predicted unstable)."""
+    """Verdict maps (variable x K_env), a row per variable and ζ_env:
+    colour the fraction of seeds stable, text the stable seeds and the
+    amplitude range; with the analysis' predicted stable/unstable cells
+    marked (o predicted stable, x predicted unstable). Hatched grey: a wall
+    that does not fit the stroke at that setting (not run)."""
+    from matplotlib.patches import Patch
+
+    from .contact_analysis import sweep_key
+
     plt = _plt()
     sw = study["sweeps"]
     names = [CONTROLLERS["proposed"].name, STRONGEST_BASELINE.name]
     pred = study.get("analysis", {}).get("sweep_predictions", {})
-    fig, axes = plt.subplots(len(sw), len(names), figsize=(7.2 * len(names), 2.6 * len(sw) + 1.0),
+    panels = sweep_panels(study)
+    fig, axes = plt.subplots(len(panels), len(names), figsize=(7.2 * len(names), 2.3 * len(panels) + 1.6),
                              constrained_layout=True, squeeze=False)
     ks = study["k_env"]
-    for i, (var, rows) in enumerate(sw.items()):
+    for i, (var, z) in enumerate(panels):
+        rows = [r for r in sw[var] if r.get("zeta_env", 0.1) == z]
         vals = sorted({r[var] for r in rows})
         for j, name in enumerate(names):
             ax = axes[i][j]
@@ -134,20 +154,27 @@ def plot_sweeps(study: dict[str, Any], path: Path) -> None:
                 grid[a, b] = r["fraction_stable"]
                 lo, hi = r["osc_amplitude_min"], r["osc_amplitude_max"]
                 spread = f"{lo:.1f}-{hi:.1f} N" if np.isfinite(lo) and np.isfinite(hi) else "no contact"
-                ax.text(b, a + 0.12, f"{r['fraction_stable'] * 100:.0f}%\n{spread}", ha="center", va="center",
-                        fontsize=6)
-                mark = pred.get(var, {}).get(name, {}).get(f"{r[var]:g}|{r['k_env']:g}")
+                ax.text(b, a + 0.12, f"{r.get('stable_seeds', '?')}/{r['seeds']}\n{spread}", ha="center",
+                        va="center", fontsize=6)
+                mark = pred.get(var, {}).get(name, {}).get(sweep_key(r[var], r["k_env"], z))
                 if mark is not None:
                     ax.plot(b, a - 0.3, "o" if mark else "x", ms=5, mfc="none", mec="k", mew=1.2)
+            ax.set_facecolor("0.85")
             ax.imshow(grid, cmap="RdYlGn", vmin=0, vmax=1, aspect="auto")
+            for a, b in zip(*np.nonzero(np.isnan(grid)), strict=True):
+                ax.add_patch(plt.Rectangle((b - 0.5, a - 0.5), 1, 1, fill=False, hatch="///", ec="0.55", lw=0))
             ax.set_xticks(range(len(ks)), _klabels(ks), fontsize=7)
             ax.set_yticks(range(len(vals)), [f"{v:g}" for v in vals], fontsize=7)
-            ax.set_ylabel(var.replace("_", " "), fontsize=8)
+            ax.set_ylabel(f"{SWEEP_LABELS.get(var, var)}\nζ_env = {z:g}", fontsize=8)
             if i == 0:
-                ax.set_title(("proposed" if j == 0 else "strongest baseline") + " — stable % (text: amplitude "
-                             "range N; o/x: analysis predicts stable/unstable)", fontsize=8)
-            if i == len(sw) - 1:
+                ax.set_title(("proposed" if j == 0 else "strongest baseline") + ": colour fraction of seeds stable; "
+                             "text stable/seeds, amplitude range", fontsize=8)
+            if i == len(panels) - 1:
                 ax.set_xlabel("K_env [N/m]")
+    handles = [Patch(fc="0.85", ec="0.55", hatch="///", label="not run: the wall does not fit the stroke"),
+               plt.Line2D([], [], ls="", marker="o", mfc="none", mec="k", label="analysis predicts stable"),
+               plt.Line2D([], [], ls="", marker="x", mec="k", label="analysis predicts unstable")]
+    fig.legend(handles=handles, loc="outside lower center", ncol=3, fontsize=8)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -162,7 +189,7 @@ def plot_analysis(study: dict[str, Any], path: Path) -> None:
     fig, ax = plt.subplots(1, 2, figsize=(12, 4.2), constrained_layout=True)
     kf = study["k_f_sweep"]
     for r in kf:
-        col = "tab:green" if r["fraction_stable"] >= 0.5 else ("tab:orange" if r["verdict"] != "unstable" else
+        col = "tab:green" if r["verdict"] == "stable" else ("tab:orange" if r["verdict"] != "unstable" else
                                                               "tab:red")
         ax[0].scatter(r["k_env"], max(r["k_f"], 0.01), c=col, s=30, marker="s")
     b = a.get("k_f_boundary", {})

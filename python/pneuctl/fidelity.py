@@ -251,12 +251,29 @@ def findings(study: dict[str, Any]) -> list[str]:
             f"±{by['energy equation + tubes']['actuator_amplitude']:.1f} N). The near-adiabatic chambers answer a "
             "flow k times faster than the isothermal model of Eq. (3) predicts (b11, b12 of (26)-(27) times n), and "
             "the tubes add their delay L/c to the force loop: together they take its margin.")
-    prop = [r for r in study["contact"] if r["contender"] == "proposed"]
-    if prop:
-        worst = max(abs(r["full"]["steady_force"] - ContactSetup().f_c) for r in prop)
-        out.append(f"The proposed law holds the contact force within {worst:.2f} N of F_c = {ContactSetup().f_c:g} N "
-                   f"on the full plant (steady force over the last 0.5 s, every wall).")
+    out += _proposed_on_full(study["contact"])
     return out
+
+
+def _proposed_on_full(contact: Sequence[dict[str, Any]]) -> list[str]:
+    """The proposed law's contact force on the full plant, from the contact
+    table: the mean's distance from F_c and the oscillation about it, with
+    the walls where it is not stable named."""
+    prop = [r for r in contact if r["contender"] == "proposed"]
+    if not prop:
+        return []
+    f_c = ContactSetup().f_c
+    worst = max(abs(r["full"]["steady_force"] - f_c) for r in prop)
+    amps = [r["full"]["osc_amplitude"] for r in prop]
+    bad = [r for r in prop if r["full"]["verdict"] != "stable"]
+    walls = "the wall" if len(prop) == 1 else f"all {len(prop)} walls"
+    if not bad:
+        return [f"The proposed law holds the contact force within {worst:.2f} N of F_c = {f_c:g} N on the full plant "
+                f"on {walls}, stable, oscillating by at most ±{max(amps):.2f} N (last 0.5 s)."]
+    return [f"On the full plant the proposed law's mean contact force (last 0.5 s) is within {worst:.2f} N of F_c = "
+            f"{f_c:g} N on {walls}, but the force is not held: it is not stable on {len(bad)} of {len(prop)} walls ("
+            + ", ".join(f"{r['k_env']:.0e} N/m: {r['full']['verdict']}, ±{r['full']['osc_amplitude']:.2f} N"
+                        for r in bad) + ")."]
 
 
 def report(study: dict[str, Any]) -> str:
@@ -273,7 +290,8 @@ def report(study: dict[str, Any]) -> str:
         f"{full['stribeck_velocity']:g} m/s, B = {full['friction_viscous']:g} N s/m; tubes "
         f"{full['tube_length']:g} m x {full['tube_diameter'] * 1e3:g} mm with delay and resistance. The controller is "
         "the paper's (default gains; it models the plant as isothermal with Eq. (4) valves) unless it is given the "
-        "ISO valve model.",
+        "ISO valve model. robustness.md runs another plant: the paper's model with its parameters drawn at random, "
+        "so its contact verdicts are the ideal plant's, not this one's.",
         "",
         *[f"- {s}" for s in findings(study)],
         "",

@@ -52,6 +52,21 @@ def _limits(sel: np.ndarray, *ys: np.ndarray, pad: float = 0.08) -> tuple[float,
     return lo - pad * span, hi + pad * span
 
 
+def band_label(r: SimResult) -> str:
+    """The legend label of the shaded stiffness band: what the band is (the
+    K of Eq. (18) reachable with chamber pressures between p_atm and
+    p_supply) and, when K leaves it, how often, so that a reader does not
+    take it for the stiffness the plant can have."""
+    ok = np.isfinite(r.k_min) & np.isfinite(r.k_max)
+    if not np.any(ok):
+        return "band for p_atm <= p <= p_s"
+    k_min, k_max = r.k_min[ok], r.k_max[ok]
+    outside = float(np.mean((r.k[ok] < k_min * 0.999) | (r.k[ok] > k_max * 1.001)))
+    if outside < 0.005:
+        return "feasible band (p_atm <= p <= p_s)"
+    return f"band for p_atm <= p <= p_s (K outside {outside * 100:.0f} % of the time)"
+
+
 def plot_result(r: SimResult, title: str = "", path: str | Path | None = None, stiffness_demand: bool = True,
                 band_edge: str | None = None, k_model: np.ndarray | None = None, measured: bool = False,
                 notes: Sequence[str] = (), steady_from: float = 0.3) -> Any:
@@ -115,7 +130,7 @@ def plot_result(r: SimResult, title: str = "", path: str | Path | None = None, s
     # stiffness
     band = bool(np.any(np.isfinite(r.k_min)))
     if band:
-        ax[4].fill_between(t, r.k_min / 1e3, r.k_max / 1e3, color="0.88", label="feasible band", lw=0)
+        ax[4].fill_between(t, r.k_min / 1e3, r.k_max / 1e3, color="0.88", label=band_label(r), lw=0)
     edge = None
     if band_edge in ("min", "max"):
         edge = r.k_min if band_edge == "min" else r.k_max

@@ -476,7 +476,7 @@ def report(study: Mapping[str, Any]) -> str:
           f"{el['contact']:.0f} s; executor {study.get('executor', 'threads')}, "
           f"{study['sweeps']['fig4']['workers']} worker(s), "
           f"{study['sweeps']['fig4']['chunks']} + {study['sweeps']['contact']['chunks']} chunks), base seed "
-          f"{study['seed']}.", "", "## Findings", ""]
+          f"{study['seed']}.", "", PLANT_NOTE, "", "## Findings", ""]
     md += [f"{i}. {f}" for i, f in enumerate(findings(study), 1)]
     md += ["", "## Tolerances met", "", "| tolerance | runs meeting it |", "|---|---:|"]
     md += [f"| {t['words']} | {100 * study['passes'][k]:.1f} % |" for k, t in TOLERANCES.items()]
@@ -498,6 +498,20 @@ def report(study: Mapping[str, Any]) -> str:
            for u in UNCERTAIN]
     md += ["", "## Method", "", *(__doc__ or "").strip().splitlines()]
     return "\n".join(md) + "\n"
+
+
+def text_color(rho: float) -> str:
+    """The text colour on a cell of the sensitivity map (RdBu_r over -1..1):
+    white where the cell is dark (|ρ| above 0.5), black elsewhere."""
+    return "w" if abs(rho) > 0.5 else "k"
+
+
+#: Which plant this study runs, said where its findings are read (fidelity.md runs another one).
+PLANT_NOTE = ("Every bench here is the paper's plant model (isothermal chambers, Eq. (4) valves, viscous friction) "
+              "with its parameters drawn as below; it is not the full plant of fidelity.md (ISO 6358 valve, energy "
+              "equation, Stribeck friction, tubes), on which the actuator force rings in contact. The two studies "
+              "answer different questions: this one how the paper's model tolerates a bench's parameter spread, "
+              "fidelity.md what the model's simplifications cost.")
 
 
 def plot(study: Mapping[str, Any], out: Path) -> list[Path]:
@@ -550,7 +564,9 @@ def plot(study: Mapping[str, Any], out: Path) -> list[Path]:
     for i in range(len(metrics)):
         for j in range(len(params)):
             if np.isfinite(grid[i, j]):
-                ax.text(j, i, f"{grid[i, j]:+.2f}", ha="center", va="center", fontsize=7)
+                # white on the dark ends of RdBu_r, black on its light middle
+                ax.text(j, i, f"{grid[i, j]:+.2f}", ha="center", va="center", fontsize=7,
+                        color=text_color(grid[i, j]))
     fig.colorbar(im, ax=ax, label="Spearman ρ")
     ax.set_title("Which uncertain parameters drive the errors")
     fig.tight_layout()

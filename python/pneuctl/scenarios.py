@@ -52,6 +52,9 @@ class Scenario:
     valve_time_constant: float | None = None
     #: what a reader of the figure should know, printed under it
     note: str = ""
+    #: times of the true steps in x_d and in K_d, s (their response times are measured and printed)
+    x_steps: tuple[float, ...] = ()
+    k_steps: tuple[float, ...] = ()
 
     def params(self) -> tuple[ActuatorParams, ActuatorParams]:
         """(plant parameters, controller model parameters)."""
@@ -68,6 +71,9 @@ BENCH_VALVE_TAU = 1.6e-3
 # Fig. 5: the band's floor peaks at the stroke ends (twice per motion period,
 # i.e. at 4 Hz), so the 4 Hz stiffness sine is phased to peak there too.
 _FIG5_K = Reference.sine(3000.0, 4.0, offset=9000.0, phase=-math.pi / 2)
+# Fig. 6's step times, s: between samples.
+_FIG6_X_STEPS = (1.0005, 3.0005, 5.0005)
+_FIG6_K_STEPS = (2.0005, 4.0005)
 
 SCENARIOS: dict[str, Scenario] = {
     s.name: s
@@ -79,12 +85,12 @@ SCENARIOS: dict[str, Scenario] = {
         # critically damped response e(t) = e0 (1 + λt) exp(-λt) (settles to 2 % in ~0.3 s at λ = 20);
         # the stiffness steps go straight to the sliding-mode law. The step times sit between samples.
         Scenario("fig6", "Fig. 6: true steps in x_d and K_d",
-                 Reference.steps([1.0005, 3.0005, 5.0005], [0.02, -0.02, 0.0], rise=0.0),
-                 Reference.steps([2.0005, 4.0005], [10000.0, 5000.0], initial=6000.0, rise=0.0),
+                 Reference.steps(list(_FIG6_X_STEPS), [0.02, -0.02, 0.0], rise=0.0),
+                 Reference.steps(list(_FIG6_K_STEPS), [10000.0, 5000.0], initial=6000.0, rise=0.0),
                  note="True steps: the PD loop sees x_d jump with zero derivatives, demands F_d = -M λ² e (83 N for "
                       "20 mm), and answers with its critically damped response e(t) = e0 (1 + λt) exp(-λt), λ = 20 "
-                      "1/s (2 % in about 0.3 s); the force follows F_d within the sliding-mode loop's 2 ms. The "
-                      "stiffness steps go straight to the sliding-mode law and settle within a few samples."),
+                      "1/s (2 % in about 0.3 s). The stiffness steps go straight to the sliding-mode law.",
+                 x_steps=_FIG6_X_STEPS, k_steps=_FIG6_K_STEPS),
         Scenario("fig7", "Fig. 7: x_d sine 0.5 Hz, force control with minimum stiffness", _SINE_X, None,
                  mode="min_stiffness"),
         Scenario("fig8", "Fig. 8: x_d sine 0.5 Hz, force control with maximum stiffness", _SINE_X, None,
@@ -133,10 +139,67 @@ def run_scenario(sc: Scenario, controller: SlidingModeController | None = None) 
                     valve_time_constant=sc.valve_time_constant, state=initial_state(sc))
 
 
+def _follow_time(t: np.ndarray, y: np.ndarray, y_d: np.ndarray, t_step: float, tol: float = 0.05,
+                 hold: float = 0.02) -> tuple[float, float]:
+    """(the jump of y_d at t_step, the time after t_step until |y - y_d|
+    falls within ``tol`` of that jump and stays there for ``hold`` s); nan
+    when it never does before the next 0.5 s are out."""
+    i = int(np.searchsorted(t, t_step))
+    jump = float(y_d[i] - y_d[i - 1]) if 0 < i < len(t) else float("nan")
+    if not np.isfinite(jump) or jump == 0.0:
+        return jump, float("nan")
+    dt = float(t[1] - t[0])
+    n_hold = max(1, round(hold / dt))
+    inside = np.abs(y[i:] - y_d[i:]) <= tol * abs(jump)
+    for j in range(min(len(inside) - n_hold, round(0.5 / dt))):
+        if inside[j:j + n_hold].all():
+            return jump, float(t[i + j] - t_step)
+    return jump, float("nan")
+
+
+def step_response_times(sc: Scenario, r: SimResult) -> dict[str, list[float]]:
+    """Response times of a scenario's true steps (measured on the run):
+    ``force_jump`` (the jump of F_d at each x_d step, N) and
+    ``force_follow`` (s until F is within 5 % of that jump of F_d, staying
+    20 ms); ``stiffness_jump`` (N/m) and ``stiffness_settle`` (s, the same
+    for K against K_d)."""
+    out: dict[str, list[float]] = {"force_jump": [], "force_follow": [], "stiffness_jump": [], "stiffness_settle": []}
+    for ts in sc.x_steps:
+        jump, follow = _follow_time(r.t, r.f, r.f_d, ts)
+        out["force_jump"].append(jump)
+        out["force_follow"].append(follow)
+    for ts in sc.k_steps:
+        jump, settle = _follow_time(r.t, r.k, r.k_d, ts)
+        out["stiffness_jump"].append(jump)
+        out["stiffness_settle"].append(settle)
+    return out
+
+
+def step_note(sc: Scenario, r: SimResult) -> str:
+    """The caption's sentence on the step responses, from the measured times
+    (:func:`step_response_times`) and the sliding-mode loop's reaching rate
+    k1 (N/s): a jump ΔF_d takes about |ΔF_d| / k1."""
+    st = step_response_times(sc, r)
+    if not st["force_jump"] and not st["stiffness_jump"]:
+        return ""
+    k1 = SlidingModeController(sc.params()[1], mode=sc.mode).k[0]
+    parts = []
+    if st["force_jump"]:
+        parts.append("Measured: the force reaches F_d (within 5 % of its jump) " + ", ".join(
+            f"{f * 1e3:.0f} ms after a jump of {abs(j):.0f} N" for j, f in zip(st["force_jump"], st["force_follow"],
+                                                                         strict=True))
+            + f", at the sliding-mode loop's reaching rate k1 = {k1 / 1e3:g} kN/s (|ΔF_d| / k1 = "
+            + ", ".join(f"{abs(j) / k1 * 1e3:.0f} ms" for j in st["force_jump"]) + ")")
+    if st["stiffness_jump"]:
+        parts.append("the stiffness steps settle (within 5 %) in " + ", ".join(
+            f"{s * 1e3:.0f} ms" for s in st["stiffness_settle"]))
+    return "; ".join(parts) + "."
+
+
 def scenario_metrics(sc: Scenario, r: SimResult) -> dict[str, Any]:
     """Metrics of a run (after SKIP s), with the stiffness the controller's
     model sees beside the plant's true one (they differ when n differs)."""
-    m = r.metrics(SKIP)
+    m: dict[str, Any] = dict(r.metrics(SKIP))
     _, model = sc.params()
     states = np.column_stack([r.x, r.v, r.p_a, r.p_b])
     sel = r.t >= SKIP
@@ -151,6 +214,8 @@ def scenario_metrics(sc: Scenario, r: SimResult) -> dict[str, Any]:
         m["k_vs_band_edge_max_abs"] = float(np.max(np.abs(dev)))
         for key in ("rms_k", "max_k", "rms_k_rel"):
             m[key] = float("nan")
+    if sc.x_steps or sc.k_steps:
+        m |= {f"step_{k}": v for k, v in step_response_times(sc, r).items()}
     m["duration"] = sc.duration
     return m
 
@@ -166,6 +231,8 @@ def plot_scenario(sc: Scenario, r: SimResult, path: Path | None = None) -> Any:
     states = np.column_stack([r.x, r.v, r.p_a, r.p_b])
     k_model = stiffness(states, model) if sc.plant.get("polytropic_n", 1.0) != model.polytropic_n else None
     notes = [sc.note] if sc.note else []
+    if sc.x_steps or sc.k_steps:
+        notes.append(step_note(sc, r))
     if sc.mode == "max_stiffness":
         above = r.k > r.k_max * 1.001
         if np.any(above):
