@@ -462,3 +462,30 @@ def test_finding_one_says_what_its_table_says() -> None:
     # the baseline finding compares fractions the same way
     assert "within the proposed's 95 % interval in 3 of 4 cells" in findings(_synthetic_study(1, 10))[1]
     assert "within the proposed's 95 % interval in 4 of 4 cells" in findings(_synthetic_study(5, 5))[1]
+
+
+def test_the_sweep_figure_labels_its_axes_with_units_and_explains_empty_cells() -> None:
+    pytest.importorskip("matplotlib")
+    import matplotlib.pyplot as plt
+
+    from pneuctl.contact import CONTROLLERS, STRONGEST_BASELINE
+    from pneuctl.contact_plots import plot_sweeps
+
+    def row(var, v, z, name, k):
+        return {var: v, "zeta_env": z, "controller": name, "k_env": k, "fraction_stable": 0.5, "stable_seeds": 1,
+                "seeds": 2, "osc_amplitude_min": 0.5, "osc_amplitude_max": 3.0, "verdict": "sustained oscillation"}
+
+    names = (CONTROLLERS["proposed"].name, STRONGEST_BASELINE.name)
+    sw = {"rate_hz": [row("rate_hz", v, z, n, k) for v in (500.0, 1000.0) for z in (0.1, 0.01) for n in names
+                      for k in (1e4, 3e6)],
+          "f_c_n": [row("f_c_n", 20.0, 0.1, n, 1e4) for n in names]}  # 3e6 not run: a white cell
+    fig = plot_sweeps({"sweeps": sw, "k_env": [1e4, 3e6]}, None)
+    try:
+        labels = [ax.get_ylabel() for ax in fig.axes[::2]]
+        assert labels == ["controller rate [Hz]\n(1 kHz gains)\nζ_env = 0.1", "controller rate [Hz]\n(1 kHz gains)\n"
+                          "ζ_env = 0.01", "F_c [N]\nζ_env = 0.1"]
+        legend = [t.get_text() for t in fig.legends[0].get_texts()]
+        assert any("not run" in t for t in legend)
+        assert len(fig.axes[-1].patches) == 1  # the hatched cell of the wall that was not run
+    finally:
+        plt.close(fig)

@@ -134,3 +134,13 @@ def test_rank_statistics() -> None:
     # no effect: a first-order share near 0 (bias corrected)
     assert rb.first_order(x, rng.standard_normal(2000)) < 0.02
     assert rb.first_order(x, x) > 0.95
+
+
+def test_the_report_says_which_plant_it_runs(threads_run: Path) -> None:
+    md = (threads_run / "robustness.md").read_text()
+    assert rb.PLANT_NOTE in md and md.index(rb.PLANT_NOTE) < md.index("## Findings")
+    assert "paper's plant model" in rb.PLANT_NOTE and "fidelity.md" in rb.PLANT_NOTE
+
+
+def test_sensitivity_map_text_is_white_on_dark_cells() -> None:
+    assert [rb.text_color(r) for r in (-0.9, -0.6, -0.2, 0.0, 0.4, 0.7, 1.0)] == ["w", "w", "k", "k", "k", "w", "w"]

@@ -3,6 +3,8 @@ with the references, true steps, figures that show the error, an index."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -113,3 +115,52 @@ def test_every_scenario_figure_has_error_panels_and_steady_axes(name: str) -> No
             assert hi - lo <= 1.3 * (ys.max() - ys.min()) + 1e-9
     finally:
         plt.close(fig)
+
+
+def test_fig6_caption_quotes_the_measured_step_responses() -> None:
+    """The force reaches a jump of F_d at the sliding loop's reaching rate
+    k1 (17 ms for 83 N at 5 kN/s), not "within 2 ms"; the caption says what
+    the run measures."""
+    sc = S.SCENARIOS["fig6"]
+    r = S.run_scenario(sc)
+    st = S.step_response_times(sc, r)
+    k1 = S.SlidingModeController(sc.params()[1]).k[0]
+    assert len(st["force_follow"]) == 3 and len(st["stiffness_settle"]) == 2
+    for jump, follow in zip(st["force_jump"], st["force_follow"], strict=True):
+        assert follow == pytest.approx(abs(jump) / k1, rel=0.15)
+    assert all(0.005 < s < 0.03 for s in st["stiffness_settle"])
+    note = S.step_note(sc, r)
+    assert f"{st['force_follow'][1] * 1e3:.0f} ms after a jump of {abs(st['force_jump'][1]):.0f} N" in note
+    assert not re.search(r"(?<!\d)2 ms", note + sc.note) and "few samples" not in sc.note
+    assert S.scenario_metrics(sc, r)["step_force_follow"] == st["force_follow"]
+
+
+def test_figs_7_8_band_label_says_what_the_band_is() -> None:
+    from pneuctl.plotting import band_label
+
+    r = S.run_scenario(S.SCENARIOS["fig8"])
+    ok = np.isfinite(r.k_max)
+    outside = np.mean((r.k[ok] < r.k_min[ok] * 0.999) | (r.k[ok] > r.k_max[ok] * 1.001))
+    assert outside > 0.3
+    label = band_label(r)
+    assert "feasible" not in label and f"K outside {outside * 100:.0f} % of the time" in label
+    assert band_label(S.run_scenario(S.SCENARIOS["fig4"])).startswith("feasible band")
+
+
+def test_fidelity_headline_on_the_contact_force_follows_its_table() -> None:
+    """fidelity.md said "holds the contact force within 0.32 N ... every
+    wall" beside "50.3 N ± 10.69, sustained oscillation": 0.32 N was only
+    the mean. The sentence is made from the table's verdicts and amplitudes."""
+    from pneuctl import fidelity as F
+
+    def cell(verdict: str, force: float, amp: float) -> dict:
+        return {"full": {"verdict": verdict, "steady_force": force, "osc_amplitude": amp}}
+
+    rows = [{"contender": "proposed", "k_env": 1e4, **cell("stable", 50.01, 0.2)},
+            {"contender": "proposed", "k_env": 3e5, **cell("sustained oscillation", 50.32, 10.69)},
+            {"contender": "impedance_force_feedback", "k_env": 3e5, **cell("unstable", 20.0, 40.0)}]
+    (line,) = F._proposed_on_full(rows)
+    assert "holds" not in line and "not held" in line
+    assert "within 0.32 N" in line and "not stable on 1 of 2 walls (3e+05 N/m: sustained oscillation, ±10.69 N)" in line
+    (line,) = F._proposed_on_full(rows[:1])
+    assert line.startswith("The proposed law holds the contact force within 0.01 N") and "±0.20 N" in line

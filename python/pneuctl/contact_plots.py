@@ -123,12 +123,13 @@ def sweep_panels(study: dict[str, Any]) -> list[tuple[str, float]]:
             for z in sorted({r.get("zeta_env", 0.1) for r in rows}, reverse=True)]
 
 
-def plot_sweeps(study: dict[str, Any], path: Path) -> None:
+def plot_sweeps(study: dict[str, Any], path: Path | None) -> Any:
     """Verdict maps (variable x K_env), a row per variable and ζ_env:
     colour the fraction of seeds stable, text the stable seeds and the
     amplitude range; with the analysis' predicted stable/unstable cells
     marked (o predicted stable, x predicted unstable). Hatched grey: a wall
-    that does not fit the stroke at that setting (not run)."""
+    that does not fit the stroke at that setting (not run). Written to
+    ``path``, or returned as a matplotlib Figure when it is None."""
     from matplotlib.patches import Patch
 
     from .contact_analysis import sweep_key
@@ -175,8 +176,11 @@ def plot_sweeps(study: dict[str, Any], path: Path) -> None:
                plt.Line2D([], [], ls="", marker="o", mfc="none", mec="k", label="analysis predicts stable"),
                plt.Line2D([], [], ls="", marker="x", mec="k", label="analysis predicts unstable")]
     fig.legend(handles=handles, loc="outside lower center", ncol=3, fontsize=8)
+    if path is None:
+        return fig
     fig.savefig(path, dpi=110)
     plt.close(fig)
+    return None
 
 
 def plot_analysis(study: dict[str, Any], path: Path) -> None:
