@@ -316,11 +316,18 @@ def test_damping_kept_goes_unstable_at_lower_k_env_than_released() -> None:
 
 def test_force_feedback_costs_stiff_walls() -> None:
     # Impedance: closing the force term through the load cell (k_f > 0) puts
-    # k_f K_env into the position loop; the stiffest stable wall drops.
-    b0 = k_env_boundary(study_config("impedance"), zeta_env=0.01, points=17)
-    b1 = k_env_boundary(study_config("impedance_force_feedback"), zeta_env=0.01, points=17)
-    assert b0 is not None and b1 is not None and b1 < 0.3 * b0
-    k_f = stability_boundary_k_f(study_config("impedance"), [3e4, 3e5, 1e6], zeta_env=0.1, k_f_max=30.0)
+    # k_f K_env into the position loop; the stiffest stable wall drops. With
+    # the damping released in contact (damping 0: the force term alone) the law
+    # without it is stable on every wall of the range, with it only on soft ones.
+    b0 = k_env_boundary(study_config("impedance", damping=0.0), zeta_env=0.01, points=17)
+    b1 = k_env_boundary(study_config("impedance_force_feedback", damping=0.0), zeta_env=0.01, points=17)
+    assert b0 is None and b1 is not None and b1 < 1e5
+    # kept, the study's B_d (the exogenous law's) adds the damping's own limit on stiff walls
+    b0_kept = k_env_boundary(study_config("impedance"), zeta_env=0.01, points=17)
+    b1_kept = k_env_boundary(study_config("impedance_force_feedback"), zeta_env=0.01, points=17)
+    assert b0_kept is not None and b1_kept is not None and b1_kept < b0_kept
+    k_f = stability_boundary_k_f(study_config("impedance", damping=0.0), [3e4, 3e5, 1e6], zeta_env=0.1,
+                                 k_f_max=30.0)
     assert np.all(np.isfinite(k_f)) and k_f[0] > k_f[1] > k_f[2] > 0.0
     assert k_f[2] < 1.0 < k_f[0]  # the study's k_f = 1 holds 3e4 N/m but not 1e6 N/m
 
@@ -485,8 +492,10 @@ def test_study_configs() -> None:
     kept = study_config("proposed_four_way_damping_kept")
     assert kept.controller == "4-way" and kept.damping_kept and kept.law == "contact"
     imp = study_config("impedance_force_feedback")
-    k_d = ContactSetup().imp_stiffness
-    assert imp.force_gain == 1.0 and imp.damping == pytest.approx(2 * 0.7 * math.sqrt(k_d * P.mass))
+    cs = ContactSetup()
+    # one B_d for every law: the exogenous law's F_c / v_a - B
+    assert imp.force_gain == 1.0 and imp.damping == pytest.approx(cs.f_c / cs.v_approach - P.damping)
+    assert imp.damping == study_config("proposed_damping_kept").damping
     with pytest.raises(ValueError, match="unknown"):
         study_config("proposed_backwards")
 
