@@ -281,6 +281,18 @@ def test_the_quick_study_writes_its_report_and_json(tmp_path) -> None:
                     "osc_amplitude_median", "osc_amplitude_min", "osc_amplitude_max"):
             assert key in rows[0], (var, key)
     assert 0.0 <= data["analysis"]["agreement"] <= 1.0 and "k_f_boundary" in data["analysis"]
+    # finding 1's count is the table's: the proposed law's cells whose word verdict is stable
+    from pneuctl.contact import CONTROLLERS
+
+    mine = [r for r in data["ablation"] if r["contender"] == CONTROLLERS["proposed"].name]
+    n_stable = sum(r["verdict"] == "stable" for r in mine)
+    assert f"stable (more than half of its seeds) on {n_stable} of {len(mine)} cells" in md
+    for r in mine:
+        lo, hi = r["fraction_stable_ci"]
+        assert lo <= r["fraction_stable"] <= hi
+    sc = data["analysis"]["scores"]["all"]
+    assert f"Cohen's kappa {sc['kappa']:.2f}" in md or math.isnan(sc["kappa"])
+    assert "CPU" in md and data["machine"]["cpus"] >= 1 and data["cpu_s"] > 0
 
 
 def test_a_single_run_matches_the_batch() -> None:

@@ -926,7 +926,8 @@ def _ablation_json(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                     "damping": c.damping, "k_env": r["k_env"], "zeta_env": r["cs"].zeta_env,
                     "verdict": s["verdict"], "osc_amplitude": s["osc_amplitude_median"],
                     "steady_force": s["steady_force_median"], **{k: s[k] for k in (
-                        "seeds", "fraction_stable", "fraction_oscillating", "fraction_unstable",
+                        "seeds", "stable_seeds", "fraction_stable", "fraction_stable_ci", "fraction_oscillating",
+                        "fraction_unstable",
                         "osc_amplitude_min", "osc_amplitude_max", "steady_force_min", "steady_force_max")}})
     return out
 
