@@ -1097,7 +1097,11 @@ def findings(study: dict[str, Any]) -> list[str]:
             f"{sc['base_rate'] * 100:.0f} %): Cohen's kappa {sc['kappa']:.2f}, balanced accuracy "
             f"{sc['balanced_accuracy'] * 100:.0f} %; of its misses {sc['pred_stable_sim_not']} are predicted stable "
             f"and simulated not, {sc['pred_not_sim_stable']} the reverse, {a['min_max_misses']} in the min/max "
-            "stiffness modes (whose one-sided open valve the model does not capture). See the analysis section.")
+            "stiffness modes (whose one-sided open valve the model does not capture)"
+            + (f"; in {', '.join(chance)} its agreement is no better than the base rate (kappa <= 0.05)" if (chance := [
+                part for part, v in a["scores"].items() if part.startswith(("ablation", "sweep"))
+                and not (np.isfinite(v["kappa"]) and v["kappa"] > 0.05)]) else "")
+            + ". See the analysis section.")
     return out
 
 

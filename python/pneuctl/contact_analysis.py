@@ -2038,7 +2038,7 @@ def report_lines(a: dict[str, Any]) -> list[str]:
            f"at its operating point, the valve lag, the sampled controller with its delay, velocity filter and "
            f"outer law) predicts {a['agreeing']} of {a['cells']} simulated cells ({a['agreement'] * 100:.0f} %), "
            f"against a base rate of {al['base_rate'] * 100:.0f} % (always predicting \"{al['base_verdict']}\"): "
-           f"balanced accuracy {_pct(al['balanced_accuracy'])}, Cohen's kappa {_num(al['kappa'])}. "
+           f"balanced accuracy {_pct(al['balanced_accuracy'])}, Cohen's kappa {_num(al['kappa'])}. Rule: "
            + a["mapping"] + ".", "",
            "| cells | n | predicted stable, simulated stable | predicted stable, simulated not | predicted not, "
            "simulated stable | predicted not, simulated not | accuracy | base rate | balanced accuracy | kappa |",

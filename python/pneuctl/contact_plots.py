@@ -24,6 +24,11 @@ def _plt() -> Any:
     return plt
 
 
+def _on(fraction: float) -> str:
+    """Text colour on a RdYlGn cell of a fraction stable: white on its dark ends, black in between."""
+    return "w" if fraction >= 0.85 or fraction <= 0.15 else "k"
+
+
 def _klabels(ks: list[float]) -> list[str]:
     return [f"{k:.0e}".replace("e+0", "e") for k in ks]
 
@@ -44,7 +49,7 @@ def plot_ablation(study: dict[str, Any], path: Path) -> None:
                 if s is not None:
                     grid[i, j] = s["fraction_stable"]
                     ax.text(j, i, f"{s['osc_amplitude_median']:.1f}", ha="center", va="center", fontsize=6.5,
-                            color="k" if s["fraction_stable"] > 0.4 else "w")
+                            color=_on(s["fraction_stable"]))
         im = ax.imshow(grid, cmap="RdYlGn", vmin=0, vmax=1, aspect="auto")
         ax.set_xticks(range(len(ks)), _klabels(ks), fontsize=8)
         ax.set_yticks(range(len(contenders)), [c.label for c in contenders] if z == ZETAS[0] else [""] * len(
@@ -156,7 +161,7 @@ def plot_sweeps(study: dict[str, Any], path: Path | None) -> Any:
                 lo, hi = r["osc_amplitude_min"], r["osc_amplitude_max"]
                 spread = f"{lo:.1f}-{hi:.1f} N" if np.isfinite(lo) and np.isfinite(hi) else "no contact"
                 ax.text(b, a + 0.12, f"{r.get('stable_seeds', '?')}/{r['seeds']}\n{spread}", ha="center",
-                        va="center", fontsize=6)
+                        va="center", fontsize=6, color=_on(r["fraction_stable"]))
                 mark = pred.get(var, {}).get(name, {}).get(sweep_key(r[var], r["k_env"], z))
                 if mark is not None:
                     ax.plot(b, a - 0.3, "o" if mark else "x", ms=5, mfc="none", mec="k", mew=1.2)
