@@ -35,7 +35,10 @@ def _digest(arrays: dict[str, np.ndarray], final: object, cols: tuple[str, ...] 
 
 #: Digests of every trace column and the final state, recorded with main's
 #: build (8872ce3) before the fidelity options were merged: the paper's plant
-#: must give these bits, whatever the options add beside it.
+#: must give these bits, whatever the options add beside it. The eight
+#: impedance runs were re-recorded when the contact study gave every law the
+#: same B_d (issue 20, item 5: the impedance law's damping 350 -> 987 N s/m,
+#: an input of the law, not the plant).
 MAIN_DIGESTS = {
     "scenario/fig4": "771f104a087e4a90",
     "scenario/fig5": "d49b70e5d9f7ded2",
@@ -50,18 +53,18 @@ MAIN_DIGESTS = {
     "contact/proposed/3e+06": "849bbaae9e9b5983",
     "contact/proposed_damping_kept/10000": "613503bfc817e2c5",
     "contact/proposed_damping_kept/3e+06": "9c5a93be3643f3bf",
-    "contact/impedance_force_feedback/10000": "26ffdb91849c3b3f",
-    "contact/impedance_force_feedback/3e+06": "5b00ef42c72bfcdd",
-    "contact/impedance/10000": "1962825661b6bc26",
-    "contact/impedance/3e+06": "c51f04b028fa9d71",
+    "contact/impedance_force_feedback/10000": "486fca18e9580c38",
+    "contact/impedance_force_feedback/3e+06": "0ca4374003acc1cf",
+    "contact/impedance/10000": "7c3ae45ed764a4f0",
+    "contact/impedance/3e+06": "360e5cee42266d21",
     "cells/exogenous|3-wayx2|6k|released/300000/1000": "a727961593098f1f",
     "cells/exogenous|3-wayx2|6k|released/300000/8919": "2a2776523a924e2c",
     "cells/exogenous|3-wayx2|6k|released/1e+07/1000": "6b1b7f07eb068cc6",
     "cells/exogenous|3-wayx2|6k|released/1e+07/8919": "f180dbf1afc112f4",
-    "cells/impedance|4-way|4-way|released|x0=known|kf=0/300000/1000": "1206391a8504878e",
-    "cells/impedance|4-way|4-way|released|x0=known|kf=0/300000/8919": "810beceefa4b9d93",
-    "cells/impedance|4-way|4-way|released|x0=known|kf=0/1e+07/1000": "de01dac2fd8e3e73",
-    "cells/impedance|4-way|4-way|released|x0=known|kf=0/1e+07/8919": "f6c0b9908a038705",
+    "cells/impedance|4-way|4-way|released|x0=known|kf=0/300000/1000": "572393d7c655a306",
+    "cells/impedance|4-way|4-way|released|x0=known|kf=0/300000/8919": "4d5e4f994dcf3cc8",
+    "cells/impedance|4-way|4-way|released|x0=known|kf=0/1e+07/1000": "cca25be093004d6a",
+    "cells/impedance|4-way|4-way|released|x0=known|kf=0/1e+07/8919": "e46bf4a710e40ce5",
 }
 
 
