@@ -501,3 +501,20 @@ def test_the_sweep_figure_labels_its_axes_with_units_and_explains_empty_cells() 
         assert len(fig.axes[-1].patches) == 1  # the hatched cell of the wall that was not run
     finally:
         plt.close(fig)
+
+
+def test_the_rate_table_puts_fixed_and_retuned_side_by_side() -> None:
+    from pneuctl.contact import SWEEP_NAMES, rate_table
+
+    name = next(iter(SWEEP_NAMES))
+
+    def row(var, rate, z, verdict):
+        return {var: rate, "controller": name, "zeta_env": z, "verdict": verdict}
+
+    sw = {"rate_hz": [row("rate_hz", 500.0, 0.1, "unstable"), row("rate_hz", 500.0, 0.1, "unstable"),
+                      row("rate_hz", 1000.0, 0.1, "stable"), row("rate_hz", 1000.0, 0.1, "sustained oscillation")],
+          "rate_hz_retuned": [row("rate_hz_retuned", 500.0, 0.1, "stable")] * 2}
+    lines = rate_table(sw)
+    assert lines[0] == "ζ_env = 0.1:"
+    assert lines[2].startswith("| rate [Hz] | proposed, 1 kHz gains | proposed, retuned |")
+    assert lines[4].startswith("| 500 | 0/2 | 2/2 |") and lines[5].startswith("| 1000 | 1/2 | 1/2 |")

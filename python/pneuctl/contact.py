@@ -1284,6 +1284,29 @@ def _rate_finding(sw: dict[str, list[dict[str, Any]]]) -> str | None:
             "rate does not reach the one-sample limit k T / phi = 1): " + "; ".join(items) + ".")
 
 
+def rate_table(sw: dict[str, list[dict[str, Any]]]) -> list[str]:
+    """contact.md's table of the rate sweep: per ζ_env and rate, each
+    contender's walls stable with the 1 kHz gains and retuned."""
+    if "rate_hz" not in sw:
+        return []
+    cols = [(cname, retuned) for cname in SWEEP_NAMES for retuned in (False, True)]
+
+    def cell(cname: str, retuned: bool, rate: float, z: float) -> str:
+        var = "rate_hz_retuned" if retuned and rate != 1000.0 else "rate_hz"
+        rows = [r for r in sw.get(var, []) if r["controller"] == cname and r["zeta_env"] == z and r[var] == rate]
+        return f"{sum(r['verdict'] == 'stable' for r in rows)}/{len(rows)}" if rows else "-"
+
+    rates = sorted({r["rate_hz"] for r in sw["rate_hz"]} | {r["rate_hz_retuned"] for r in sw.get("rate_hz_retuned",
+                                                                                                   [])})
+    out = []
+    for z in sorted({r["zeta_env"] for r in sw["rate_hz"]}, reverse=True):
+        out += [f"ζ_env = {z:g}:", ""]
+        out += _table(["rate [Hz]", *(f"{SWEEP_NAMES[c]}, {'retuned' if t else '1 kHz gains'}" for c, t in cols)],
+                      [[f"{f:g}", *(cell(c, t, f, z) for c, t in cols)] for f in rates])
+        out.append("")
+    return out
+
+
 def _sweep_findings(study: dict[str, Any]) -> list[str]:
     parts = []
     sw = study["sweeps"]
@@ -1408,6 +1431,10 @@ def report(study: dict[str, Any]) -> str:
         f"{r['bounces_median']:g}",
         "-" if not np.isfinite(r["reimpact_peak_fine"]) else
         f"{r['reimpact_peak_fine']:.0f} N after {r['reimpact_after'] * 1e3:.0f} ms"] for r in imp])
+    md += ["", "## Controller rate: the 1 kHz gains and retuned, side by side", "",
+           "Walls stable (more than half the seeds) of the walls run; retuned: the boundary layers scaled with the "
+           "period (the same k T / phi as at 1 kHz; at 1 kHz the two are the same runs).", ""]
+    md += rate_table(study["sweeps"])
     md += ["", "## Sweeps (per wall: tag, stable seeds, 95 % interval, median amplitude)", "",
            "`rate_hz` keeps the 1 kHz boundary layers (10 N, 1000 N/m); `rate_hz_retuned` scales them with the "
            "period (the same k T / phi as at 1 kHz). n/a: the wall does not fit the stroke at that setting.", ""]
