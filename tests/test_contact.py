@@ -385,6 +385,24 @@ def test_growth_trend_on_synthetic_ripples() -> None:
     g = growth_trend(t, [y], 1.0)
     assert g["grows"] and g["growth_factor"] == pytest.approx(2.0 ** 1.75, rel=0.1)
     assert contact_metrics(t, y, 50.0)["verdict"] == "unstable"
+    # ... unless it is still inside the cell's noise floor (what the sensors' noise alone drives)
+    assert contact_metrics(t, y, 50.0, noise_floor=10.0)["verdict"] == "sustained oscillation"
+    assert contact_metrics(t, y, 50.0, noise_floor=1.0)["verdict"] == "unstable"
+
+
+def test_a_cell_has_its_noise_floor_from_the_linear_loop() -> None:
+    """The floor is the sensors' noise through the cell's linearised loop: it
+    grows with the wall's stiffness, it reaches the 3e6 N/m, ζ 0.01 cell's
+    few newtons, and a loop predicted unstable has none."""
+    from pneuctl.contact import CONTROLLERS, Cell, Contender, noise_floor, run_cells
+
+    cs = ContactSetup(zeta_env=0.01)
+    floors = [noise_floor(CONTROLLERS["proposed"], cs, k) for k in (1e4, 1e6, 3e6)]
+    assert all(f is not None for f in floors) and floors[0] < floors[1] < floors[2]
+    assert 2.5 < floors[2] < 4.5
+    assert noise_floor(Contender("impedance", "4-way", "4-way", "released", x0="known", k_f=1.0), cs, 3e6) is None
+    m = run_cells([Cell(CONTROLLERS["proposed"], 3e6, 617, cs)])[0]
+    assert m["noise_floor"] == pytest.approx(floors[2]) and m["verdict"] != "unstable"
 
 
 # ----------------------------------------------- tuning per rate, one B_d

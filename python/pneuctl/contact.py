@@ -50,10 +50,12 @@ is below max(5 % of F_c, 0.5 N) and no contact is lost in the last second;
 **unstable** when contact is lost in the last second or the amplitude
 grows: a line through log(amplitude) in eight 0.25 s windows ending at the
 run's end (from 0.5 s after first contact) rises by more than 1.5x over
-them and its slope is more than 3 standard errors above zero, the windows'
-own scatter being the cell's noise floor (a stationary ripple from sensor
-noise wanders from window to window without a trend); **sustained
-oscillation** otherwise. A cell is reported as the fraction of its seeds
+them, its slope is more than 3 standard errors above zero (the windows'
+own scatter: a stationary ripple from sensor noise wanders from window to
+window without a trend) and the last 0.5 s stand above the cell's noise
+floor (the amplitude, 3 σ, that the sensors' noise alone drives through
+the cell's linearised loop, :func:`noise_floor`; where the analysis cannot
+give one, the trend alone decides); **sustained oscillation** otherwise. A cell is reported as the fraction of its seeds
 stable with its 95 % Wilson interval; its word verdict has one rule,
 used by the study, the analysis and every report: **stable** when more
 than half of its seeds are stable (a tie is not), else the most common of
@@ -355,11 +357,14 @@ def growth_trend(t: np.ndarray, signals: Sequence[np.ndarray], t_from: float,
 
 
 def contact_metrics(t: np.ndarray, f_env: np.ndarray, f_c: float, v: np.ndarray | None = None,
-                    f_act: np.ndarray | None = None) -> dict[str, Any]:
+                    f_act: np.ndarray | None = None, noise_floor: float | None = None) -> dict[str, Any]:
     """Metrics of one run from its time and wall-force samples (see the
     module doc). With ``f_act`` (the actuator force, Eq. (1)) the verdict
     judges it too: a loop whose actuator force rings in a limit cycle that a
-    soft wall filters out is not stable."""
+    soft wall filters out is not stable. With ``noise_floor`` (N: the
+    amplitude the sensors' noise alone drives through this cell's loop,
+    :func:`noise_floor`) a trend counts as growth only once the last 0.5 s
+    stand above it."""
     dt = float(t[1] - t[0])
     in_contact = f_env > 0.0
     idx = np.flatnonzero(in_contact)
@@ -405,7 +410,9 @@ def contact_metrics(t: np.ndarray, f_env: np.ndarray, f_c: float, v: np.ndarray 
         "growth_factor": trend["growth_factor"],
         "growth_t": trend["growth_t"],
     }
-    out["verdict"] = verdict(max(a_last, act_last), bool(trend["grows"]), lost_late, f_c)
+    above = noise_floor is None or not np.isfinite(noise_floor) or max(a_last, act_last) > noise_floor
+    out["noise_floor"] = float("nan") if noise_floor is None else float(noise_floor)
+    out["verdict"] = verdict(max(a_last, act_last), bool(trend["grows"]) and above, lost_late, f_c)
     return out
 
 
@@ -500,6 +507,34 @@ def fractions_differ(a: dict[str, Any], b: dict[str, Any]) -> bool:
     return bool(ahi < blo or bhi < alo)
 
 
+def noise_floor(c: Contender, cs: ContactSetup, k_env: float) -> float | None:
+    """The cell's noise floor, N: the steady amplitude (3 σ) of the wall
+    force and of the actuator force, the larger, that the sensors' noise
+    alone drives through the linearised loop of contender ``c`` on this
+    wall (:func:`pneuctl.contact_analysis.noise_response`); None where the
+    analysis cannot say (the loop predicted unstable, the operating point
+    out of reach, or scipy missing), and the growth test then stands on the
+    trend alone. Moving walls (the disturbance study) have no floor here."""
+    try:
+        from .contact_analysis import config_for, noise_response
+
+        nr = noise_response(config_for(c, cs), k_env, cs.zeta_env, cs.sensors)
+    except (ImportError, ValueError, ArithmeticError, np.linalg.LinAlgError):
+        return None
+    return float(max(nr.contact_amplitude, 3.0 * nr.actuator_std))
+
+
+def _floor(cache: dict[tuple[Contender, str, float], float | None], c: Cell) -> float | None:
+    """A cell's noise floor, computed once per contender, setup and wall (the
+    seeds share it); a moving wall has none."""
+    if c.motion != (0.0, 0.0):
+        return None
+    key = (c.contender, repr(c.cs), c.k_env)
+    if key not in cache:
+        cache[key] = noise_floor(c.contender, c.cs, c.k_env)
+    return cache[key]
+
+
 def summarize(ms: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """A cell over its seeds: the fraction of seeds in each verdict, the
     fraction stable's 95 % Wilson interval, the word verdict of
@@ -551,6 +586,7 @@ def run_cells(cells: Sequence[Cell], progress: Callable[[int, int], None] | None
     channels are freed with it)."""
     p = ActuatorParams()
     out: list[dict[str, Any] | None] = [None] * len(cells)
+    floors: dict[tuple[Contender, str, float], float | None] = {}
     groups: dict[tuple[float, float, float], list[int]] = {}
     for i, c in enumerate(cells):
         groups.setdefault((c.cs.dt_control, c.cs.run_duration(c.k_env), c.cs.plant_step), []).append(i)
@@ -572,7 +608,8 @@ def run_cells(cells: Sequence[Cell], progress: Callable[[int, int], None] | None
             for j, i in enumerate(part):
                 c = cells[i]
                 r = {k: b.arrays[k][j] for k in ("t", "f", "f_env", "f_env_peak", "contact_losses", "v", "x", "k")}
-                m = contact_metrics(r["t"], r["f_env"], c.cs.f_c, r["v"], r["f"])
+                m = contact_metrics(r["t"], r["f_env"], c.cs.f_c, r["v"], r["f"],
+                                    _floor(floors, c))
                 m |= impact_metrics(r, c.k_env, p.mass, c.cs.dt_control)
                 if keep_trace is None or keep_trace(i):
                     m["trace"] = {k: v.copy() for k, v in r.items()}
