@@ -536,3 +536,14 @@ def test_the_rate_table_puts_fixed_and_retuned_side_by_side() -> None:
     assert lines[0] == "ζ_env = 0.1:"
     assert lines[2].startswith("| rate [Hz] | proposed, 1 kHz gains | proposed, retuned |")
     assert lines[4].startswith("| 500 | 0/2 | 2/2 |") and lines[5].startswith("| 1000 | 1/2 | 1/2 |")
+
+
+@pytest.mark.parametrize("seeds", [0, -3, 1001, 2.5, True])
+def test_the_study_refuses_a_seed_count_outside_its_bound_before_work(seeds: object) -> None:
+    # seeds=0 used to print "3 walls x 0 seeds" and die in a ZeroDivisionError
+    from pneuctl import contact
+    from pneuctl.cli import SEEDS_MAX
+
+    assert contact.SEEDS_MAX == SEEDS_MAX  # the command line's bound is the study's
+    with pytest.raises((pc.InputError, pc.PneuctlTypeError), match="seeds"):
+        contact.run_study(quick=True, quiet=True, seeds=seeds)

@@ -83,6 +83,7 @@ from typing import Any, Literal
 import numpy as np
 
 from . import _core, _json
+from .sweep import _integer
 from ._core import (
     ActuatorParams,
     ContactForceLaw,
@@ -113,6 +114,8 @@ __all__ = [
 
 #: Wall stiffnesses of the study, N/m: a 1-3-10 grid (labels are the values).
 K_GRID = (1e3, 3e3, 1e4, 3e4, 1e5, 3e5, 1e6, 3e6, 1e7)
+#: Most noise seeds per cell (10 make the full study, ~3 min of CPU; the command line has the same bound).
+SEEDS_MAX = 1_000
 #: The reduced grid of ``--quick`` (a smoke test: two walls, two seeds).
 QUICK_GRID = (1e4, 3e6)
 #: Walls of the impact study, down to the actuator's own stiffness (~3-12 kN/m) and below.
@@ -910,6 +913,8 @@ def run_study(quick: bool = False, quiet: bool = False, seeds: int | None = None
               k_envs: Sequence[float] | None = None) -> dict[str, Any]:
     """Every part of the study (see the module doc); ``quick`` runs a reduced
     grid (2 walls, 2 seeds, fewer sweep values and frequencies)."""
+    if seeds is not None:
+        seeds = _integer(seeds, "seeds", 1, SEEDS_MAX)
     prog = _Progress(quiet)
     cpu0, mach = time.process_time(), machine()
     k_envs = tuple(k_envs) if k_envs is not None else (QUICK_GRID if quick else K_GRID)
