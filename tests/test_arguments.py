@@ -4,6 +4,10 @@ numbers of any numeric type (int, numpy scalars) are accepted."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
+import textwrap
+import warnings
 from collections.abc import Callable
 from typing import Any
 
@@ -155,3 +159,158 @@ def test_bound_errors_keep_their_type_and_message() -> None:
         pc.Plant(P).step(1.0, 0.0)
     with pytest.raises(pc.InputError, match="n"):
         pc.Plant(P).step(0.0, 0.0, 0.0, 0)
+
+
+# --- Sizes: no intake trusts __len__ or expands a broadcast view before its bound ---------------------------------
+
+def _isolated(code: str, address_space_gib: float | None = None) -> subprocess.CompletedProcess[str]:
+    """Run `code` in a fresh interpreter (a crash there is a return code here, not a dead test run),
+    its address space capped at `address_space_gib` GiB if given (RLIMIT_AS)."""
+    prelude = "import resource, warnings\n"
+    if address_space_gib is not None:
+        cap = int(address_space_gib * 2**30)
+        prelude += f"resource.setrlimit(resource.RLIMIT_AS, ({cap}, {cap}))\n"
+    prelude += "import numpy as np\nimport pneuctl as pc\nP = pc.ActuatorParams()\nC = pc.SlidingModeController(P)\n"
+    return subprocess.run([sys.executable, "-c", prelude + textwrap.dedent(code)], capture_output=True, text=True,
+                          timeout=120, check=False)
+
+
+class LyingLength:
+    """A sequence whose __len__ claims 1e18 items (it has 3)."""
+
+    def __len__(self) -> int:
+        return 10**18
+
+    def __getitem__(self, i: int) -> bool:
+        if i < 3:
+            return True
+        raise IndexError(i)
+
+
+def test_a_lying_len_is_refused_not_allocated() -> None:
+    # EnvBatch.reset(seeds, mask) with a mask claiming 1e18 items aborted the process
+    # ("memory allocation of 1000000000000000000 bytes failed", SIGABRT).
+    out = _isolated("""
+        import sys
+        sys.path.insert(0, "tests")
+        from test_arguments import LyingLength
+        from pneuctl.gym._config import make_batch
+        b = make_batch("valves", 3, "next_step")
+        for call in (lambda: b.reset([None] * 3, LyingLength()),
+                     lambda: b.reset(LyingLength(), None),
+                     lambda: pc.Reference.sample(pc.Reference.sine(0.01, 1.0), LyingLength()),
+                     lambda: pc.simulate_batch(P, C, duration=0.01, x_ref=0.0, k_ref=6000.0,
+                                               plant={"mass": LyingLength()}),
+                     lambda: pc.simulate_batch(P, C, duration=0.01, x_ref=0.0, k_ref=6000.0,
+                                               sensors=pc.Sensors(), seeds=LyingLength())):
+            try:
+                call()
+                print("ACCEPTED")
+            except pc.PneuctlError as e:
+                print(type(e).__name__, e)
+    """)
+    assert out.returncode == 0, out.stderr[-2000:]
+    lines = out.stdout.splitlines()
+    assert len(lines) == 5, out.stdout
+    assert all(line.startswith(("InputError", "PneuctlTypeError")) for line in lines), out.stdout
+    assert "argument 'mask'" in lines[0] and "at most 3" in lines[0], lines[0]
+    assert "argument 'seeds'" in lines[1], lines[1]
+
+
+def test_huge_broadcast_views_are_refused_before_any_copy_under_a_memory_cap() -> None:
+    # Under an 8 GiB address-space cap a zero-stride view of 1e9 masses was copied (8 GB) before the
+    # 1e6-run check, and Reference.sample of 3e8 times had no bound: both aborted the process.
+    out = _isolated("""
+        import time
+        t0 = time.perf_counter()
+        for name, call in [
+            ("mass", lambda: pc.simulate_batch(P, C, duration=0.01, x_ref=0.0, k_ref=6000.0,
+                                               plant={"mass": np.broadcast_to(10.0, (10**9,))})),
+            ("sample", lambda: pc.Reference.sine(0.01, 1.0).sample(np.broadcast_to(0.0, (3 * 10**8,)))),
+            ("states", lambda: pc.simulate_batch(P, C, duration=0.01, x_ref=0.0, k_ref=6000.0,
+                                                 states=np.broadcast_to([0.0, 0.0, 3e5, 3e5], (10**9, 4)))),
+            ("steps", lambda: pc.Reference.steps(np.broadcast_to(1.0, (10**9,)), [1.0])),
+            ("flow", lambda: pc.mass_flow(np.broadcast_to(3e5, (10**9,)), 1e5, 1e-6, P)),
+        ]:
+            try:
+                call()
+                print(name, "ACCEPTED")
+            except (pc.PneuctlError, MemoryError) as e:
+                print(name, type(e).__name__, e)
+        print("seconds", time.perf_counter() - t0)
+    """, address_space_gib=8)
+    assert out.returncode == 0, out.stderr[-2000:]
+    got = dict(line.split(" ", 1) for line in out.stdout.splitlines())
+    assert set(got) == {"mass", "sample", "states", "steps", "flow", "seconds"}, out.stdout
+    for name in ("mass", "sample", "states", "steps"):
+        assert got[name].startswith("InputError") and "at most" in got[name], (name, got[name])
+    assert "argument 'plant[\"mass\"]'" in got["mass"] and "1e+06" in got["mass"], got["mass"]
+    assert "argument 't'" in got["sample"] and "1e+07" in got["sample"], got["sample"]
+    assert not got["flow"].startswith("ACCEPTED"), got["flow"]
+    assert float(got["seconds"]) < 10.0, out.stdout  # refused before the work, not after it
+
+
+def test_an_ndarray_subclass_is_read_as_its_data() -> None:
+    # np.matrix (always 2-D) and a masked array go through np.asarray: the data, never the subclass.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PendingDeprecationWarning)  # numpy's about np.matrix itself
+        m = np.matrix([[3e5, 2e5]])
+    with pytest.raises(pc.InputError, match=r"argument 't': expected a 1-D sequence"):
+        pc.Reference.sine(0.01, 1.0).sample(m)
+    got = pc.mass_flow(m, 1e5, 1e-6, P)
+    assert type(got) is np.ndarray and got.shape == (1, 2) and np.all(got > 0)
+    out = pc.Reference.sine(0.01, 1.0).sample(np.ma.masked_array([0.0, 0.1], mask=[False, True]))
+    assert out.shape == (2, 4) and type(out) is np.ndarray
+
+
+def test_threads_are_capped_at_the_runs_and_the_cores() -> None:
+    # simulate_batch(threads=1024) started about 880 OS threads for 4 runs.
+    out = _isolated("""
+        import os, threading
+        def threads_now():
+            return len(os.listdir("/proc/self/task"))
+        seen = []
+        stop = threading.Event()
+        def watch():
+            while not stop.is_set():
+                seen.append(threads_now())
+        before = threads_now()
+        w = threading.Thread(target=watch)
+        w.start()
+        r = pc.simulate_batch(P, C, n=4, duration=0.5, x_ref=0.0, k_ref=6000.0, threads=1024, record_every=0)
+        stop.set()
+        w.join()
+        print(before, max(seen), os.cpu_count())
+    """)
+    assert out.returncode == 0, out.stderr[-2000:]
+    before, most, cores = map(int, out.stdout.split())
+    # the watcher and the batch's waiting thread besides the workers
+    assert most - before <= min(4, cores) + 2, out.stdout
+
+
+def test_record_every_is_at_most_the_runs_samples() -> None:
+    # record_every = 2**62 gave one sample and dt_sample = 4.6e15 s.
+    with pytest.raises(pc.InputError, match=r"record_every = 4\.6\d*e\+18 .*within \[0, 10\]"):
+        pc.simulate(P, CTRL, duration=0.01, x_ref=0.0, k_ref=6000.0, record_every=2**62)
+    with pytest.raises(pc.InputError, match=r"record_every = 11 .*within \[0, 10\]"):
+        pc.simulate_batch(P, CTRL, n=2, duration=0.01, x_ref=0.0, k_ref=6000.0, record_every=11)
+    r = pc.simulate(P, CTRL, duration=0.01, x_ref=0.0, k_ref=6000.0, record_every=10)
+    assert len(r.t) == 1 and r.dt_control == pytest.approx(0.01)
+
+
+@pytest.mark.parametrize("tiny", [5e-324, 1e-320, 1e-300, 9e-7])
+def test_tiny_positives_are_refused_where_they_divide(tiny: float) -> None:
+    # derivative(valve_time_constant=1e-320) returned +-inf: every lower bound is a stated, physical one.
+    with pytest.raises(pc.InputError, match=r"valve_time_constant = .*within \[1e-06, 1000\] s"):
+        pc.derivative(S, 1e-6, -1e-6, P, valve_time_constant=tiny, valve_area=(0.0, 0.0))
+    with pytest.raises(pc.InputError, match=r"valve_time_constant = .*within \[1e-06, 1000\] s"):
+        pc.Plant(P).valve_time_constant = tiny
+    with pytest.raises(pc.InputError, match=r"valve_time_constant = .*within \[1e-06, 1000\] s"):
+        pc.simulate(P, CTRL, valve_time_constant=tiny, **SIM)
+    with pytest.raises(pc.InputError, match=r"argument dt = .*within \[1e-09, 1\] s"):
+        pc.Plant(P, dt=tiny * 1e-3)
+    with pytest.raises(pc.InputError, match=r"dt_control = .*within \[1e-06, 1000\] s"):
+        pc.simulate(P, CTRL, duration=tiny, dt_control=tiny, x_ref=0.0, k_ref=6000.0)
+    # the stated minimum itself is accepted and its numbers are finite
+    d = pc.derivative(S, 1e-6, -1e-6, P, valve_time_constant=1e-6, valve_area=(0.0, 0.0))
+    assert all(np.isfinite(d))

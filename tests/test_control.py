@@ -89,7 +89,12 @@ def test_max_mode_stays_near_the_band_ceiling() -> None:
 
 @pytest.mark.parametrize("k_d", [20000.0, 1000.0])
 def test_infeasible_stiffness_is_flagged_and_force_still_tracks(k_d: float) -> None:
-    r = pc.simulate(P, pc.SlidingModeController(P), duration=4.0, x_ref=X_SINE, k_ref=k_d)
+    if k_d < 2000.0:
+        # below the band at every sample (its floor is ~2 kN/m, both chambers near p_atm): said as a likely slip
+        with pytest.warns(pc.PneuctlWarning, match=r"below anything this actuator reaches"):
+            r = pc.simulate(P, pc.SlidingModeController(P), duration=4.0, x_ref=X_SINE, k_ref=k_d)
+    else:
+        r = pc.simulate(P, pc.SlidingModeController(P), duration=4.0, x_ref=X_SINE, k_ref=k_d)
     sel = _after(r)
     outside = (k_d < r.k_min) | (k_d > r.k_max)
     assert np.count_nonzero(outside[sel]) > 100
@@ -337,3 +342,26 @@ def test_a_diverging_closed_loop_names_substeps() -> None:
     with pytest.raises(pc.InputError, match="substeps"):
         pc.simulate(p, pc.SlidingModeController(p), duration=1.0, x_ref=pc.Reference.sine(0.04, 2.0),
                     k_ref=5000.0, substeps=1, dt_control=2e-2)
+
+
+def test_unit_slips_in_demands_and_durations_warn() -> None:
+    # x_d = 10 (mm) gave F_d = 41,720 N, duration = 6000 (ms) ran 6 million samples and a k_d of
+    # 50 kN/m outside the band ran: each silently.
+    with pytest.warns(pc.PneuctlWarning, match=r"x_d = 10 m, outside the stroke \[-0\.05, 0\.05\] m.*mm given as m\?"):
+        pc.PositionController(P).step((0.0, 0.0, 3e5, 3e5), x_d=10.0)
+    c = pc.SlidingModeController(P)
+    # warned before the run (an error here, as pytest is configured), so the 6e6 samples never run
+    with pytest.raises(pc.PneuctlWarning, match=r"duration = 6000 s is 6e\+06 controller samples.*ms given as s\?"):
+        pc.simulate(P, c, duration=6000.0, x_ref=0.0, k_ref=6000.0, record_every=0)
+    with pytest.raises(pc.PneuctlWarning, match=r"duration = 6000 s"):
+        pc.simulate_batch(P, c, n=2, duration=6000.0, x_ref=0.0, k_ref=6000.0, record_every=0)
+    band = r"k_d \(within \[50000, 50000\] N/m\) was outside the feasible stiffness band .* at every recorded sample"
+    with pytest.warns(pc.PneuctlWarning, match=band):
+        r = pc.simulate(P, c, duration=0.2, x_ref=0.0, k_ref=5e4)
+    assert np.all(r.k_d > r.k_max)
+    with pytest.warns(pc.PneuctlWarning, match="run 0: " + band):
+        pc.simulate_batch(P, c, n=2, duration=0.2, x_ref=0.0, k_ref=5e4)
+    # inside the band at times (a demand the actuator reaches), and no band at all (force control with
+    # a 4-way valve): silent
+    pc.simulate(P, c, duration=0.2, x_ref=0.0, k_ref=pc.Reference.steps([0.1], [5e4], initial=6000.0))
+    pc.simulate(P, pc.FourWayForceController(P), duration=0.2, f_ref=20.0)

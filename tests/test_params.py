@@ -388,3 +388,15 @@ def test_params_compare_for_equality_only_and_help_says_so() -> None:
     text = pydoc.render_doc(pneuctl.ActuatorParams)
     for op in ("__lt__", "__le__", "__gt__", "__ge__"):
         assert op not in text
+
+
+def test_unit_slips_in_mass_and_supply_pressure_are_named():
+    # 10430 (grams) was accepted silently; 653 (kPa) was refused without a unit hint.
+    with pytest.warns(pneuctl.PneuctlWarning, match=r"mass = 10430 kg .*\[0, 1000\] kg: g given as kg\?"):
+        ActuatorParams(mass=10430)
+    with pytest.raises(ParameterError, match=r"p_supply = 653 .*> p_atm = 101325 Pa absolute \(kPa given as Pa\?"):
+        ActuatorParams(p_supply=653)
+    with pytest.raises(ParameterError, match=r"p_supply = 6\.53 .*\(bar given as Pa\?"):
+        ActuatorParams(p_supply=6.53)
+    # a plausible mass stays silent (pytest turns PneuctlWarning into an error)
+    ActuatorParams(mass=500.0)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -272,7 +273,9 @@ def test_pressures_stay_in_supply_range_with_the_piston_held(seq, n, x0):
     for rounding.
     """
     assert _rk4_sqrt_law_never_overshoots()
-    prm = ActuatorParams(mass=1e6, damping=1e9, polytropic_n=n)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", pneuctl.PneuctlWarning)  # a 1e6 kg mass holds the piston here: no slip
+        prm = ActuatorParams(mass=1e6, damping=1e9, polytropic_n=n)
     spec = Spec(prm)
     pl = Plant(prm, state=(x0, 0.0, 2.0e5, 2.0e5))
     S, _, _ = run_recorded(pl, expand(seq, pl.dt))
@@ -658,3 +661,50 @@ def test_divergence_is_an_error_and_keeps_the_last_good_state():
     else:  # pragma: no cover
         pytest.fail("did not diverge")
     assert a.state == b.state and a.t == b.t
+
+
+def test_a_gauge_pressure_state_gets_a_gauge_hint():
+    # A vented chamber given as 0 (gauge) said "kPa given as Pa?"; a gauge value now says so.
+    p = ActuatorParams()
+    for state, name in [((0.0, 0.0, 2e5, 0.0), "state.p_b"), ((0.0, 0.0, -2e4, 3e5), "state.p_a")]:
+        with pytest.raises(InputError, match=rf"{name} = .*a gauge pressure\? pressures are absolute") as e:
+            Plant(p, state=state)
+        assert "kPa given as Pa" not in str(e.value)
+    with pytest.raises(InputError, match=r"state.p_a = 350 .*kPa given as Pa\?"):
+        Plant(p, state=(0.0, 0.0, 350.0, 340.0))
+    with pytest.raises(InputError, match=r"state.p_a = 0 .*a gauge pressure\?"):
+        pneuctl.SlidingModeController(p).step((0.0, 0.0, 0.0, 3e5), 0.0, k_d=6000.0)
+
+
+def test_assigning_the_state_points_to_reset_and_full_state():
+    plant = Plant(ActuatorParams())
+    with pytest.raises(AttributeError, match=r"read-only: use plant\.reset\(state=.*plant\.full_state"):
+        plant.state = (0.0, 0.0, 3e5, 3e5)
+    assert plant.state == Plant(ActuatorParams()).state
+
+
+def test_in_use_error_says_it_never_waits():
+    # With 8 threads on one Plant, 7 of 8 calls failed at once: the message and the docs now say so.
+    import threading
+
+    plant = Plant(ActuatorParams())
+    errors: list[pneuctl.InUseError] = []
+    start = threading.Barrier(8)
+
+    def call() -> None:
+        start.wait()
+        try:
+            plant.step(0.0, 0.0, n=200_000)
+        except pneuctl.InUseError as e:
+            errors.append(e)
+
+    threads = [threading.Thread(target=call) for _ in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors, "no call overlapped another"
+    msg = str(errors[0])
+    assert "this Plant is in use by another call" in msg
+    assert "does not wait" in msg and "copy.copy" in msg, msg
+    assert "never waits" in pneuctl.InUseError.__doc__

@@ -560,13 +560,21 @@ impl ContactLatch {
     }
 }
 
+/// Standard atmosphere, Pa: the reference of the gauge-pressure hint of
+/// [`check_state_loosely`] (no parameter set gives one there).
+const ATM: f64 = 101_325.0;
+
 /// Check a state that no parameter set judges: finite, |x| <= 100 m,
 /// |v| <= V_MAX, pressures within (0, 1e9] Pa.
 pub fn check_state_loosely(s: &State) -> Result<()> {
     bounded("state.x", s.x, 100.0, "m")?;
     bounded("state.v", s.v, crate::model::V_MAX, "m/s")?;
-    positive_at_most("state.p_a", s.p_a, 1.0e9, "Pa")?;
-    positive_at_most("state.p_b", s.p_b, 1.0e9, "Pa")?;
+    for (name, p) in [("state.p_a", s.p_a), ("state.p_b", s.p_b)] {
+        if !(p.is_finite() && p > 0.0 && p <= 1.0e9) {
+            let slip = crate::model::pressure_slip(p, ATM, ATM * crate::model::P_MIN_FRACTION, 1.0e9);
+            return Err(CoreError::arg(name, p, format!("finite and within (0, 1e+09] Pa absolute{slip}")));
+        }
+    }
     Ok(())
 }
 

@@ -89,10 +89,11 @@ pub fn check_state(p: &Params, s: &State) -> Result<()> {
                 name,
                 v,
                 format!(
-                    "finite and within [{}, {}] Pa absolute ({P_MIN_FRACTION} p_atm to {P_MAX_FACTOR} p_supply; \
-                     kPa given as Pa?)",
+                    "finite and within [{}, {}] Pa absolute ({P_MIN_FRACTION} p_atm to {P_MAX_FACTOR} \
+                     p_supply){}",
                     g(p_lo),
-                    g(p_hi)
+                    g(p_hi),
+                    pressure_slip(v, p.p_atm, p_lo, p_hi)
                 ),
             ));
         }
@@ -107,6 +108,34 @@ pub fn check_state(p: &Params, s: &State) -> Result<()> {
         ));
     }
     Ok(())
+}
+
+/// The likely slip behind a chamber pressure `v` (Pa) outside the
+/// plausible `[p_lo, p_hi]`, as a suffix of the error: kPa or bar given as
+/// Pa (the value scaled by 1e3 or 1e5 is plausible), a gauge pressure
+/// given (the value plus `p_atm` is plausible: 0 is a vented chamber, a
+/// negative value a vacuum), or nothing.
+pub fn pressure_slip(v: f64, p_atm: f64, p_lo: f64, p_hi: f64) -> String {
+    let plausible = |x: f64| x.is_finite() && x >= p_lo && x <= p_hi;
+    let mut hints = Vec::new();
+    match (v > 0.0 && plausible(v * 1.0e3), v > 0.0 && plausible(v * 1.0e5)) {
+        (true, true) => hints.push("kPa or bar given as Pa?".to_string()),
+        (true, false) => hints.push("kPa given as Pa?".to_string()),
+        (false, true) => hints.push("bar given as Pa?".to_string()),
+        (false, false) => {}
+    }
+    if plausible(v + p_atm) {
+        hints.push(format!(
+            "a gauge pressure? pressures are absolute: gauge + p_atm ({} Pa), so a vented chamber is {} Pa",
+            g(p_atm),
+            g(p_atm)
+        ));
+    }
+    if hints.is_empty() {
+        String::new()
+    } else {
+        format!("; {}", hints.join(" or "))
+    }
 }
 
 /// Check a state that starts a simulation: [`check_state`] and |x| <= L/2.
@@ -375,6 +404,21 @@ pub fn stiffness_band_unchecked(p: &Params, x: f64, f: f64) -> (f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_refused_pressure_names_its_likely_slip() {
+        let (atm, lo, hi) = (101_325.0, 1_013.25, 6.53e6);
+        // kPa, bar, gauge (vented, vacuum), both readings, and none
+        assert_eq!(pressure_slip(653.0, atm, lo, hi), "; kPa given as Pa? or a gauge pressure? pressures are absolute: gauge + p_atm (101325 Pa), so a vented chamber is 101325 Pa");
+        assert!(pressure_slip(6.53, atm, lo, hi).starts_with("; kPa or bar given as Pa?"));
+        assert!(pressure_slip(0.02, atm, lo, hi).starts_with("; bar given as Pa?"));
+        for gauge in [0.0, -2.0e4] {
+            let h = pressure_slip(gauge, atm, lo, hi);
+            assert!(h.starts_with("; a gauge pressure?") && !h.contains("kPa"), "{h}");
+        }
+        assert_eq!(pressure_slip(1.0e9, atm, lo, hi), "");
+        assert_eq!(pressure_slip(f64::NAN, atm, lo, hi), "");
+    }
 
     fn rel(a: f64, b: f64) -> f64 {
         (a - b).abs() / a.abs().max(b.abs()).max(1e-300)

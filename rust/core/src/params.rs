@@ -162,7 +162,8 @@ params! {
     /// discharge coefficient C_f, 1
     c_f: "discharge_coeff", "C_f", "1", "valve discharge coefficient", 0.8, Bound::UnitInterval, None;
     /// moving mass M, kg
-    m: "mass", "M", "kg", "moving mass", 10.43, Bound::Range(1.0e-6, 1.0e6), None;
+    m: "mass", "M", "kg", "moving mass", 10.43, Bound::Range(1.0e-6, 1.0e6),
+        Some(Plausible { lo: 0.0, hi: 1000.0, hint: "g given as kg?" });
     /// viscous friction B, N s/m
     b: "damping", "B", "N s/m", "viscous friction coefficient", 13.1, Bound::NonNegative(1.0e9), None;
     /// stroke L, m (x in [-L/2, L/2])
@@ -290,10 +291,17 @@ impl Params {
     pub fn new(v: ParamValues) -> Result<Self> {
         v.check_bounds()?;
         if v.p_s <= v.p_atm {
+            let slip = if v.p_s * 1.0e3 > v.p_atm {
+                " absolute (kPa given as Pa? 653 kPa is 653e3 Pa)"
+            } else if v.p_s * 1.0e5 > v.p_atm {
+                " absolute (bar given as Pa? 6.53 bar is 6.53e5 Pa)"
+            } else {
+                " absolute"
+            };
             return Err(CoreError::InvalidParameter {
                 name: "p_supply",
                 value: v.p_s,
-                bound: format!("> p_atm = {} Pa", g(v.p_atm)),
+                bound: format!("> p_atm = {} Pa{slip}", g(v.p_atm)),
             });
         }
         if v.n < 1.0 || v.n > v.k {

@@ -432,11 +432,21 @@ pub struct ValveLag {
 }
 
 impl ValveLag {
+    /// Smallest valve time constant, s: a spool lag of 1 us is immaterial
+    /// at any step a plant takes (MPYE-class valves lag ~1.6 ms), and the
+    /// lag's rate (A_cmd - A)/τ divides by it (a subnormal τ made it inf).
+    pub const TAU_MIN: f64 = 1.0e-6;
     /// Largest valve time constant, s.
     pub const TAU_MAX: f64 = 1.0e3;
 
+    /// `Ok(tau)` when the valve time constant `tau` (s) is within
+    /// [[`Self::TAU_MIN`], [`Self::TAU_MAX`]].
+    pub fn check_tau(tau: f64) -> Result<f64> {
+        crate::error::within("valve_time_constant", tau, Self::TAU_MIN, Self::TAU_MAX, "s")
+    }
+
     pub(crate) fn new(tau: f64, dt: f64) -> Result<Self> {
-        crate::error::positive_at_most("valve_time_constant", tau, Self::TAU_MAX, "s")?;
+        Self::check_tau(tau)?;
         let decay = (-dt / tau).exp();
         Ok(Self { tau, decay, mean: tau / dt * (1.0 - decay) })
     }
@@ -499,12 +509,18 @@ pub(crate) fn divergence(p: &Params, dt: f64, t: f64, f_ext: f64) -> CoreError {
 }
 
 impl Plant {
+    /// Smallest plant step, s: 1 ns resolves every time scale of the model
+    /// (a valve lag of at least 1 us, end stops of at most 1e12 N/m on at
+    /// least 1 mg); below it the valve lag's factor (τ/dt)(1 - e^(-dt/τ))
+    /// loses every digit (a subnormal dt made it NaN).
+    pub const DT_MIN: f64 = 1.0e-9;
     /// Largest plant step, s.
     pub const DT_MAX: f64 = 1.0;
 
-    /// A plant at `state` (default [`State::rest`]) integrating with step `dt` (s).
+    /// A plant at `state` (default [`State::rest`]) integrating with step
+    /// `dt` (s, within [[`Self::DT_MIN`], [`Self::DT_MAX`]]).
     pub fn new(params: Params, dt: f64, state: Option<State>) -> Result<Self> {
-        crate::error::positive_at_most("dt", dt, Self::DT_MAX, "s")?;
+        crate::error::within("dt", dt, Self::DT_MIN, Self::DT_MAX, "s")?;
         let state = state.unwrap_or_else(|| State::rest(&params));
         check_initial_state(&params, &state)?;
         Ok(Self {

@@ -181,7 +181,7 @@ impl Sensors {
     /// Sensors sampled every `period` seconds.
     pub fn new(spec: SensorSpec, period: f64) -> Result<Self> {
         spec.check()?;
-        positive_at_most("dt_control", period, 1.0e3, "s")?;
+        crate::error::within("dt_control", period, crate::sim::DT_CONTROL_MIN, 1.0e3, "s")?;
         Ok(Self {
             spec,
             rng: Xoshiro256PlusPlus::seed_from_u64(spec.seed),

@@ -8,7 +8,7 @@ use std::sync::atomic::AtomicBool;
 use serde::{Deserialize, Serialize};
 
 use crate::control::{ContactLaw, FourWayController, ImpedanceLaw, PositionController, SlidingModeController};
-use crate::error::{g, positive_at_most, CoreError, Result};
+use crate::error::{g, positive_at_most, within, CoreError, Result};
 use crate::fidelity::{ExtState, Fidelity, FidelityPlant};
 use crate::lanes::{Path, Workers};
 use crate::model::{valve_flow, State};
@@ -207,6 +207,9 @@ impl Trace {
 /// Most RK4 substeps per controller sample (a sample's plant steps run
 /// between two stop checks, so a sample must stay short).
 pub const MAX_SUBSTEPS: usize = 100_000;
+/// Shortest controller sample period, s (1 MHz): the sensors' velocity
+/// estimate divides by it.
+pub const DT_CONTROL_MIN: f64 = 1.0e-6;
 /// Most controller samples in one run.
 pub const MAX_SAMPLES: f64 = 1e9;
 /// Most worker threads a batch may ask for.
@@ -217,9 +220,10 @@ impl Setup {
     /// dt_control within (0, 1e3] s, duration within (0, T_MAX] s, 1 to
     /// [`MAX_SAMPLES`] samples, 1 to [`MAX_SUBSTEPS`] substeps, at most
     /// [`MAX_STEPS`] plant steps in all, demands within the controller's
-    /// bounds. Returns the number of controller samples.
+    /// bounds, record_every at most the number of samples. Returns the
+    /// number of controller samples.
     pub fn check(&self) -> Result<usize> {
-        positive_at_most("dt_control", self.dt_control, 1.0e3, "s")?;
+        within("dt_control", self.dt_control, DT_CONTROL_MIN, 1.0e3, "s")?;
         positive_at_most("duration", self.duration, crate::plant::T_MAX, "s")?;
         if self.substeps == 0 || self.substeps > MAX_SUBSTEPS {
             return Err(CoreError::arg(
@@ -262,6 +266,18 @@ impl Setup {
             }
         }
         let n = n as usize;
+        // A sample period of record_every controller samples longer than the
+        // run would be a sample period no trace has (dt_sample of 4.6e15 s).
+        if self.record_every > n {
+            return Err(CoreError::arg(
+                "record_every",
+                self.record_every as f64,
+                format!(
+                    "an integer within [0, {n}], the run's number of controller samples (0 keeps only the final \
+                     state)"
+                ),
+            ));
+        }
         let kept = self.recorded(n);
         if kept > MAX_RECORDED {
             return Err(CoreError::arg(
@@ -297,7 +313,7 @@ impl Setup {
             sp.check()?;
         }
         if let Some(tau) = self.valve_tau {
-            positive_at_most("valve_time_constant", tau, crate::plant::ValveLag::TAU_MAX, "s")?;
+            crate::plant::ValveLag::check_tau(tau)?;
         }
         self.fidelity.validate()
     }

@@ -310,7 +310,7 @@ impl EnvSpec {
             }
         }
         if let Some(t) = r.valve_time_constant {
-            range("randomize[\"valve_time_constant\"]", t, f64::MIN_POSITIVE, ValveLag::TAU_MAX, "s")?;
+            range("randomize[\"valve_time_constant\"]", t, ValveLag::TAU_MIN, ValveLag::TAU_MAX, "s")?;
         }
         if let Some(k) = r.k_env {
             if !matches!(self.task, Task::Contact { .. }) {

@@ -270,9 +270,13 @@ impl PyPosition {
     ///
     /// Returns:
     ///     tuple[float, float]: (F_d N, dF_d N/s).
+    ///
+    /// Warns:
+    ///     PneuctlWarning: x_d outside the stroke [-L/2, L/2] (mm given as m?).
     #[pyo3(signature = (state, x_d, dx_d = 0.0, ddx_d = 0.0, dddx_d = 0.0))]
     fn step(
         &self,
+        py: Python<'_>,
         state: &Bound<'_, PyAny>,
         #[pyo3(from_py_with = arg_real)] x_d: f64,
         #[pyo3(from_py_with = arg_real)] dx_d: f64,
@@ -285,6 +289,7 @@ impl PyPosition {
         for (n, v) in [("x_d", x_d), ("dx_d", dx_d), ("ddx_d", ddx_d), ("dddx_d", dddx_d)] {
             pneuctl_core::error::bounded(n, v, lim, "").py()?;
         }
+        crate::errors::warn_stroke(py, "x_d", [x_d, x_d], self.inner.model().half_stroke(), true)?;
         let (f_d, df_d) = self.inner.step(&s, &[x_d, dx_d, ddx_d, dddx_d]);
         pneuctl_core::control::check_demands(f_d, df_d, 0.0, 0.0).map_err(|_| {
             input_error("argument x_d (or a derivative) is so far off that the force demand would pass 1e12 N")
@@ -421,16 +426,22 @@ impl PyReference {
     /// The reference and its derivatives at many times.
     ///
     /// Args:
-    ///     t: times, s (|t| <= 1e12): any sequence or 1-D array of real numbers.
+    ///     t: times, s (|t| <= 1e12): any sequence or 1-D array of at most
+    ///         1e7 real numbers.
     ///
     /// Returns:
     ///     numpy.ndarray: shape (N, 4), rows (r, dr/dt, d²r/dt², d³r/dt³).
+    ///
+    /// Raises:
+    ///     InputError: a time out of range, or more than 1e7 of them.
+    ///     MemoryError: the result does not fit in memory.
     fn sample<'py>(&self, py: Python<'py>, t: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let ts = crate::convert::real_vec(t, Some("t"))?;
+        let ts = crate::convert::real_vec_max(t, Some("t"), pneuctl_core::reference::MAX_SAMPLES)?;
         for (i, &v) in ts.iter().enumerate() {
             pneuctl_core::error::bounded(&format!("t[{i}]"), v, pneuctl_core::plant::T_MAX, "s").py()?;
         }
-        let flat: Vec<f64> = ts.iter().flat_map(|&ti| self.inner.eval(ti)).collect();
+        let mut flat = crate::convert::try_vec(4 * ts.len(), Some("t"))?;
+        flat.extend(ts.iter().flat_map(|&ti| self.inner.eval(ti)));
         numpy::PyArray1::from_vec(py, flat).reshape([ts.len(), 4])
     }
 

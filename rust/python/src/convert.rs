@@ -10,10 +10,10 @@ use std::sync::{Mutex, MutexGuard, TryLockError};
 
 use numpy::{PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pneuctl_core::State;
-use pyo3::exceptions::{PyOverflowError, PyTypeError, PyValueError};
+use pyo3::exceptions::{PyMemoryError, PyOverflowError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
-use pyo3::types::{PyBool, PyByteArray, PyBytes, PyComplex, PyDict, PyFloat, PyInt, PyString, PyTuple};
+use pyo3::types::{PyBool, PyByteArray, PyBytes, PyComplex, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 
 use crate::errors::{in_use, input_error, type_error};
 
@@ -241,17 +241,103 @@ fn numpy_fn<'py>(py: Python<'py>, cell: &PyOnceLock<Py<PyAny>>, name: &str) -> P
     Ok(cell.get_or_try_init(py, || py.import("numpy")?.getattr(name).map(Bound::unbind))?.bind(py).clone())
 }
 
+/// Most numbers one array argument may hold (800 MB as float64): past
+/// that, an argument is refused before anything is copied or allocated
+/// for it. Arguments with a tighter bound of their own (per-run arguments,
+/// a reference's times) state it where they are read.
+pub const MAX_INTAKE: usize = 100_000_000;
+
+/// The number of items `obj` would hand over, checked against `max` before
+/// anything is copied: an array's size (its shape's product: a broadcast,
+/// zero-stride view of a huge shape is refused, not expanded), a list's or
+/// tuple's true length, and for any other object its `__len__`, if it has
+/// one. `__len__` is never trusted to size an allocation: it only decides
+/// an early refusal (a lying one that is too large), and the items are
+/// counted as they come.
+pub fn check_len(obj: &Bound<'_, PyAny>, name: Option<&str>, max: usize) -> PyResult<()> {
+    let label = name.map_or_else(String::new, |n| format!("argument '{n}': "));
+    let n = if let Ok(a) = obj.cast::<numpy::PyUntypedArray>() {
+        Some(a.shape().iter().try_fold(1usize, |acc, &d| acc.checked_mul(d)).unwrap_or(usize::MAX))
+    } else if let Ok(l) = obj.cast::<PyList>() {
+        Some(l.len())
+    } else if let Ok(t) = obj.cast::<PyTuple>() {
+        Some(t.len())
+    } else if obj.hasattr("__len__").unwrap_or(false) {
+        // A length beyond isize raises OverflowError in Python: also too many.
+        Some(obj.len().unwrap_or(usize::MAX))
+    } else {
+        None
+    };
+    match n {
+        Some(n) if n > max => Err(input_error(format!(
+            "{label}expected at most {} numbers, got {} (an object of length {})",
+            pneuctl_core::error::g(max as f64),
+            type_name(obj),
+            if n == usize::MAX { "past 2**63".to_string() } else { n.to_string() }
+        ))),
+        _ => Ok(()),
+    }
+}
+
+/// A vector of `n` items made fallibly: a `MemoryError` (naming the
+/// argument) when the allocation fails, never an abort.
+pub fn try_vec<T>(n: usize, name: Option<&str>) -> PyResult<Vec<T>> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(n).map_err(|_| {
+        let label = name.map_or_else(String::new, |n| format!("argument '{n}': "));
+        PyMemoryError::new_err(format!("{label}cannot allocate {n} items"))
+    })?;
+    Ok(v)
+}
+
+/// The items of a list or tuple (their true number, not `__len__`),
+/// at most `max` of them, or None for any other object.
+pub fn list_items<'py>(
+    obj: &Bound<'py, PyAny>,
+    name: Option<&str>,
+    max: usize,
+) -> PyResult<Option<Vec<Bound<'py, PyAny>>>> {
+    if !(obj.is_instance_of::<PyList>() || obj.is_instance_of::<PyTuple>()) {
+        return Ok(None);
+    }
+    check_len(obj, name, max)?;
+    let mut out = try_vec(obj.len()?, name)?;
+    // Iterate by the list's own iterator (its length hint is the true size);
+    // a list that grows while it is read stops at `max`.
+    for item in obj.try_iter()? {
+        if out.len() == max {
+            check_len(obj, name, max)?;
+            break;
+        }
+        out.push(item?);
+    }
+    Ok(Some(out))
+}
+
 /// The one intake of array arguments: `obj` (a numpy array of any real
 /// dtype, layout and alignment, a list or tuple of numbers, nested for 2-D,
 /// or a number) as an aligned, C-contiguous float64 array. An aligned
 /// C-contiguous float64 array is taken as it is (no copy). Complex, bool,
 /// text or object data, and ragged lists, raise `PneuctlTypeError` naming
-/// the argument.
+/// the argument; more than [`MAX_INTAKE`] numbers an `InputError`.
 pub fn real_array<'py>(obj: &Bound<'py, PyAny>, name: Option<&str>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    real_array_max(obj, name, MAX_INTAKE)
+}
+
+/// [`real_array`] with at most `max` numbers, refused before any copy.
+pub fn real_array_max<'py>(
+    obj: &Bound<'py, PyAny>,
+    name: Option<&str>,
+    max: usize,
+) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
     let py = obj.py();
     let label = name.map_or_else(String::new, |n| format!("argument '{n}': "));
+    // Only a base-class ndarray is taken as it is: a subclass (np.matrix,
+    // a masked array) goes through np.asarray, which hands over its data
+    // as a plain array.
     if let Ok(a) = obj.cast::<PyArrayDyn<f64>>() {
-        if a.is_c_contiguous() && a.is_aligned() {
+        if a.is_c_contiguous() && a.is_aligned() && obj.is_exact_instance_of::<numpy::PyUntypedArray>() {
+            check_len(obj, name, max)?;
             return Ok(a.clone());
         }
     }
@@ -261,6 +347,7 @@ pub fn real_array<'py>(obj: &Bound<'py, PyAny>, name: Option<&str>) -> PyResult<
             type_name(obj)
         )));
     }
+    check_len(obj, name, max)?;
     let arr = numpy_fn(py, &ASARRAY, "asarray")?.call1((obj,)).map_err(|e| {
         if e.is_instance_of::<PyValueError>(py) || e.is_instance_of::<PyTypeError>(py) {
             type_error(format!("{label}expected real numbers (an array or a sequence), got {}", type_name(obj)))
@@ -268,6 +355,8 @@ pub fn real_array<'py>(obj: &Bound<'py, PyAny>, name: Option<&str>) -> PyResult<
             e
         }
     })?;
+    // What numpy made of it (nested sequences, a lying __len__ it read past).
+    check_len(&arr, name, max)?;
     let kind: String = arr.getattr("dtype")?.getattr("kind")?.extract()?;
     if !matches!(kind.as_str(), "f" | "i" | "u") {
         let what = match kind.as_str() {
@@ -285,7 +374,13 @@ pub fn real_array<'py>(obj: &Bound<'py, PyAny>, name: Option<&str>) -> PyResult<
 /// [`real_array`] as a 1-D vector: a single number is a
 /// `PneuctlTypeError`, other shapes an `InputError`.
 pub fn real_vec(obj: &Bound<'_, PyAny>, name: Option<&str>) -> PyResult<Vec<f64>> {
-    let a = real_array(obj, name)?;
+    real_vec_max(obj, name, MAX_INTAKE)
+}
+
+/// [`real_vec`] with at most `max` numbers, refused before any copy; the
+/// vector is allocated fallibly (a `MemoryError`, never an abort).
+pub fn real_vec_max(obj: &Bound<'_, PyAny>, name: Option<&str>, max: usize) -> PyResult<Vec<f64>> {
+    let a = real_array_max(obj, name, max)?;
     if a.ndim() != 1 {
         let label = name.map_or_else(String::new, |n| format!("argument '{n}': "));
         if a.ndim() == 0 {
@@ -293,13 +388,17 @@ pub fn real_vec(obj: &Bound<'_, PyAny>, name: Option<&str>) -> PyResult<Vec<f64>
         }
         return Err(input_error(format!("{label}expected a 1-D sequence of real numbers, got shape {:?}", a.shape())));
     }
-    Ok(a.readonly().as_slice()?.to_vec())
+    let flat = a.readonly();
+    let flat = flat.as_slice()?;
+    let mut v = try_vec(flat.len(), name)?;
+    v.extend_from_slice(flat);
+    Ok(v)
 }
 
-/// [`real_array`] as rows of `M` numbers: an (N, M) array, N >= 0. Other
-/// shapes are an `InputError` naming the argument.
-pub fn real_rows<const M: usize>(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<[f64; M]>> {
-    let a = real_array(obj, Some(name))?;
+/// [`real_array`] as rows of `M` numbers: an (N, M) array, 0 <= N <=
+/// `max_rows`. Other shapes are an `InputError` naming the argument.
+pub fn real_rows<const M: usize>(obj: &Bound<'_, PyAny>, name: &str, max_rows: usize) -> PyResult<Vec<[f64; M]>> {
+    let a = real_array_max(obj, Some(name), max_rows.saturating_mul(M))?;
     if a.ndim() == 0 {
         return Err(type_error(format!("argument '{name}': expected an (N, {M}) array, got a single number")));
     }
@@ -308,7 +407,40 @@ pub fn real_rows<const M: usize>(obj: &Bound<'_, PyAny>, name: &str) -> PyResult
     }
     let flat = a.readonly();
     let flat = flat.as_slice()?;
-    Ok(flat.chunks_exact(M).map(|c| core::array::from_fn(|j| c[j])).collect())
+    let mut rows = try_vec(flat.len() / M, Some(name))?;
+    rows.extend(flat.chunks_exact(M).map(|c| core::array::from_fn(|j| c[j])));
+    Ok(rows)
+}
+
+/// `True`/`False` flags from a 1-D bool array, a list or a tuple of bools
+/// (never sized from `__len__`), exactly `n` of them.
+pub fn bools(obj: &Bound<'_, PyAny>, name: &str, n: usize) -> PyResult<Vec<bool>> {
+    let wrong = || type_error(format!("argument '{name}': expected a bool array or list, got {}", type_name(obj)));
+    check_len(obj, Some(name), n)?;
+    let flags: Vec<bool> = if let Ok(arr) = obj.cast::<numpy::PyArrayDyn<bool>>() {
+        if arr.ndim() != 1 {
+            return Err(input_error(format!("argument '{name}': expected a 1-D array, got shape {:?}", arr.shape())));
+        }
+        arr.to_vec().map_err(|_| wrong())?
+    } else if let Some(items) = list_items(obj, Some(name), n)? {
+        let mut v = try_vec(items.len(), Some(name))?;
+        for (i, item) in items.iter().enumerate() {
+            if !(item.is_instance_of::<PyBool>() || type_name(item) == "bool" || type_name(item) == "bool_") {
+                return Err(type_error(format!(
+                    "argument '{name}'[{i}]: expected True or False, got {}",
+                    type_name(item)
+                )));
+            }
+            v.push(item.is_truthy()?);
+        }
+        v
+    } else {
+        return Err(wrong());
+    };
+    if flags.len() != n {
+        return Err(input_error(format!("argument '{name}': expected {n} entries, got {}", flags.len())));
+    }
+    Ok(flags)
 }
 
 /// A state `(x, v, p_a, p_b)` from a tuple (fast path), a sequence or a

@@ -82,7 +82,10 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
             "InUseError",
             py.get_type::<PyRuntimeError>(),
             "The object is in use by another call (another thread, or a callback\n\
-             re-entering it); try again when that call has returned.",
+             re-entering it). pneuctl never waits for the other call (a lock\n\
+             would deadlock a callback that re-enters): the call fails at once.\n\
+             Retry when that call has returned, or give each thread its own\n\
+             object (copy.copy makes one that continues bitwise alike).",
         ),
     ];
     for (cell, name, builtin, doc) in kinds {
@@ -115,7 +118,29 @@ pub fn warn(py: Python<'_>, msg: &str) -> PyResult<()> {
 
 /// An `InUseError` naming the object.
 pub fn in_use(what: &str) -> PyErr {
-    raise(&IN_USE, format!("this {what} is in use by another call (another thread, or a callback re-entering it)"))
+    raise(
+        &IN_USE,
+        format!(
+            "this {what} is in use by another call (another thread, or a callback re-entering it); pneuctl does not \
+             wait for it: retry when that call has returned, or give each thread its own {what} (copy.copy)"
+        ),
+    )
+}
+
+/// A `PneuctlWarning` when a position (`what`, the reference or demand
+/// that reaches `[lo, hi]` m) leaves the stroke `[-h, h]` m: most likely mm
+/// given as m. `single`: one value (said as `what = lo m`), not a range.
+pub fn warn_stroke(py: Python<'_>, what: &str, [lo, hi]: [f64; 2], h: f64, single: bool) -> PyResult<()> {
+    use pneuctl_core::error::g;
+    if lo < -h || hi > h {
+        let span = if single { format!(" = {} m", g(lo)) } else { format!(" reaches [{}, {}] m", g(lo), g(hi)) };
+        let msg = format!(
+            "{what}{span}, outside the stroke [-{0}, {0}] m: the piston will run into an end stop (mm given as m?)",
+            g(h)
+        );
+        return warn(py, &msg);
+    }
+    Ok(())
 }
 
 fn raise(cell: &PyOnceLock<Py<PyType>>, msg: String) -> PyErr {

@@ -140,7 +140,7 @@ fn map_states<'py>(
     params: &PyParams,
     f: fn(&pneuctl_core::Params, &pneuctl_core::State) -> f64,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let rows = real_rows::<4>(states, "state")?;
+    let rows = real_rows::<4>(states, "state", crate::convert::MAX_INTAKE / 4)?;
     let mut out = Vec::with_capacity(rows.len());
     for (i, r) in rows.iter().enumerate() {
         let s = pneuctl_core::State::new(r[0], r[1], r[2], r[3]);
@@ -280,9 +280,10 @@ pub fn valve_area_for(
 ///     wall (tuple | None): (x_wall, k_env, b_env) or a moving
 ///         (x_wall, k_env, b_env, amplitude, freq), as for ``Plant.wall``.
 ///     t (float): time, s (matters only for a moving wall; default 0).
-///     valve_time_constant (float | None): the valves' spool lag τ, s. With
-///         it, the flows see the actual areas ``valve_area`` and the result
-///         gains their rates (dA_a/dt, dA_b/dt) = (A_cmd - A)/τ.
+///     valve_time_constant (float | None): the valves' spool lag τ, s, within
+///         [1e-6, 1e3]. With it, the flows see the actual areas
+///         ``valve_area`` and the result gains their rates
+///         (dA_a/dt, dA_b/dt) = (A_cmd - A)/τ.
 ///     valve_area (tuple | None): the actual (lagged) areas (A_a, A_b), m^2;
 ///         required with valve_time_constant.
 ///
@@ -311,7 +312,7 @@ pub fn derivative(
     pneuctl_core::error::bounded("t", t, T_MAX, "s").py()?;
     let actual = match (valve_time_constant, valve_area) {
         (Some(tau), Some(a)) => {
-            pneuctl_core::error::positive_at_most("valve_time_constant", tau, 1.0e3, "s").py()?;
+            pneuctl_core::plant::ValveLag::check_tau(tau).py()?;
             let a = crate::convert::pair(a, "valve_area")?;
             check_area(p, "valve_area[0]", a[0]).py()?;
             check_area(p, "valve_area[1]", a[1]).py()?;

@@ -183,10 +183,24 @@ impl PyPlant {
         self.plant()?.reset(s0).py()
     }
 
-    /// Present state (x m, v m/s, p_a Pa, p_b Pa).
+    /// Present state (x m, v m/s, p_a Pa, p_b Pa). Read-only: start from
+    /// a state with ``reset(state=...)``, or continue from a point with
+    /// ``full_state``.
     #[getter(state)]
     fn get_state(&self) -> PyResult<(f64, f64, f64, f64)> {
         Ok(state_tuple(&self.plant()?.state()))
+    }
+
+    /// Refused, pointing to the two ways to set a state (a bare "can't set
+    /// attribute" names neither).
+    #[setter(state)]
+    #[allow(clippy::unused_self)] // PyO3 setters are methods; this one only refuses
+    fn set_state(&self, _value: &Bound<'_, PyAny>) -> PyResult<()> {
+        Err(pyo3::exceptions::PyAttributeError::new_err(
+            "Plant.state is read-only: use plant.reset(state=(x, v, p_a, p_b)) to start from a state at t = 0, or \
+             set plant.full_state (9 numbers, Plant.full_state_fields) to continue from a point with its clock and \
+             valve areas",
+        ))
     }
 
     /// Everything that changes as the plant runs, as a tuple of 9 floats

@@ -26,7 +26,7 @@ use pyo3::types::{PyDict, PyList, PyTuple};
 use crate::contact::{PyContactLaw, PyFourWay, PyImpedanceLaw, PySensors};
 use crate::control::{reference, PyPosition, PySmc};
 use crate::convert::{
-    arg_class, arg_int, arg_opt_class, arg_opt_dict, arg_opt_int, arg_opt_wall, arg_real, real_rows, real_vec,
+    arg_class, arg_int, arg_opt_class, arg_opt_dict, arg_opt_int, arg_opt_wall, arg_real, real_rows, real_vec_max,
     type_name, wall_from,
 };
 use crate::errors::{input_error, type_error, IntoPyResult};
@@ -111,13 +111,10 @@ fn agree(n: &mut Size, len: usize, name: &'static str) -> PyResult<()> {
     }
 }
 
-/// The items of a per-run sequence (a list or tuple, not text or a mapping).
-fn sequence<'py>(obj: &Bound<'py, PyAny>) -> Option<Vec<Bound<'py, PyAny>>> {
-    if obj.is_instance_of::<PyList>() || obj.is_instance_of::<PyTuple>() {
-        obj.try_iter().ok()?.collect::<PyResult<Vec<_>>>().ok()
-    } else {
-        None
-    }
+/// The items of a per-run sequence (a list or tuple, not text or a
+/// mapping), at most [`MAX_RUNS`] of them; None for any other object.
+fn sequence<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Option<Vec<Bound<'py, PyAny>>>> {
+    crate::convert::list_items(obj, Some(name), MAX_RUNS)
 }
 
 /// `parse` of one value shared by all runs, or of each item of a sequence
@@ -132,7 +129,7 @@ fn per_run<'py, T>(
     if let Some(v) = parse(obj)? {
         return Ok(PerRun::Shared(v));
     }
-    let Some(items) = sequence(obj) else {
+    let Some(items) = sequence(obj, name)? else {
         return Err(type_error(format!(
             "argument '{name}': expected {what}, or a list of them (one per run), got {}",
             type_name(obj)
@@ -156,7 +153,7 @@ fn per_run<'py, T>(
 fn refs(obj: Option<&Bound<'_, PyAny>>, name: &'static str, size: &mut Size) -> PyResult<Option<PerRun<Reference>>> {
     let Some(o) = obj else { return Ok(None) };
     let one = |x: &Bound<'_, PyAny>| -> PyResult<Option<Reference>> {
-        if sequence(x).is_some() {
+        if x.is_instance_of::<PyList>() || x.is_instance_of::<PyTuple>() {
             Ok(None)
         } else {
             reference(x, name).map(Some)
@@ -172,7 +169,8 @@ fn overrides(obj: Option<&Bound<'_, PyDict>>, name: &'static str, n: &mut Size) 
     for (k, v) in d.iter() {
         let key: String =
             k.extract().map_err(|_| type_error(format!("argument '{name}': keys must be parameter names")))?;
-        let vals = real_vec(&v, Some(&format!("{name}[{key:?}]")))?;
+        // At most one value per run: checked before the values are copied.
+        let vals = real_vec_max(&v, Some(&format!("{name}[{key:?}]")), MAX_RUNS)?;
         agree(n, vals.len(), name)?;
         out.push((key, vals));
     }
@@ -345,25 +343,20 @@ impl Calls {
     }
 
     /// A `PneuctlWarning` when a position reference leaves the stroke
-    /// (once per call, for the first run whose reference does).
-    fn warn_stroke(&self, py: Python<'_>, base: &Params) -> PyResult<()> {
-        let Some(x) = &self.x_ref else { return Ok(()) };
+    /// (once per call, for the first run whose reference does); whether it
+    /// warned.
+    fn warn_stroke(&self, py: Python<'_>, base: &Params) -> PyResult<bool> {
+        let Some(x) = &self.x_ref else { return Ok(false) };
         let h = base.half_stroke();
         for (i, r) in x.iter().enumerate() {
             let (lo, hi) = r.range();
             if lo < -h || hi > h {
                 let run = if matches!(x, PerRun::Each(_)) { format!(" (run {i})") } else { String::new() };
-                let msg = format!(
-                    "x_ref{run} reaches [{}, {}] m, outside the stroke [-{2}, {2}] m: the piston will run into an end \
-                     stop (mm given as m?)",
-                    pneuctl_core::error::g(lo),
-                    pneuctl_core::error::g(hi),
-                    pneuctl_core::error::g(h)
-                );
-                return crate::errors::warn(py, &msg);
+                crate::errors::warn_stroke(py, &format!("x_ref{run}"), [lo, hi], h, false)?;
+                return Ok(true);
             }
         }
-        Ok(())
+        Ok(false)
     }
 }
 
@@ -404,7 +397,7 @@ fn parse<'py>(
             if let Ok(v) = crate::convert::real(o, "valve_time_constant") {
                 PerRun::Shared(Some(v))
             } else {
-                let v = real_vec(o, Some("valve_time_constant"))?;
+                let v = real_vec_max(o, Some("valve_time_constant"), MAX_RUNS)?;
                 agree(size, v.len(), "valve_time_constant")?;
                 PerRun::Each(v.into_iter().map(Some).collect())
             }
@@ -520,12 +513,82 @@ pub fn simulate<'py>(
     calls.valve_tau = PerRun::Shared(valve_time_constant);
     calls.fidelity = PerRun::Shared(fidelity.map_or_else(Fidelity::default, |f| f.get().inner));
     calls.states = state.map(|s| crate::convert::state(s).map(|s| [s.to_array()])).transpose()?.map(Vec::from);
-    calls.warn_stroke(py, &params.0)?;
+    let slipped = calls.warn_stroke(py, &params.0)?;
     let s = calls.setup(&params.0, 0)?;
+    warn_duration(py, s.duration, s.dt_control)?;
     let dt_sample = s.dt_control * s.record_every.max(1) as f64;
     let slot = Mutex::new(None);
     let tr = py.detach(|| simulate_polled(&s, &mut || signals_ok(&slot)));
-    trace_dict(py, tr.map_err(|e| interrupted(e, &slot))?, dt_sample)
+    let tr = tr.map_err(|e| interrupted(e, &slot))?;
+    if let Some(msg) = band_slip(&tr.k_d, &tr.k_min, &tr.k_max).filter(|_| !slipped && tracks(&s)) {
+        crate::errors::warn(py, &msg)?;
+    }
+    trace_dict(py, tr, dt_sample)
+}
+
+/// Longest plausible run, s of simulated time: the project's runs last
+/// seconds; a duration past this is most likely milliseconds given as
+/// seconds (6000 for 6 s is six million samples at 1 kHz).
+pub const DURATION_PLAUSIBLE: f64 = 1000.0;
+
+/// A `PneuctlWarning` for a run longer than [`DURATION_PLAUSIBLE`].
+fn warn_duration(py: Python<'_>, duration: f64, dt_control: f64) -> PyResult<()> {
+    use pneuctl_core::error::g;
+    if duration > DURATION_PLAUSIBLE {
+        let msg = format!(
+            "duration = {} s is {} controller samples, more than {} s of simulated time: ms given as s?",
+            g(duration),
+            g((duration / dt_control).round()),
+            g(DURATION_PLAUSIBLE)
+        );
+        return crate::errors::warn(py, &msg);
+    }
+    Ok(())
+}
+
+/// Whether run `s` follows a stiffness demand (an independent-valve
+/// controller in mode "track"; the other modes and the 4-way valve set no
+/// k_d of the user's).
+fn tracks(s: &Setup) -> bool {
+    matches!(&s.ctrl, Inner::Independent(c) if c.mode() == Mode::Track)
+}
+
+/// The likely slip behind a stiffness demand outside the feasible band at
+/// every recorded sample (`k_d`, `k_min`, `k_max` of one run, N/m): the
+/// controller then only ever clamps it to the band, so the demand is most
+/// likely in the wrong unit or beyond this actuator. None when the demand
+/// was inside the band at least once, or there is no band (NaN: a 4-way
+/// valve, or the min/max stiffness modes' k_d) or no sample.
+fn band_slip(k_d: &[f64], k_min: &[f64], k_max: &[f64]) -> Option<String> {
+    use pneuctl_core::error::g;
+    let n = k_d.len().min(k_min.len()).min(k_max.len());
+    if n == 0 {
+        return None;
+    }
+    let (mut d_lo, mut d_hi, mut b_lo, mut b_hi) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    for i in 0..n {
+        let (d, lo, hi) = (k_d[i], k_min[i], k_max[i]);
+        // NaN anywhere (no band, no demand) or the demand inside: no slip.
+        if !(d.is_finite() && lo.is_finite() && hi.is_finite()) || (d >= lo && d <= hi) {
+            return None;
+        }
+        (d_lo, d_hi, b_lo, b_hi) = (d_lo.min(d), d_hi.max(d), b_lo.min(lo), b_hi.max(hi));
+    }
+    let slip = if d_lo > b_hi {
+        "above anything this actuator reaches on this run (the band rises with the chamber pressures)"
+    } else if d_hi < b_lo {
+        "below anything this actuator reaches on this run: kN/m given as N/m?"
+    } else {
+        "outside it whenever it was demanded"
+    };
+    Some(format!(
+        "k_d (within [{}, {}] N/m) was outside the feasible stiffness band [k_min, k_max] (within [{}, {}] N/m) at \
+         every recorded sample, so the controller only ever clamped it to the band: {slip}",
+        g(d_lo),
+        g(d_hi),
+        g(b_lo),
+        g(b_hi)
+    ))
 }
 
 /// The SIMD path a batch takes: `simd` if given (a name, see
@@ -564,6 +627,12 @@ pub fn simd_paths(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     }
     d.set_item("runs", runs)?;
     Ok(d)
+}
+
+/// The cores this process may run on (1 if unknown): the most worker
+/// threads a batch starts.
+pub(crate) fn available_cores() -> usize {
+    std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
 }
 
 /// [`crate::convert::arg_opt_real`], named for `simulate`'s valve lag.
@@ -644,13 +713,13 @@ pub fn simulate_batch<'py>(
         &mut size,
     )?;
     if let Some(o) = states {
-        let r = real_rows::<4>(o, "states")?;
+        let r = real_rows::<4>(o, "states", MAX_RUNS)?;
         agree(&mut size, r.len(), "states")?;
         calls.states = Some(r);
     }
     for (o, name, slot) in [(k, "k", &mut calls.k), (phi, "phi", &mut calls.phi)] {
         if let Some(o) = o {
-            let r = real_rows::<2>(o, name)?;
+            let r = real_rows::<2>(o, name, MAX_RUNS)?;
             agree(&mut size, r.len(), name)?;
             *slot = Some(r);
         }
@@ -670,7 +739,7 @@ pub fn simulate_batch<'py>(
         (Some(_), Some(_)) => return Err(input_error("give wall (shared) or walls (per run), not both")),
         (w, None) => PerRun::Shared(w),
         (None, Some(o)) => {
-            let a = crate::convert::real_array(o, Some("walls"))?;
+            let a = crate::convert::real_array_max(o, Some("walls"), MAX_RUNS * 5)?;
             let shape = a.shape().to_vec();
             let cols = match shape[..] {
                 [_, c] if c == 3 || c == 5 => c,
@@ -681,7 +750,7 @@ pub fn simulate_batch<'py>(
                     )))
                 }
             };
-            let flat = real_vec(&a.reshape([shape[0] * cols])?.into_any(), Some("walls"))?;
+            let flat = real_vec_max(&a.reshape([shape[0] * cols])?.into_any(), Some("walls"), MAX_RUNS * 5)?;
             agree(&mut size, shape[0], "walls")?;
             let mut each = Vec::with_capacity(shape[0]);
             for (i, row) in flat.chunks_exact(cols).enumerate() {
@@ -693,20 +762,19 @@ pub fn simulate_batch<'py>(
     if let Some(o) = seeds {
         // An integer array as Python ints: through the float intake a seed
         // above 2**53 would lose its low bits (and the run its noise).
+        crate::convert::check_len(o, Some("seeds"), MAX_RUNS)?;
         let listed = match o.getattr("dtype").and_then(|d| d.getattr("kind")).map(|k| k.to_string()) {
             Ok(kind) if kind == "i" || kind == "u" => Some(o.call_method0("tolist")?),
             _ => None,
         };
         let o = listed.as_ref().unwrap_or(o);
-        let items = sequence(o).map_or_else(
-            || {
-                let a = crate::convert::real_array(o, Some("seeds"))?;
-                a.try_iter()?.collect::<PyResult<Vec<_>>>()
-            },
-            Ok,
-        );
+        let items = match sequence(o, "seeds")? {
+            Some(items) => Ok(items),
+            None => crate::convert::real_array_max(o, Some("seeds"), MAX_RUNS)
+                .and_then(|a| a.try_iter()?.collect::<PyResult<Vec<_>>>()),
+        };
         let items = items.map_err(|_| type_error("argument 'seeds': expected a sequence of integer seeds"))?;
-        let mut v = Vec::with_capacity(items.len());
+        let mut v = crate::convert::try_vec(items.len(), Some("seeds"))?;
         for item in &items {
             // A float array from the intake holds whole numbers: take them as ints.
             let as_int = match item.extract::<f64>() {
@@ -743,7 +811,10 @@ pub fn simulate_batch<'py>(
     let probe = calls.probe(&params.0)?;
     let t_len = probe.recorded(probe.check().py()?);
     check_batch_size(count, count.saturating_mul(t_len), calls.record_every).py()?;
-    calls.warn_stroke(py, &params.0)?;
+    // One warning per slip: a reference past the stroke puts the piston on
+    // an end stop, whose stiffness band then says nothing more.
+    let slipped = calls.warn_stroke(py, &params.0)?;
+    warn_duration(py, calls.duration, calls.dt_control)?;
     let mut setups = Vec::with_capacity(count);
     for i in 0..count {
         setups.push(calls.setup(&params.0, i).map_err(in_run(i))?);
@@ -752,8 +823,11 @@ pub fn simulate_batch<'py>(
     // The fidelity columns, for every run, when any run has an option on.
     let extended = setups.iter().any(|s| !s.fidelity.is_off());
     let temps: Vec<f64> = setups.iter().map(|s| s.plant.t).collect();
-    let mut out = Stacked::zeros(setups.len(), t_len, extended);
+    let mut out = Stacked::zeros(setups.len(), t_len, extended)?;
     let mut rows = out.rows(&temps);
+    // No more threads than runs or cores: more would only wait (1,024
+    // threads for 4 runs started about 880 OS threads).
+    let threads = threads.map(|t| t.min(count).min(available_cores()));
     let go = AtomicBool::new(true);
     let slot = Mutex::new(None);
     let results = py.detach(|| {
@@ -767,6 +841,12 @@ pub fn simulate_batch<'py>(
     }
     for (i, r) in results.into_iter().enumerate() {
         r.py().map_err(in_run(i))?;
+    }
+    for i in (0..count).filter(|&i| !slipped && tracks(&setups[i])) {
+        if let Some(msg) = band_slip(out.column("k_d", i), out.column("k_min", i), out.column("k_max", i)) {
+            crate::errors::warn(py, &format!("run {i}: {msg}"))?;
+            break;
+        }
     }
     out.into_dict(py, dt_sample)
 }
@@ -810,16 +890,27 @@ struct RunRows<'a> {
 
 impl Stacked {
     /// Zeroed buffers (the allocator maps zero pages lazily: the pages are
-    /// first touched by the worker that fills them).
-    fn zeros(n: usize, t: usize, extended: bool) -> Self {
-        Self {
-            n,
-            t,
-            f64s: F64_COLUMNS.iter().map(|_| vec![0.0; n * t]).collect(),
-            bools: BOOL_COLUMNS.iter().map(|_| vec![false; n * t]).collect(),
-            ext: if extended { EXT_COLUMNS.iter().map(|_| vec![0.0; n * t]).collect() } else { Vec::new() },
-            finals: vec![0.0; n * 4],
+    /// first touched by the worker that fills them), allocated fallibly: a
+    /// `MemoryError` when they do not fit (a memory-capped worker), never
+    /// an abort.
+    fn zeros(n: usize, t: usize, extended: bool) -> PyResult<Self> {
+        fn zeroed<T: Clone + Default>(len: usize) -> PyResult<Vec<T>> {
+            let mut v = crate::convert::try_vec(len, Some("duration"))?;
+            v.resize(len, T::default());
+            Ok(v)
         }
+        let cells = n.saturating_mul(t);
+        let f64s = F64_COLUMNS.iter().map(|_| zeroed(cells)).collect::<PyResult<_>>()?;
+        let bools = BOOL_COLUMNS.iter().map(|_| zeroed(cells)).collect::<PyResult<_>>()?;
+        let ext =
+            if extended { EXT_COLUMNS.iter().map(|_| zeroed(cells)).collect::<PyResult<_>>()? } else { Vec::new() };
+        Ok(Self { n, t, f64s, bools, ext, finals: zeroed(n.saturating_mul(4))? })
+    }
+
+    /// Run `i`'s recorded samples of the f64 column `name`.
+    fn column(&self, name: &str, i: usize) -> &[f64] {
+        let j = F64_COLUMNS.iter().position(|c| *c == name).unwrap_or(0);
+        self.f64s.get(j).and_then(|c| c.get(i * self.t..(i + 1) * self.t)).unwrap_or(&[])
     }
 
     /// Each run's disjoint rows, in run order (`temps`: each run's plant T).

@@ -13,7 +13,7 @@ use pneuctl_core::vecenv::{
     flag, Autoreset, DemandSpec, EnvSpec, Kind, Randomize, StepBuffers, Target, Task, VecEnv, OBS_BOUND,
 };
 use pyo3::prelude::*;
-use pyo3::types::{PyBytes, PyDict, PyList, PyTuple};
+use pyo3::types::{PyBytes, PyDict, PyTuple};
 
 use crate::contact::PySensors;
 use crate::control::PySmc;
@@ -102,9 +102,7 @@ fn action_pair(obj: &Bound<'_, PyAny>) -> PyResult<[f64; 2]> {
 
 /// A seed list: one int or None per environment.
 fn seeds(obj: &Bound<'_, PyAny>, n: usize) -> PyResult<Vec<Option<u64>>> {
-    let items: Vec<Bound<'_, PyAny>> = if obj.is_instance_of::<PyList>() || obj.is_instance_of::<PyTuple>() {
-        obj.try_iter()?.collect::<PyResult<_>>()?
-    } else {
+    let Some(items) = crate::convert::list_items(obj, Some("seeds"), n)? else {
         return Err(type_error(format!("argument 'seeds': expected a list of int or None, got {}", type_name(obj))));
     };
     if items.len() != n {
@@ -310,21 +308,7 @@ impl PyEnvBatch {
         let mut v = self.batch()?;
         let (n, d) = (v.len(), v.obs_dim());
         let seeds = self::seeds(seeds, n)?;
-        let mask = mask
-            .filter(|m| !m.is_none())
-            .map(|m| {
-                let a: Vec<bool> = match m.cast::<PyArray1<bool>>() {
-                    Ok(arr) => arr.to_vec()?,
-                    Err(_) => m.extract().map_err(|_| {
-                        type_error(format!("argument 'mask': expected a bool array or list, got {}", type_name(m)))
-                    })?,
-                };
-                if a.len() != n {
-                    return Err(input_error(format!("argument 'mask': expected {n} entries, got {}", a.len())));
-                }
-                Ok(a)
-            })
-            .transpose()?;
+        let mask = mask.filter(|m| !m.is_none()).map(|m| crate::convert::bools(m, "mask", n)).transpose()?;
         let mut obs = vec![0.0f32; n * d];
         v.reset(&seeds, mask.as_deref(), &mut obs).py()?;
         v.observe(&mut obs).py()?;
