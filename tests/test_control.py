@@ -365,3 +365,54 @@ def test_unit_slips_in_demands_and_durations_warn() -> None:
     # a 4-way valve): silent
     pc.simulate(P, c, duration=0.2, x_ref=0.0, k_ref=pc.Reference.steps([0.1], [5e4], initial=6000.0))
     pc.simulate(P, pc.FourWayForceController(P), duration=0.2, f_ref=20.0)
+
+
+def _documented_nans() -> set[str]:
+    """The result fields docs/data.md's "NaN by design" table lists."""
+    import pathlib
+    import re
+
+    text = (pathlib.Path(__file__).parent.parent / "docs" / "data.md").read_text()
+    table = text.split("### NaN by design", 1)[1].split("\n## ", 1)[0]
+    names: set[str] = set()
+    for row in table.splitlines():
+        if row.startswith("| ") and not row.startswith(("| Result", "| ---")):
+            first = row.split("|")[1]
+            names |= {a or b for a, b in re.findall(r'`(?:metrics\(\)\["(\w+)"\]|(\w+))`', first)}
+    return names
+
+
+def test_every_nan_a_result_holds_is_the_documented_one() -> None:
+    # k_min/k_max with a FourWayForceController and rms_k_rel in the min/max stiffness modes were NaN
+    # undocumented: the docs' table now lists each NaN, and the runs hold exactly those.
+    x = pc.Reference.sine(0.02, 1.0)
+    wall = (0.0, 1e5, 10.0)
+    law = pc.ContactForceLaw(50.0, 900.0)
+    runs = {
+        ("track", "position"): (pc.SlidingModeController(P), {"x_ref": x, "k_ref": 6000.0}),
+        ("track", "force"): (pc.SlidingModeController(P), {"f_ref": 20.0, "k_ref": 6000.0}),
+        ("track", "law"): (pc.SlidingModeController(P), {"force_law": law, "wall": wall, "k_ref": 6000.0}),
+        ("min", "position"): (pc.SlidingModeController(P, mode="min_stiffness"), {"x_ref": x}),
+        ("max", "force"): (pc.SlidingModeController(P, mode="max_stiffness"), {"f_ref": 20.0}),
+        ("4way", "position"): (pc.FourWayForceController(P), {"x_ref": x}),
+        ("4way", "force"): (pc.FourWayForceController(P), {"f_ref": 20.0}),
+    }
+    expected = {
+        ("track", "position"): set(),
+        ("track", "force"): {"x_d", "rms_x", "max_x"},
+        ("track", "law"): {"x_d", "rms_x", "max_x"},
+        ("min", "position"): {"rms_k_rel"},
+        ("max", "force"): {"x_d", "rms_x", "max_x", "rms_k_rel"},
+        ("4way", "position"): {"k_min", "k_max", "rms_k_rel"},
+        ("4way", "force"): {"x_d", "k_min", "k_max", "rms_x", "max_x", "rms_k_rel"},
+    }
+    seen: set[str] = set()
+    for key, (ctrl, kw) in runs.items():
+        r = pc.simulate(P, ctrl, duration=1.5, **kw)
+        nan_cols = {k for k, v in r.arrays().items() if v.dtype.kind == "f" and np.any(np.isnan(v))}
+        # a column is NaN throughout or not at all
+        assert all(np.all(np.isnan(r.arrays()[k])) for k in nan_cols), key
+        nan_metrics = {k for k, v in r.metrics().items() if isinstance(v, float) and math.isnan(v)}
+        assert nan_cols | nan_metrics == expected[key], key
+        seen |= nan_cols | nan_metrics
+    assert seen == _documented_nans()
