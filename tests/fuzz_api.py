@@ -1,5 +1,6 @@
 """A generic fuzzer of pneuctl's public API (used by tests/test_fuzz.py; run
-it alone for long campaigns: ``python tests/fuzz_api.py --calls 1000000``).
+it alone for long campaigns: ``python tests/fuzz_api.py --calls 1000000``;
+docs/data.md, "Hostile input: the fuzzer").
 
 It introspects the signature of every public callable (the functions of
 ``pneuctl.__all__``, the constructors and methods of its classes, the
@@ -7,7 +8,13 @@ property setters), builds one valid call from a table of valid values by
 argument name, then replaces arguments with hostile values: NaN, inf, -0.0,
 subnormals, 1e308, 2**64, numpy scalars, 0-d and misaligned arrays, bools,
 strings, None, complex numbers, objects whose ``__float__`` raises or
-re-enters the library. Each call must either return results with no
+re-enters the library, objects whose ``__len__`` lies, broadcast
+(zero-stride) views of huge shapes, ``np.matrix`` and masked arrays. The
+Python layers' callables (sweep helpers, interop, gym, result methods) are
+fuzzed too, each in its group (``--only``); every class is also restored
+from pickles with mutated fields (``mutate_pickles``), and memory-hungry
+calls run in a worker capped by ``RLIMIT_AS`` (``capped``). Each call must
+either return results with no
 non-finite number in them (but for the documented NaN columns of a trace),
 or raise a ``pneuctl.PneuctlError`` (or the hostile object's own
 exception). Anything else (another exception, a non-finite number, a
@@ -17,9 +24,14 @@ crash) is a finding.
 from __future__ import annotations
 
 import argparse
+import importlib
 import inspect
 import math
+import pickle
 import random
+import signal
+import struct
+import subprocess
 import sys
 import time
 import warnings
@@ -30,6 +42,19 @@ from typing import Any
 import numpy as np
 
 import pneuctl as pc
+
+
+class CallTimeout(BaseException):
+    """Raised (by SIGALRM) in a call that outlived ``CALL_SECONDS``: unbounded work."""
+
+
+#: Longest a call may run in a worker (``isolated``), s: past it the call is a finding (work that should have
+#: been refused before it started). 0: no limit (the in-process runs of the CI test).
+CALL_SECONDS = 0.0
+
+
+def _alarm(signum: int, frame: Any) -> None:
+    raise CallTimeout
 
 
 class HostileError(Exception):
@@ -71,6 +96,30 @@ def misaligned(n: int = 4, value: float = 3e5) -> np.ndarray:
     return a
 
 
+class LyingLength:
+    """A sequence whose ``__len__`` claims far more items than it has (3)."""
+
+    def __init__(self, claimed: int = 10**18) -> None:
+        self.claimed = claimed
+
+    def __len__(self) -> int:
+        return self.claimed
+
+    def __getitem__(self, i: int) -> float:
+        if i < 3:
+            return 0.0
+        raise IndexError(i)
+
+    def __repr__(self) -> str:
+        return f"LyingLength({self.claimed})"
+
+
+def _matrix() -> Any:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PendingDeprecationWarning)  # numpy's, about np.matrix itself
+        return np.matrix([[3e5, 2e5]])
+
+
 P = pc.ActuatorParams()
 REST = (0.0, 0.0, 3e5, 3e5)
 
@@ -83,6 +132,16 @@ HOSTILE: list[Any] = [
     np.zeros((2, 2)), np.array([1 + 2j]), np.complex128(1.0), 1j,
     "3", "", b"\x01\x02", None, [], [math.nan], [1.0, 2.0, 3.0], (0.0, 0.0, 3e5), {"a": 1}, object(),
     RaisingFloat(), ReentrantFloat(0.01), ReentrantFloat(math.nan),
+    # sizes that lie or would expand (none may be trusted to size an allocation)
+    LyingLength(), LyingLength(2**70), np.broadcast_to(3e5, (10**9,)), np.broadcast_to(REST, (10**9, 4)),
+    # ndarray subclasses and more subnormal / tiny positives (divided by somewhere?)
+    _matrix(), np.ma.masked_array([3e5, 2e5], mask=[False, True]), 1e-310, 2.2250738585072014e-308, 1e-320,
+]
+
+#: The hostile values a memory-capped worker gets (sizes and counts: what allocates).
+MEMORY_HOSTILE: list[Any] = [
+    LyingLength(), LyingLength(2**62), np.broadcast_to(3e5, (10**9,)), np.broadcast_to(REST, (10**9, 4)),
+    np.broadcast_to(0.0, (3 * 10**8,)), np.broadcast_to(1.0, (10**8, 2)), 10**10, 2**62, 10**6,
 ]
 
 
@@ -116,7 +175,19 @@ VALID: dict[str, Any] = {
     "tube_length": 0.3, "tube_diameter": 4e-3, "tube_delay": True, "tube_resistance": True, "tube_segments": 4,
     "kv": 1.0, "cv": 1.0, "qn": 100.0, "b": 0.3, "m": 0.5,
     "FidelityPlant.fidelity": pc.Fidelity.full_plant(P), "FidelityPlant.dt": 1e-4,
+    # the Python layers
+    "run_seeds.seed": 1, "run_seeds.start": 0, "run_seeds.stop": 4, "chunk_bounds.n_runs": 10,
+    "chunk_bounds.chunk_size": 3, "controller": pc.SlidingModeController(P), "outer": None, "name": "fuzz",
+    "x_ref": 0.0, "k_ref": 6000.0, "f_ref": None, "substeps": 10, "dt_control": 1e-3, "valve_input": "area",
+    "action": np.zeros(2, dtype=np.float32), "actions": np.zeros((2, 2), dtype=np.float32), "num_envs": 2,
+    "index": 0, "options": None, "render_mode": None,
 }
+
+#: The gym environments' options (keywords of their constructors), each fuzzed in turn.
+GYM_OPTIONS = ("task", "reference", "reference_amplitude", "reference_freq", "x_wall", "k_env", "zeta_env", "f_c",
+               "initial_x", "dt_control", "substeps", "max_episode_steps", "sensors", "valve_time_constant",
+               "randomize", "error_scale", "action_cost", "termination_penalty", "controller", "control_per_step",
+               "action", "force_range", "stiffness_range", "force_rate", "stiffness_rate", "simd")
 
 #: simulate's and simulate_batch's valid keywords (tiny runs).
 SIM = {"duration": 0.01, "x_ref": 0.0, "k_ref": 6000.0}
@@ -158,12 +229,20 @@ def finite_everywhere(obj: Any, path: str = "result") -> str | None:
 
 @dataclass
 class Target:
-    """One public callable: how to build it fresh and call it."""
+    """One public callable: how to build it fresh and call it, and the
+    group it belongs to ("core": the Rust binding's classes and functions;
+    "sweep", "interop", "gym", "results": the Python layers)."""
 
     name: str
     make: Callable[[], Callable[..., Any]]
     params: list[inspect.Parameter]
     valid: dict[str, Any]
+    group: str = "core"
+
+
+#: The groups of callables, in the order they are reported ("physics": the
+#: Python wrappers of pneuctl.physics over the binding's functions).
+GROUPS = ("core", "physics", "sweep", "interop", "gym", "results")
 
 
 def _signature(f: Callable[..., Any]) -> list[inspect.Parameter]:
@@ -264,12 +343,85 @@ def targets() -> list[Target]:
         valid = {"params": P, "controller": pc.SlidingModeController(P)} | SIM
         if name != "simulate":
             valid["n"] = 2
-        out.append(Target(name, lambda f=f: f, params, valid))
+        group = "sweep" if name == "sweep" else "core"
+        if name == "sweep":
+            valid["progress"] = False
+        out.append(Target(name, lambda f=f: f, params, valid, group))
         # the same on the full plant, the controller inverting its ISO 6358 valve
         full = pc.Fidelity.full_plant(P)
         ctrl = pc.SlidingModeController(P, iso6358=full.options()["iso6358"], deadband=0.01)
         out.append(Target(f"{name}[full plant]", lambda f=f: f, params,
-                          valid | {"controller": ctrl, "fidelity": full}))
+                          valid | {"controller": ctrl, "fidelity": full}, group))
+    for t in out:
+        if t.name.startswith(("SimResult.", "BatchResult.", "SweepResult.")):
+            t.group = "results"
+        elif getattr(getattr(pc, t.name, None), "__module__", "") == "pneuctl.physics":
+            t.group = "physics"
+    return out + python_layer_targets()
+
+
+def python_layer_targets() -> list[Target]:
+    """The Python layers' callables: the sweep helpers, the interop
+    functions, the gym environments and the results' methods."""
+    out: list[Target] = []
+    sw = importlib.import_module("pneuctl.sweep")
+    for name in ("run_seeds", "chunk_bounds"):
+        f = getattr(sw, name)
+        params = _signature(f)
+        out.append(Target(f"sweep.{name}", lambda f=f: f, params, _valid_for(name, params), "sweep"))
+    try:
+        io = importlib.import_module("pneuctl.interop")
+    except ImportError:  # python-control is optional
+        io = None
+    if io is not None:
+        valid = {"plant_nlsys": {"params": P}, "plant_dsys": {"params": P},
+                 "controller_nlsys": {"controller": pc.SlidingModeController(P)},
+                 "closed_loop_nlsys": {"params": P, "controller": pc.SlidingModeController(P), "x_ref": 0.0,
+                                       "k_ref": 6000.0}}
+        for name in io.__all__:
+            f = getattr(io, name)
+            out.append(Target(f"interop.{name}", lambda f=f: f, _signature(f), valid[name], "interop"))
+    try:
+        gym = importlib.import_module("pneuctl.gym")
+    except ImportError:  # gymnasium is optional
+        gym = None
+    if gym is not None:
+        kw = inspect.Parameter.KEYWORD_ONLY
+        options = [inspect.Parameter(o, kw) for o in GYM_OPTIONS]
+        for name in ("CylinderEnv", "ForceStiffnessEnv"):
+            cls = getattr(gym, name)
+            out.append(Target(f"gym.{name}", lambda c=cls: c, options, {}, "gym"))
+
+            def env(c: Any = cls) -> Any:
+                e = c()
+                e.reset(seed=0)
+                return e
+
+            out.append(Target(f"gym.{name}.step", lambda e=env: e().step,
+                              [inspect.Parameter("action", inspect.Parameter.POSITIONAL_ONLY)],
+                              {"action": np.zeros(2, dtype=np.float32)}, "gym"))
+            out.append(Target(f"gym.{name}.reset", lambda c=cls: c().reset,
+                              [inspect.Parameter("seed", kw), inspect.Parameter("options", kw)], {}, "gym"))
+        for name in ("CylinderVectorEnv", "ForceStiffnessVectorEnv"):
+            cls = getattr(gym, name)
+            out.append(Target(f"gym.{name}", lambda c=cls: c,
+                              [inspect.Parameter("num_envs", inspect.Parameter.POSITIONAL_OR_KEYWORD), *options],
+                              {"num_envs": 2}, "gym"))
+
+            def venv(c: Any = cls) -> Any:
+                e = c(2)
+                e.reset(seed=0)
+                return e
+
+            out.append(Target(f"gym.{name}.step", lambda e=venv: e().step,
+                              [inspect.Parameter("actions", inspect.Parameter.POSITIONAL_ONLY)],
+                              {"actions": np.zeros((2, 2), dtype=np.float32)}, "gym"))
+    batch = pc.simulate_batch(P, pc.SlidingModeController(P), n=2, **SIM)
+    out.append(Target("BatchResult[]", lambda: batch.__getitem__,
+                      [inspect.Parameter("index", inspect.Parameter.POSITIONAL_ONLY)], {"index": 0}, "results"))
+    run = pc.simulate(P, pc.SlidingModeController(P), **SIM)
+    out.append(Target("SimResult.plot", lambda: run.plot, [inspect.Parameter("path", inspect.Parameter.KEYWORD_ONLY)],
+                      {}, "results"))
     return out
 
 
@@ -326,22 +478,37 @@ def valid_call_fails(t: Target) -> str | None:
     return None
 
 
-def call(t: Target, args: dict[str, Any]) -> str | None:
-    """Call target t with args: the finding, or None if it behaved."""
-    f = t.make()
-    me = getattr(f, "__self__", None)
-    args = {k: (ReentrantFloat(v.value, me) if isinstance(v, ReentrantFloat) else v) for k, v in args.items()}
-    pos = [p for p in t.params if p.kind == p.POSITIONAL_ONLY]
+def call(t: Target, args: dict[str, Any], memory_ok: bool = False) -> str | None:
+    """Call target t with args: the finding, or None if it behaved
+    (``memory_ok``: a MemoryError is an answer too, in a memory-capped worker)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", pc.PneuctlWarning)  # unit-slip warnings are expected here
         try:
-            result = _invoke(f, pos, args)
+            f = t.make()
+        except Exception as e:
+            return f"building the target failed: {type(e).__name__}: {e}"
+        me = getattr(f, "__self__", None)
+        args = {k: (ReentrantFloat(v.value, me) if isinstance(v, ReentrantFloat) else v) for k, v in args.items()}
+        pos = [p for p in t.params if p.kind == p.POSITIONAL_ONLY]
+        if CALL_SECONDS:
+            signal.signal(signal.SIGALRM, _alarm)
+            signal.setitimer(signal.ITIMER_REAL, CALL_SECONDS)
+        try:
+            try:
+                result = _invoke(f, pos, args)
+            finally:
+                if CALL_SECONDS:
+                    signal.setitimer(signal.ITIMER_REAL, 0.0)
+        except CallTimeout:
+            return f"still running after {CALL_SECONDS:g} s (work not refused before it started)"
         except pc.PneuctlError:
             return None
         except HostileError:
             return None
+        except MemoryError as e:
+            return None if memory_ok else f"MemoryError: {e}"
         except Exception as e:
-            return f"{type(e).__name__}: {e}"
+            return f"{type(e).__name__}: {str(e)[:300]}"
     bad = finite_everywhere(result)
     return f"non-finite number at {bad}" if bad else None
 
@@ -392,38 +559,199 @@ def cases(ts: list[Target], rng: random.Random, budget: int) -> Iterator[tuple[T
         n += 1
 
 
-def run(budget: int, seed: int = 0, progress: bool = False) -> tuple[int, list[str]]:
-    """Run about ``budget`` calls; the number made and the findings."""
-    ts = targets()
+def _shown(t: Target, args: dict[str, Any]) -> dict[str, Any]:
+    """The arguments of a call that differ from the valid call (arrays by shape)."""
+    return {k: (v if not isinstance(v, np.ndarray) else f"{type(v).__name__}{v.shape}") for k, v in args.items()
+            if t.valid.get(k, "<none>") is not v}
+
+
+def run(budget: int, seed: int = 0, progress: bool = False, groups: tuple[str, ...] = GROUPS,
+        trace: bool = False) -> tuple[int, list[str]]:
+    """Run about ``budget`` calls on the targets of ``groups``; the number
+    made and the findings, each "[group] name(args): what came out"
+    (``trace``: print each call before making it, so that a worker that
+    dies names the call that killed it; see ``isolated``)."""
+    ts = [t for t in targets() if t.group in groups]
     rng = random.Random(seed)
     findings: list[str] = []
     calls = 0
     t0 = time.perf_counter()
     for t, args in cases(ts, rng, budget):
+        if trace:
+            print(f"CALL [{t.group}] {t.name}({_shown(t, args)})", flush=True)
         bad = call(t, args)
         calls += 1
         if bad:
-            shown = {k: (v if not isinstance(v, np.ndarray) else f"array{v.shape}") for k, v in args.items()
-                     if t.valid.get(k, "<none>") is not v}
-            findings.append(f"{t.name}({shown}): {bad}")
+            findings.append(f"[{t.group}] {t.name}({_shown(t, args)}): {bad}")
+            if trace:
+                print(findings[-1], flush=True)
         if progress and calls % 20000 == 0:
             print(f"{calls} calls, {len(findings)} findings, {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+    if trace:
+        print(f"CALLS {calls}", flush=True)
     return calls, findings
+
+
+def _worker(body: str, gib: float | None = None, timeout: float = 3600.0) -> tuple[int, list[str]]:
+    """Run ``body`` (calls into this module, printing "CALL ..." before each
+    call, each finding, and "CALLS n" at the end) in a fresh interpreter,
+    its address space capped at ``gib`` GiB if given: the calls made and
+    the findings, with the worker's death (a signal: a segfault, an abort)
+    a finding that names the call it died in."""
+    pre = "import sys\n"
+    if gib is not None:
+        cap = int(gib * 2**30)
+        pre += f"import resource\nresource.setrlimit(resource.RLIMIT_AS, ({cap}, {cap}))\n"
+    pre += f"sys.path.insert(0, {str(__file__.rsplit('/', 1)[0])!r})\nimport fuzz_api\n"
+    out = subprocess.run([sys.executable, "-c", pre + body], capture_output=True, text=True, timeout=timeout,
+                         check=False)
+    lines = out.stdout.splitlines()
+    findings = [ln for ln in lines if ln.startswith("[")]
+    done = next((int(ln.split()[1]) for ln in lines if ln.startswith("CALLS ")), -1)
+    if done < 0:  # no "CALLS n": the worker died (a signal) or a traceback ended it
+        last = next((ln[5:] for ln in reversed(lines) if ln.startswith("CALL ")), "? (before the first call)")
+        group = last[1:last.index("]")] if last.startswith("[") else "core"
+        done = sum(ln.startswith("CALL ") for ln in lines)
+        findings.append(f"[{group}] the worker died (return code {out.returncode}) in {last}: "
+                        f"{out.stderr.strip()[-300:]}")
+    return done, findings
+
+
+def isolated(budget: int, seed: int, group: str) -> tuple[int, list[str]]:
+    """``run`` on one group in a worker process (a crash there is a finding, not the end of the campaign)."""
+    return _worker(f"fuzz_api.CALL_SECONDS = 10.0\nfuzz_api.run({budget}, {seed}, groups=({group!r},), trace=True)")
+
+
+#: Specials written over each 8-byte window of a pickled object's state.
+MUTATIONS = [struct.pack("<d", v) for v in (math.nan, math.inf, -1.0, 5e-324, 1e308, -1e308)] + [b"\xff" * 8]
+
+
+def _probe(obj: Any, cls: str, all_targets: list[Target]) -> str | None:
+    """Call a restored object's methods (their valid calls): the finding, or None."""
+    ts = [t for t in all_targets if t.name.startswith(f"{cls}.") and not t.name.endswith("=") and t.group == "core"]
+    for t in ts:
+        meth = t.name.split(".", 1)[1]
+        f = getattr(obj, meth, None)
+        if f is None or isinstance(inspect.getattr_static(type(obj), meth, None), staticmethod):
+            continue
+        probe = Target(t.name, lambda f=f: f, t.params, t.valid)
+        bad = call(probe, dict(t.valid))
+        if bad:
+            return f"{t.name} after restore: {bad}"
+    return None
+
+
+def mutate_pickles(step: int = 1, limit: int | None = None) -> tuple[int, list[str]]:
+    """Restore every pickled class with each 8-byte window of its state
+    overwritten by each of ``MUTATIONS`` (every ``step``-th offset, at most
+    ``limit`` restores per class), then call the restored object: a restore
+    must raise ``InputError`` or give an object whose calls behave. The
+    number of restores and the findings."""
+    findings: list[str] = []
+    n = 0
+    all_targets = targets()
+    for cls, mk in _instances().items():
+        obj = mk()
+        reduced = obj.__reduce__() if hasattr(type(obj), "__reduce__") else None
+        if not (isinstance(reduced, tuple) and len(reduced) == 2 and isinstance(reduced[1], tuple)
+                and reduced[1] and isinstance(reduced[1][-1], bytes)):
+            continue  # a Python dataclass: pickled by Python
+        restore, args = reduced
+        data = args[-1]
+        done = 0
+        for at in range(8, max(8, len(data) - 7), step):
+            for m in MUTATIONS:
+                if limit is not None and done >= limit:
+                    break
+                bad_bytes = data[:at] + m + data[at + 8:]
+                n += 1
+                done += 1
+                try:
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore", pc.PneuctlWarning)
+                        back = restore(*args[:-1], bad_bytes)
+                except pc.PneuctlError:
+                    continue
+                except Exception as e:
+                    findings.append(f"[core] {cls} restored from bytes mutated at {at}: {type(e).__name__}: {e}")
+                    continue
+                bad = _probe(back, cls, all_targets)
+                if bad:
+                    findings.append(f"[core] {cls} mutated at {at} ({m.hex()}): {bad}")
+        # and a pickle of it, through pickle itself
+        pickle.loads(pickle.dumps(obj))
+    return n, findings
+
+
+def capped(calls: int = 2000, gib: float = 8.0, seed: int = 0,
+           groups: tuple[str, ...] = ("core",)) -> tuple[int, list[str]]:
+    """Run memory-hungry calls (``MEMORY_HOSTILE`` in each argument of each
+    target of ``groups``) in a worker whose address space is capped at
+    ``gib`` GiB: each must return, or raise a PneuctlError or MemoryError;
+    the worker dying (a Rust allocation abort, a segfault) is a finding."""
+    return _worker(f"fuzz_api.CALL_SECONDS = 10.0\nfuzz_api._capped_main({calls}, {seed}, {groups!r})", gib=gib)
+
+
+def _capped_main(calls: int, seed: int, groups: tuple[str, ...]) -> None:
+    """The capped worker's loop (see ``capped``)."""
+    ts = [t for t in targets() if t.group in groups]
+    rng = random.Random(seed)
+    n = 0
+    work = [(t, p.name, h) for t in ts for p in t.params if p.kind != p.VAR_KEYWORD for h in MEMORY_HOSTILE]
+    rng.shuffle(work)
+    for t, name, h in work[:calls]:
+        args = {**t.valid, name: h}
+        print(f"CALL [{t.group}] {t.name}({_shown(t, args)})", flush=True)
+        bad = call(t, args, memory_ok=True)
+        n += 1
+        if bad:
+            print(f"[{t.group}] {t.name}({_shown(t, args)}): {bad}", flush=True)
+    print(f"CALLS {n}", flush=True)
+
+
+def report(findings: list[str], shown: int = 20) -> None:
+    """Print the findings grouped by layer, the count of each group first."""
+    for g in GROUPS:
+        mine = [f for f in findings if f.startswith(f"[{g}]")]
+        if mine:
+            print(f"{g}: {len(mine)} findings")
+            for f in mine[:shown]:
+                print("  ", f)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--calls", type=int, default=1_000_000)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--only", choices=GROUPS, action="append",
+                    help="fuzz only this group of callables (repeatable; default: all)")
+    ap.add_argument("--no-pickles", action="store_true", help="skip the mutated-pickle restores")
+    ap.add_argument("--no-capped", action="store_true", help="skip the memory-capped worker")
     args = ap.parse_args(argv)
-    broken = [e for t in targets() if (e := valid_call_fails(t))]
+    groups = tuple(args.only or GROUPS)
+    ts = [t for t in targets() if t.group in groups]
+    broken = [e for t in ts if (e := valid_call_fails(t))]
     for e in broken:
         print("valid call fails:", e)
-    calls, findings = run(args.calls, args.seed, progress=True)
-    print(f"{calls} calls, {len(targets())} callables, {len(findings)} findings")
-    for f in findings[:50]:
-        print(" ", f)
-    return 1 if findings else 0
+    # each group in its own worker: a crash in one is reported, and the others still run
+    calls, findings = 0, []
+    for g in groups:
+        share = args.calls if g == "core" else max(1000, args.calls // 20)
+        n, more = isolated(share, args.seed, g)
+        print(f"{g}: {n} calls, {len(more)} findings", file=sys.stderr)
+        calls += n
+        findings += more
+    if "core" in groups and not args.no_pickles:
+        restores, more = mutate_pickles()
+        calls += restores
+        findings += more
+    if "core" in groups and not args.no_capped:
+        capped_calls, more = capped(seed=args.seed, groups=groups)
+        calls += capped_calls
+        findings += more
+    print(f"{calls} calls, {len(ts)} callables, {len(findings)} findings")
+    report(findings)
+    return 1 if findings or broken else 0
 
 
 if __name__ == "__main__":
