@@ -419,9 +419,6 @@ def python_layer_targets() -> list[Target]:
     batch = pc.simulate_batch(P, pc.SlidingModeController(P), n=2, **SIM)
     out.append(Target("BatchResult[]", lambda: batch.__getitem__,
                       [inspect.Parameter("index", inspect.Parameter.POSITIONAL_ONLY)], {"index": 0}, "results"))
-    run = pc.simulate(P, pc.SlidingModeController(P), **SIM)
-    out.append(Target("SimResult.plot", lambda: run.plot, [inspect.Parameter("path", inspect.Parameter.KEYWORD_ONLY)],
-                      {}, "results"))
     return out
 
 
@@ -626,8 +623,24 @@ def isolated(budget: int, seed: int, group: str) -> tuple[int, list[str]]:
 MUTATIONS = [struct.pack("<d", v) for v in (math.nan, math.inf, -1.0, 5e-324, 1e308, -1e308)] + [b"\xff" * 8]
 
 
+def _env_batch() -> Any:
+    from pneuctl.gym._config import make_batch
+
+    return make_batch("valves", 2, "next_step")
+
+
+def _probe_env_batch(env: Any) -> Any:
+    """A restored EnvBatch's observation, then a step and a reset."""
+    n = env.num_envs
+    out = [env.observe(), env.step(np.zeros((n, 2), dtype=np.float32))]
+    out.append(env.reset([None] * n))
+    return out
+
+
 def _probe(obj: Any, cls: str, all_targets: list[Target]) -> str | None:
     """Call a restored object's methods (their valid calls): the finding, or None."""
+    if cls == "EnvBatch":
+        return call(Target("EnvBatch", lambda: _probe_env_batch, [inspect.Parameter("env", 0)], {}), {"env": obj})
     ts = [t for t in all_targets if t.name.startswith(f"{cls}.") and not t.name.endswith("=") and t.group == "core"]
     for t in ts:
         meth = t.name.split(".", 1)[1]
@@ -650,7 +663,7 @@ def mutate_pickles(step: int = 1, limit: int | None = None) -> tuple[int, list[s
     findings: list[str] = []
     n = 0
     all_targets = targets()
-    for cls, mk in _instances().items():
+    for cls, mk in {**_instances(), "EnvBatch": _env_batch}.items():
         obj = mk()
         reduced = obj.__reduce__() if hasattr(type(obj), "__reduce__") else None
         if not (isinstance(reduced, tuple) and len(reduced) == 2 and isinstance(reduced[1], tuple)

@@ -140,7 +140,10 @@ class PneuctlTypeError(PneuctlError, TypeError):
 
 class InUseError(PneuctlError, RuntimeError):
     """The object is in use by another call (another thread, or a callback
-    re-entering it); try again when that call has returned.
+    re-entering it). pneuctl never waits for the other call (a lock
+    would deadlock a callback that re-enters): the call fails at once.
+    Retry when that call has returned, or give each thread its own
+    object (copy.copy makes one that continues bitwise alike).
     """
 
 class PneuctlWarning(UserWarning):
@@ -490,7 +493,10 @@ class Plant:
     def full_state(self, value: _ArrayLike) -> None: ...
     @property
     def state(self) -> tuple[float, float, float, float]:
-        """Present state (x m, v m/s, p_a Pa, p_b Pa)."""
+        """Present state (x m, v m/s, p_a Pa, p_b Pa). Read-only: start from
+        a state with ``reset(state=...)``, or continue from a point with
+        ``full_state``.
+        """
     @property
     def t(self) -> float:
         """The clock, s: time since the last reset (or since the t of the last
@@ -690,6 +696,9 @@ class PositionController:
 
         Returns:
             tuple[float, float]: (F_d N, dF_d N/s).
+
+        Warns:
+            PneuctlWarning: x_d outside the stroke [-L/2, L/2] (mm given as m?).
         """
     @property
     def lam(self) -> float:
@@ -741,10 +750,15 @@ class Reference:
         """The reference and its derivatives at many times.
 
         Args:
-            t: times, s (|t| <= 1e12): any sequence or 1-D array of real numbers.
+            t: times, s (|t| <= 1e12): any sequence or 1-D array of at most
+                1e7 real numbers.
 
         Returns:
             numpy.ndarray: shape (N, 4), rows (r, dr/dt, d²r/dt², d³r/dt³).
+
+        Raises:
+            InputError: a time out of range, or more than 1e7 of them.
+            MemoryError: the result does not fit in memory.
         """
     def range(self) -> tuple[float, float]:
         """A range (lo, hi) that holds every value the reference takes (exact
@@ -1403,9 +1417,10 @@ def derivative(
         wall (tuple | None): (x_wall, k_env, b_env) or a moving
             (x_wall, k_env, b_env, amplitude, freq), as for ``Plant.wall``.
         t (float): time, s (matters only for a moving wall; default 0).
-        valve_time_constant (float | None): the valves' spool lag τ, s. With
-            it, the flows see the actual areas ``valve_area`` and the result
-            gains their rates (dA_a/dt, dA_b/dt) = (A_cmd - A)/τ.
+        valve_time_constant (float | None): the valves' spool lag τ, s, within
+            [1e-6, 1e3]. With it, the flows see the actual areas
+            ``valve_area`` and the result gains their rates
+            (dA_a/dt, dA_b/dt) = (A_cmd - A)/τ.
         valve_area (tuple | None): the actual (lagged) areas (A_a, A_b), m^2;
             required with valve_time_constant.
 
