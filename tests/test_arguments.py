@@ -314,3 +314,19 @@ def test_tiny_positives_are_refused_where_they_divide(tiny: float) -> None:
     # the stated minimum itself is accepted and its numbers are finite
     d = pc.derivative(S, 1e-6, -1e-6, P, valve_time_constant=1e-6, valve_area=(0.0, 0.0))
     assert all(np.isfinite(d))
+
+
+def test_an_objects_own_len_error_is_not_hidden() -> None:
+    class Broken:
+        def __len__(self) -> int:
+            raise ZeroDivisionError("my container failed")
+
+        def __getitem__(self, i: int) -> float:
+            return 0.0
+
+    with pytest.raises(ZeroDivisionError, match="my container failed"):
+        pc.Reference.sine(0.01, 1.0).sample(Broken())
+    # a length past what Python can hold (OverflowError) is refused as too many
+    with pytest.raises(pc.InputError, match=r"argument 't': expected at most .* length past 2\*\*63"):
+        pc.Reference.sine(0.01, 1.0).sample(LyingLength.__new__(type("Huge", (LyingLength,), {
+            "__len__": lambda self: 2**70})))

@@ -263,8 +263,13 @@ pub fn check_len(obj: &Bound<'_, PyAny>, name: Option<&str>, max: usize) -> PyRe
     } else if let Ok(t) = obj.cast::<PyTuple>() {
         Some(t.len())
     } else if obj.hasattr("__len__").unwrap_or(false) {
-        // A length beyond isize raises OverflowError in Python: also too many.
-        Some(obj.len().unwrap_or(usize::MAX))
+        match obj.len() {
+            Ok(n) => Some(n),
+            // A length beyond isize raises OverflowError in Python: also too many.
+            Err(e) if e.is_instance_of::<PyOverflowError>(obj.py()) => Some(usize::MAX),
+            // What the object's own __len__ raised goes on unchanged.
+            Err(e) => return Err(e),
+        }
     } else {
         None
     };
