@@ -138,10 +138,11 @@ HOSTILE: list[Any] = [
     _matrix(), np.ma.masked_array([3e5, 2e5], mask=[False, True]), 1e-310, 2.2250738585072014e-308, 1e-320,
 ]
 
-#: The hostile values a memory-capped worker gets (sizes and counts: what allocates).
+#: The hostile values a memory-capped worker gets (sizes and counts past their bounds: what would allocate;
+#: a count within its bound, 1e10 plant steps or 1e6 runs, is long work that Ctrl-C stops, not a finding).
 MEMORY_HOSTILE: list[Any] = [
     LyingLength(), LyingLength(2**62), np.broadcast_to(3e5, (10**9,)), np.broadcast_to(REST, (10**9, 4)),
-    np.broadcast_to(0.0, (3 * 10**8,)), np.broadcast_to(1.0, (10**8, 2)), 10**10, 2**62, 10**6,
+    np.broadcast_to(0.0, (3 * 10**8,)), np.broadcast_to(1.0, (10**8, 2)), 2**62, 10**10 + 1, 10**6 + 1,
 ]
 
 
