@@ -47,8 +47,10 @@ __all__ = [
     "__version__",
     "_real",
     "_real_array",
+    "_request_stop",
     "_restore",
     "_restore_env_batch",
+    "_stop_token",
     "control_matrices",
     "derivative",
     "flow_bounds",
@@ -403,6 +405,18 @@ class ActuatorParams:
 def _restore(name: str, data: bytes) -> object:
     """Rebuild a pickled pneuctl object (what `__reduce__` names); raises InputError for a foreign, newer or
     corrupted pickle.
+    """
+
+def _stop_token() -> int:
+    """The calling thread's stop token, for :func:`_request_stop`: a number
+    unique in the process.
+    """
+
+def _request_stop(token: int, stop: bool) -> None:
+    """Ask the long calls (simulate, simulate_batch, Plant.step, ...) of the
+    thread with this token to stop, ``stop=True``: the running one raises
+    KeyboardInterrupt within its next poll (~20 ms), and so does every later
+    one on that thread until the request is cleared (``stop=False``).
     """
 
 def _real(obj: object, name: str) -> float:
@@ -833,21 +847,26 @@ class Fidelity:
             critical pressure ratio in [0, 1), subsonic index in (0, 2]; a
             port opened to area a has conductance C a / valve_area_max. None:
             the isentropic orifice of Eq. (4). See the ``iso6358_from_*``
-            conversions.
+            conversions. With any valve option, the energy equation or a
+            tube resistance on, either law is linear in the pressure drop
+            within 0.1 % of pressure ratio 1 (a laminar region, as ISO 6358
+            tools have: an open port at its source's pressure then settles
+            under RK4; the "Model" page). Otherwise Eq. (4) is the paper's.
         deadband (float): spool overlap as a fraction of valve_area_max, in
             [0, 1): the valve stays shut while |command| is below it (default 0).
         leakage (float | tuple[float, float]): leakage areas of the closed
             spool to supply and to exhaust, as fractions of valve_area_max in
-            [0, 1] (one number: both; default 0).
+            [0, 1] (one number: both; default 0). 1e-3 leaks 0.785 l/min ANR
+            from supply into a chamber below 0.53 p_supply.
 
     Chambers (energy equation, after Richer & Hurmuzlu, ASME JDSMC 122, 2000):
         heat_transfer (float | None): convective coefficient h, W/(m^2 K), in
             [0, 1e6] (0: adiabatic walls). Turns the energy equation on: the
             chamber temperatures become states. None: Eq. (3) with the
             parameters' polytropic n.
-        wall_temperature (float): T_wall, K, in (0, 2000] (default 293.15).
+        wall_temperature (float): T_wall, K, in [1, 2000] (default 293.15).
         supply_temperature (float): T_s of supply and ambient air, K, in
-            (0, 2000] (default 293.15).
+            [1, 2000] (default 293.15).
 
     Friction (replaces the parameters' damping and coulomb_friction):
         friction (str | None): "stribeck" (static curve, Armstrong-Hélouvry
@@ -860,7 +879,8 @@ class Fidelity:
         friction_smoothing (float): stribeck only: sign smoothing v_ε, m/s,
             in (0, 100] (default 1e-3).
         bristle_stiffness (float): lugre only: σ0, N/m (default 1e5).
-        bristle_damping (float): lugre only: σ1, N s/m (default 1e3).
+        bristle_damping (float): lugre only: σ1, N s/m (default 1e3: the
+            bristle mode on 10.43 kg damped at ζ = 0.49).
         Levels and coefficients are within [0, 1e9]; the defaults are
         assumptions for a 27 mm cylinder, to be identified.
 
@@ -869,7 +889,9 @@ class Fidelity:
         tube_length (float | None): length L_t of each valve-to-chamber
             tube, m, in (0, 100]. None: no tubes.
         tube_diameter (float): inner diameter D_t, m, in (0, 0.1] (default 4e-3).
-        tube_delay (bool): delay the valve flow by L_t/c (default True).
+        tube_delay (bool): delay the valve flow by L_t/c, as a first-order
+            lag of that time constant (a lumped tube has no waves, and so no
+            resonance; default True).
         tube_resistance (bool): the friction pressure drop in series with
             the valve (default True); with tube_segments, the friction of
             the line (False: a frictionless line).
@@ -959,7 +981,9 @@ class Fidelity:
     @staticmethod
     def iso6358_from_qn(qn: float, b: float = 0.3, m: float = 0.5) -> tuple[float, float, float]:
         """ISO 6358 (C, b, m) of standard nominal flow Qn (l/min ANR at 6 bar
-        gauge upstream and 1 bar drop, VDI 3290; in (0, 1e6]).
+        gauge upstream and 1 bar drop, VDI 3290; in (0, 1e6]). A datasheet
+        Qn in Nl/min (DIN 1343, 0 °C) is 9.1 % more mass per litre than ANR:
+        pass 1.0905 times it.
         """
     @property
     def is_off(self) -> bool:
@@ -985,12 +1009,11 @@ class FidelityPlant:
     Args:
         params (ActuatorParams): the plant's physics.
         fidelity (Fidelity): its options.
-        dt (float): RK4 step, s, within (0, 1] (default 1e-4); the tubes'
-            delay L/c must fit in 65536 steps, a segmented line's step limit
-            hold (``Fidelity``'s tube_segments).
+        dt (float): RK4 step, s, within (0, 1] (default 1e-4); a segmented
+            line's step limit must hold (``Fidelity``'s tube_segments).
         state (tuple | None): initial (x, v, p_a, p_b) (chambers at the
-            parameters' temperature, z = 0) or (x, v, p_a, p_b, t_a, t_b, z);
-            default at rest as ``Plant``'s.
+            parameters' temperature, z = 0) or (x, v, p_a, p_b, t_a, t_b, z),
+            temperatures in [1, 2000] K; default at rest as ``Plant``'s.
 
     The whole changing state (the extended state, the lagged valve areas,
     the clock, and the tubes' flows in transit and the mass and energy
@@ -1072,7 +1095,7 @@ class FidelityPlant:
     @property
     def mass_in_transit(self) -> tuple[float, float]:
         """Air in each tube (a, b) beyond what the chambers count, kg: a
-        lumped tube's air in transit in its delay line (0 after a reset and
+        lumped tube's air in transit in its transport lag (0 after a reset and
         without a delay), or all of a segmented line's air. Chamber air plus
         this changes by exactly the valves' flow.
         """
@@ -1086,7 +1109,10 @@ class FidelityPlant:
         """
     @property
     def delay_steps(self) -> int:
-        """The tubes' transport delay, in plant steps (0: none)."""
+        """The lumped tubes' transport lag (time constant L/c, a first-order
+        lag of the chambers' inflow) in plant steps, rounded (0: none, also
+        when L/c < dt/2 or with tube_segments).
+        """
     @property
     def wall(self) -> tuple[float, ...] | None:
         """The wall, as ``Plant.wall`` (3 or 5 numbers, or None)."""

@@ -52,6 +52,9 @@ class Scenario:
     valve_time_constant: float | None = None
     #: what a reader of the figure should know, printed under it
     note: str = ""
+    #: times of the true steps in x_d and in K_d, s (their response times are measured and printed)
+    x_steps: tuple[float, ...] = ()
+    k_steps: tuple[float, ...] = ()
 
     def params(self) -> tuple[ActuatorParams, ActuatorParams]:
         """(plant parameters, controller model parameters)."""
@@ -68,6 +71,9 @@ BENCH_VALVE_TAU = 1.6e-3
 # Fig. 5: the band's floor peaks at the stroke ends (twice per motion period,
 # i.e. at 4 Hz), so the 4 Hz stiffness sine is phased to peak there too.
 _FIG5_K = Reference.sine(3000.0, 4.0, offset=9000.0, phase=-math.pi / 2)
+# Fig. 6's step times, s: between samples.
+_FIG6_X_STEPS = (1.0005, 3.0005, 5.0005)
+_FIG6_K_STEPS = (2.0005, 4.0005)
 
 SCENARIOS: dict[str, Scenario] = {
     s.name: s
@@ -79,12 +85,12 @@ SCENARIOS: dict[str, Scenario] = {
         # critically damped response e(t) = e0 (1 + λt) exp(-λt) (settles to 2 % in ~0.3 s at λ = 20);
         # the stiffness steps go straight to the sliding-mode law. The step times sit between samples.
         Scenario("fig6", "Fig. 6: true steps in x_d and K_d",
-                 Reference.steps([1.0005, 3.0005, 5.0005], [0.02, -0.02, 0.0], rise=0.0),
-                 Reference.steps([2.0005, 4.0005], [10000.0, 5000.0], initial=6000.0, rise=0.0),
+                 Reference.steps(list(_FIG6_X_STEPS), [0.02, -0.02, 0.0], rise=0.0),
+                 Reference.steps(list(_FIG6_K_STEPS), [10000.0, 5000.0], initial=6000.0, rise=0.0),
                  note="True steps: the PD loop sees x_d jump with zero derivatives, demands F_d = -M λ² e (83 N for "
                       "20 mm), and answers with its critically damped response e(t) = e0 (1 + λt) exp(-λt), λ = 20 "
-                      "1/s (2 % in about 0.3 s); the force follows F_d within the sliding-mode loop's 2 ms. The "
-                      "stiffness steps go straight to the sliding-mode law and settle within a few samples."),
+                      "1/s (2 % in about 0.3 s). The stiffness steps go straight to the sliding-mode law.",
+                 x_steps=_FIG6_X_STEPS, k_steps=_FIG6_K_STEPS),
         Scenario("fig7", "Fig. 7: x_d sine 0.5 Hz, force control with minimum stiffness", _SINE_X, None,
                  mode="min_stiffness"),
         Scenario("fig8", "Fig. 8: x_d sine 0.5 Hz, force control with maximum stiffness", _SINE_X, None,
@@ -133,10 +139,67 @@ def run_scenario(sc: Scenario, controller: SlidingModeController | None = None) 
                     valve_time_constant=sc.valve_time_constant, state=initial_state(sc))
 
 
+def _follow_time(t: np.ndarray, y: np.ndarray, y_d: np.ndarray, t_step: float, tol: float = 0.05,
+                 hold: float = 0.02) -> tuple[float, float]:
+    """(the jump of y_d at t_step, the time after t_step until |y - y_d|
+    falls within ``tol`` of that jump and stays there for ``hold`` s); nan
+    when it never does before the next 0.5 s are out."""
+    i = int(np.searchsorted(t, t_step))
+    jump = float(y_d[i] - y_d[i - 1]) if 0 < i < len(t) else float("nan")
+    if not np.isfinite(jump) or jump == 0.0:
+        return jump, float("nan")
+    dt = float(t[1] - t[0])
+    n_hold = max(1, round(hold / dt))
+    inside = np.abs(y[i:] - y_d[i:]) <= tol * abs(jump)
+    for j in range(min(len(inside) - n_hold, round(0.5 / dt))):
+        if inside[j:j + n_hold].all():
+            return jump, float(t[i + j] - t_step)
+    return jump, float("nan")
+
+
+def step_response_times(sc: Scenario, r: SimResult) -> dict[str, list[float]]:
+    """Response times of a scenario's true steps (measured on the run):
+    ``force_jump`` (the jump of F_d at each x_d step, N) and
+    ``force_follow`` (s until F is within 5 % of that jump of F_d, staying
+    20 ms); ``stiffness_jump`` (N/m) and ``stiffness_settle`` (s, the same
+    for K against K_d)."""
+    out: dict[str, list[float]] = {"force_jump": [], "force_follow": [], "stiffness_jump": [], "stiffness_settle": []}
+    for ts in sc.x_steps:
+        jump, follow = _follow_time(r.t, r.f, r.f_d, ts)
+        out["force_jump"].append(jump)
+        out["force_follow"].append(follow)
+    for ts in sc.k_steps:
+        jump, settle = _follow_time(r.t, r.k, r.k_d, ts)
+        out["stiffness_jump"].append(jump)
+        out["stiffness_settle"].append(settle)
+    return out
+
+
+def step_note(sc: Scenario, r: SimResult) -> str:
+    """The caption's sentence on the step responses, from the measured times
+    (:func:`step_response_times`) and the sliding-mode loop's reaching rate
+    k1 (N/s): a jump ΔF_d takes about |ΔF_d| / k1."""
+    st = step_response_times(sc, r)
+    if not st["force_jump"] and not st["stiffness_jump"]:
+        return ""
+    k1 = SlidingModeController(sc.params()[1], mode=sc.mode).k[0]
+    parts = []
+    if st["force_jump"]:
+        parts.append("Measured: the force reaches F_d (within 5 % of its jump) " + ", ".join(
+            f"{f * 1e3:.0f} ms after a jump of {abs(j):.0f} N" for j, f in zip(st["force_jump"], st["force_follow"],
+                                                                         strict=True))
+            + f", at the sliding-mode loop's reaching rate k1 = {k1 / 1e3:g} kN/s (|ΔF_d| / k1 = "
+            + ", ".join(f"{abs(j) / k1 * 1e3:.0f} ms" for j in st["force_jump"]) + ")")
+    if st["stiffness_jump"]:
+        parts.append("the stiffness steps settle (within 5 %) in " + ", ".join(
+            f"{s * 1e3:.0f} ms" for s in st["stiffness_settle"]))
+    return "; ".join(parts) + "."
+
+
 def scenario_metrics(sc: Scenario, r: SimResult) -> dict[str, Any]:
     """Metrics of a run (after SKIP s), with the stiffness the controller's
     model sees beside the plant's true one (they differ when n differs)."""
-    m = r.metrics(SKIP)
+    m: dict[str, Any] = dict(r.metrics(SKIP))
     _, model = sc.params()
     states = np.column_stack([r.x, r.v, r.p_a, r.p_b])
     sel = r.t >= SKIP
@@ -151,6 +214,8 @@ def scenario_metrics(sc: Scenario, r: SimResult) -> dict[str, Any]:
         m["k_vs_band_edge_max_abs"] = float(np.max(np.abs(dev)))
         for key in ("rms_k", "max_k", "rms_k_rel"):
             m[key] = float("nan")
+    if sc.x_steps or sc.k_steps:
+        m |= {f"step_{k}": v for k, v in step_response_times(sc, r).items()}
     m["duration"] = sc.duration
     return m
 
@@ -166,6 +231,8 @@ def plot_scenario(sc: Scenario, r: SimResult, path: Path | None = None) -> Any:
     states = np.column_stack([r.x, r.v, r.p_a, r.p_b])
     k_model = stiffness(states, model) if sc.plant.get("polytropic_n", 1.0) != model.polytropic_n else None
     notes = [sc.note] if sc.note else []
+    if sc.x_steps or sc.k_steps:
+        notes.append(step_note(sc, r))
     if sc.mode == "max_stiffness":
         above = r.k > r.k_max * 1.001
         if np.any(above):
@@ -221,16 +288,35 @@ def write_summary(rows: list[tuple[Scenario, dict[str, Any]]], out: Path, extra_
     (out / "summary.md").write_text("\n".join(lines) + "\n" + extra_md)
 
 
-def write_index(out: Path, rows: list[tuple[Scenario, dict[str, Any]]], plots: bool = True) -> Path:
+#: Results the studies write into the output folder, as index.html shows or lists them.
+_STUDY_FILES = ("contact.md", "fidelity.md", "robustness.md")
+
+
+def write_index(out: Path, rows: list[tuple[Scenario, dict[str, Any]]], plots: bool = True,
+                since: float | None = None) -> Path:
     """``index.html``: one page with the summary table, every figure of the
     run and the contact study's findings, so a reader can look instead of
-    opening files."""
+    opening files.
+
+    It shows this run's results only: with ``since`` (a ``time.time()``,
+    when the run began), a file older than that is an earlier run's and is
+    not embedded but listed apart, under "Older results in this folder",
+    with its date (a partial run, ``--only fig4``, over a full one leaves
+    the full run's plots and studies there). Without ``since`` every file
+    counts as this run's."""
     import html
+
+    def fresh(path: Path) -> bool:
+        return path.exists() and (since is None or path.stat().st_mtime >= since)
 
     def table(headers: Sequence[str], body: Sequence[Sequence[str]]) -> str:
         head = "".join(f"<th>{html.escape(h)}</th>" for h in headers)
         cells = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in body)
         return f"<table><thead><tr>{head}</tr></thead><tbody>{cells}</tbody></table>"
+
+    def figure(png: str, caption: str) -> str:
+        return (f"<figure><img src='{html.escape(png)}' alt='{html.escape(caption)}'><figcaption>"
+                f"{html.escape(caption)}</figcaption></figure>")
 
     cols = [("rms_x", 1e3, 3), ("max_x", 1e3, 3), ("rms_f", 1.0, 3), ("max_f", 1.0, 3), ("rms_k_rel", 100.0, 2),
             ("rms_k_model_rel", 100.0, 2)]
@@ -244,23 +330,43 @@ def write_index(out: Path, rows: list[tuple[Scenario, dict[str, Any]]], plots: b
              "<h1>pneuctl: the paper's experiments in simulation</h1>",
              f"<p>Metrics after the first {SKIP:g} s; the full tables are in <a href='summary.md'>summary.md</a> and "
              "<a href='summary.json'>summary.json</a>.</p>", summary]
+    shown: set[str] = {"index.html", "summary.md", "summary.json"}
     if plots:
         for sc, _ in rows:
-            if (out / f"{sc.name}.png").exists():
-                parts.append(f"<figure><img src='{sc.name}.png' alt='{html.escape(sc.title)}'><figcaption>"
-                             f"{html.escape(sc.title)}</figcaption></figure>")
+            if fresh(out / f"{sc.name}.png"):
+                parts.append(figure(f"{sc.name}.png", sc.title))
+                shown.add(f"{sc.name}.png")
     contact = out / "contact.md"
-    if contact.exists():
+    if fresh(contact):
         text = contact.read_text()
         findings = text.split("## Findings", 1)[-1].split("\n## ", 1)[0].strip().splitlines()
         items = "".join(f"<li>{html.escape(f.split('. ', 1)[-1]).replace('**', '')}</li>" for f in findings if f)
         parts += ["<h2>Contact stability (details: <a href='contact.md'>contact.md</a>)</h2>", f"<ol>{items}</ol>"]
+        shown |= {"contact.md", "contact.json"}
         for png in sorted(out.glob("contact_*.png")):
-            parts.append(f"<figure><img src='{png.name}' alt='{png.stem}'><figcaption>{png.stem}</figcaption>"
-                         "</figure>")
-    for extra in ("fidelity.md", "robustness.md"):
-        if (out / extra).exists():
-            parts.append(f"<p>See also <a href='{extra}'>{extra}</a>.</p>")
+            if fresh(png):
+                parts.append(figure(png.name, png.stem))
+                shown.add(png.name)
+    if fresh(out / "fidelity.md"):
+        parts.append("<h2>The paper's tasks on the full plant (details: <a href='fidelity.md'>fidelity.md</a>)</h2>")
+        shown |= {"fidelity.md", "fidelity.json"}
+        if fresh(out / "fidelity.png"):
+            parts.append(figure("fidelity.png", "The paper's tasks on the full plant"))
+            shown.add("fidelity.png")
+    if fresh(out / "robustness.md"):
+        parts.append("<p>See also <a href='robustness.md'>robustness.md</a>.</p>")
+        shown.add("robustness.md")
+    older = sorted(f for f in out.iterdir()
+                   if f.is_file() and f.name not in shown and not fresh(f)
+                   and (f.suffix == ".png" or f.name in _STUDY_FILES or f.suffix == ".json"))
+    if older:
+        def date(f: Path) -> str:
+            return time.strftime("%Y-%m-%d %H:%M", time.localtime(f.stat().st_mtime))
+
+        parts += ["<h2>Older results in this folder (not from this run)</h2>",
+                  "<p>Written by an earlier run, before this one began; not shown above.</p>",
+                  "<ul>" + "".join(f"<li><a href='{html.escape(f.name)}'>{html.escape(f.name)}</a>, "
+                                   f"{date(f)}</li>" for f in older) + "</ul>"]
     parts.append("</body></html>")
     path = out / "index.html"
     path.write_text("\n".join(parts) + "\n")
@@ -287,9 +393,13 @@ def reproduce(out: str | Path = "pneuctl-results", only: Sequence[str] | None = 
     names = [n for n in only if n != "fidelity"] if only else list(SCENARIOS)
     unknown = [n for n in names if n not in SCENARIOS]
     if unknown:
-        raise _core.InputError(f"unknown scenario(s) {unknown}; known: {', '.join(SCENARIOS)}")
+        raise _core.InputError(f"argument only: unknown scenario(s) {unknown}; known: "
+                               f"{', '.join([*SCENARIOS, 'fidelity'])}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    # Files older than this are an earlier run's: index.html does not show them as this run's. (Whole
+    # seconds down: a file system with coarse times never dates this run's files before it.)
+    started = math.floor(time.time())
     say = _progress(quiet)
     rows = []
     for i, name in enumerate(names, 1):
@@ -321,7 +431,7 @@ def reproduce(out: str | Path = "pneuctl-results", only: Sequence[str] | None = 
         extra += ("\n## The paper's tasks on the full plant (details: fidelity.md)\n\n"
                   + "\n".join(f"- {f}" for f in fidelity_findings(fid)) + "\n")
     write_summary(rows, out, extra)
-    write_index(out, [(sc, m) for sc, m in rows], plots=plots)
+    write_index(out, [(sc, m) for sc, m in rows], plots=plots, since=started)
     say(f"wrote {out / 'summary.md'}, {out / 'summary.json'}, {out / 'index.html'}"
         + (f" and one PNG per scenario in {out}" if plots else ""))
     if not quiet:

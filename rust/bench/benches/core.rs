@@ -10,15 +10,17 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
+use pneuctl_core::batch::simulate_batch_into_with;
 #[cfg(target_arch = "x86_64")]
-use pneuctl_core::lanes::isa::{Avx2, Avx2x2, Avx512, Avx512x2, Isa, Sse2, Sse2x2, Tables, F};
+use pneuctl_core::lanes::isa::{Avx2, Avx2x2, Avx512, Avx512x2, Sse2, Sse2x2, Tables, F};
+use pneuctl_core::lanes::kernel::Kernel;
 #[cfg(target_arch = "x86_64")]
 use pneuctl_core::lanes::plant::{Clock, Consts, Group, Inputs, Lags, State as Lanes, Walls};
 use pneuctl_core::model::{mass_flow, State};
 use pneuctl_core::plant::{derivative, rk4_step, Input, Plant};
 use pneuctl_core::reference::Reference;
-use pneuctl_core::sim::{simulate, simulate_batch_into_with, ForceDemand, Inner, Setup};
-use pneuctl_core::{Mode, Params, Path, PositionController, SlidingModeController};
+use pneuctl_core::sim::{simulate, ForceDemand, Setup, ValveController};
+use pneuctl_core::{Mode, Params, PositionController, SimdPath, SlidingModeController};
 
 /// A state inside the stroke, moving, with both chambers between exhaust and supply.
 fn moving_state() -> State {
@@ -36,7 +38,7 @@ fn fig4_setup(p: Params) -> Setup {
     Setup {
         plant: p.clone(),
         initial: None,
-        ctrl: Inner::Independent(ctrl),
+        ctrl: ValveController::Independent(ctrl),
         demand: ForceDemand::Position {
             outer: PositionController::new(p, 20.0).expect("valid lambda"),
             x_ref: Reference::sine(0.04, 0.5, 0.0, 0.0).expect("valid sine"),
@@ -130,7 +132,7 @@ fn bench_sim(c: &mut Criterion) {
 
 /// One controller period of `start`'s runs, `W` at a time, on lane kernel `isa`.
 #[cfg(target_arch = "x86_64")]
-fn kernel<const W: usize, I: Isa<W>>(
+fn kernel<const W: usize, I: Kernel<W>>(
     g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
     name: &str,
     isa: Option<I>,
@@ -236,7 +238,7 @@ fn bench_batch(c: &mut Criterion) {
         .collect();
     let mut g = c.benchmark_group("batch");
     g.sample_size(10);
-    for path in Path::ALL.into_iter().filter(|p| p.available()) {
+    for path in SimdPath::ALL.into_iter().filter(|p| p.available()) {
         g.bench_function(format!("256 x fig4 0.2s, 1 thread, {}", path.name()), |b| {
             let go = std::sync::atomic::AtomicBool::new(true);
             let mut out = vec![(); setups.len()];

@@ -17,20 +17,22 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::hint::black_box;
 
-use pneuctl_core::control::RefSample;
+use pneuctl_core::batch::simulate_batch_here;
 use pneuctl_core::fidelity::{
     Deadband, Fidelity, FidelityPlant, FlowLaw, Friction, HeatTransfer, Leakage, LuGre, Stribeck, Tube, Valve,
     ValveModel,
 };
 #[cfg(target_arch = "x86_64")]
-use pneuctl_core::lanes::isa::{Avx2, Avx2x2, Avx512, Avx512x2, Isa, Sse2, Sse2x2, Tables, F};
+use pneuctl_core::lanes::isa::{Avx2, Avx2x2, Avx512, Avx512x2, Sse2, Sse2x2, Tables, F};
+use pneuctl_core::lanes::kernel::Kernel;
 #[cfg(target_arch = "x86_64")]
 use pneuctl_core::lanes::plant::{Clock, Consts, Group, Inputs, Lags, State as Lanes, Walls};
 use pneuctl_core::model::State;
 use pneuctl_core::plant::{derivative, rk4_step, Input, Plant, Wall};
+use pneuctl_core::reference::RefSample;
 use pneuctl_core::reference::{Reference, Spline};
-use pneuctl_core::sim::{simulate, simulate_batch_here, ForceDemand, Inner, Record, Row, Setup};
-use pneuctl_core::{ContactLaw, FourWayController, ImpedanceLaw, Path, SensorSpec};
+use pneuctl_core::sim::{simulate, ForceDemand, Record, Row, Setup, ValveController};
+use pneuctl_core::{ContactLaw, FourWayController, ImpedanceLaw, SensorSpec, SimdPath};
 use pneuctl_core::{Mode, Params, PositionController, SlidingModeController};
 
 struct Counting;
@@ -217,7 +219,7 @@ fn setup(duration: f64, demand: ForceDemand, wall: Option<Wall>) -> Setup {
     Setup {
         plant: p.clone(),
         initial: None,
-        ctrl: Inner::Independent(
+        ctrl: ValveController::Independent(
             SlidingModeController::new(p, [5e3, 5e5], [10.0, 1000.0], Mode::Track).expect("valid"),
         ),
         demand,
@@ -272,7 +274,7 @@ fn simulate_with_sensors_lag_and_contact_laws_allocates_independently_of_run_len
     );
     let x0 = Reference::Samples(Spline::new(vec![0.0, 1.0], vec![-0.04, 0.01]).expect("valid"));
     let impedance = ForceDemand::Impedance(ImpedanceLaw::new(p.clone(), x0, 5e3, 300.0, 1.0, 50.0).expect("valid"));
-    let four_way = Inner::FourWay(FourWayController::new(p, 5e3, 10.0).expect("valid"));
+    let four_way = ValveController::FourWay(FourWayController::new(p, 5e3, 10.0).expect("valid"));
     for (name, demand, inner) in [("proposed", contact, None), ("baseline", impedance, Some(four_way))] {
         let make = |duration| {
             let mut s = setup(duration, demand.clone(), Some(wall));
@@ -353,7 +355,7 @@ fn simulate_on_the_full_plant_allocates_independently_of_run_length() {
         let make = |duration| {
             let mut s = setup(duration, position.clone(), wall);
             s.fidelity = full_fidelity(&p, Friction::Stribeck(Stribeck::default()));
-            s.ctrl = Inner::Independent(ctrl.clone());
+            s.ctrl = ValveController::Independent(ctrl.clone());
             s.valve_tau = Some(1.6e-3);
             s
         };
@@ -417,8 +419,9 @@ fn vector_env_steps_do_not_allocate() {
         for mode in [Autoreset::NextStep, Autoreset::SameStep] {
             // 4 environments run serially on this thread (in one lane group on
             // a SIMD path); 64 go through rayon. Every path this CPU has.
-            for (n, path) in
-                [4, 64].into_iter().flat_map(|n| Path::ALL.into_iter().filter(|p| p.available()).map(move |p| (n, p)))
+            for (n, path) in [4, 64]
+                .into_iter()
+                .flat_map(|n| SimdPath::ALL.into_iter().filter(|p| p.available()).map(move |p| (n, p)))
             {
                 let mut v = VecEnv::new(spec.clone(), n, mode).expect("valid");
                 v.set_simd(path).expect("available");
@@ -452,7 +455,7 @@ fn vector_env_steps_do_not_allocate() {
 /// One controller period of the lane kernel of `isa` from `states`, valves
 /// either way, walls fixed and moving, lag on half the lanes: no allocation.
 #[cfg(target_arch = "x86_64")]
-fn kernel_does_not_allocate<const W: usize, I: Isa<W>>(name: &str, isa: Option<I>) {
+fn kernel_does_not_allocate<const W: usize, I: Kernel<W>>(name: &str, isa: Option<I>) {
     let Some(isa) = isa else { return };
     let p = Params::with(&[("coulomb_friction", 5.0)]).expect("valid");
     let q = Params::with(&[("kappa", 1.3)]).expect("valid");
@@ -560,7 +563,7 @@ fn batches_in_lanes_allocate_independently_of_run_length() {
     };
     let (short, long) = (make(0.1), make(2.0));
     let go = std::sync::atomic::AtomicBool::new(true);
-    for path in Path::ALL.into_iter().filter(|p| p.available()) {
+    for path in SimdPath::ALL.into_iter().filter(|p| p.available()) {
         let mut counts = [0; 2];
         for (n, setups) in counts.iter_mut().zip([&short, &long]) {
             let mut recs: Vec<Rows> = setups.iter().map(|_| Rows { x: vec![0.0; 2000], n: 0 }).collect();

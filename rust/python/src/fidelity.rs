@@ -26,21 +26,26 @@ use crate::persist::persist_cloned;
 ///         critical pressure ratio in [0, 1), subsonic index in (0, 2]; a
 ///         port opened to area a has conductance C a / valve_area_max. None:
 ///         the isentropic orifice of Eq. (4). See the ``iso6358_from_*``
-///         conversions.
+///         conversions. With any valve option, the energy equation or a
+///         tube resistance on, either law is linear in the pressure drop
+///         within 0.1 % of pressure ratio 1 (a laminar region, as ISO 6358
+///         tools have: an open port at its source's pressure then settles
+///         under RK4; the "Model" page). Otherwise Eq. (4) is the paper's.
 ///     deadband (float): spool overlap as a fraction of valve_area_max, in
 ///         [0, 1): the valve stays shut while |command| is below it (default 0).
 ///     leakage (float | tuple[float, float]): leakage areas of the closed
 ///         spool to supply and to exhaust, as fractions of valve_area_max in
-///         [0, 1] (one number: both; default 0).
+///         [0, 1] (one number: both; default 0). 1e-3 leaks 0.785 l/min ANR
+///         from supply into a chamber below 0.53 p_supply.
 ///
 /// Chambers (energy equation, after Richer & Hurmuzlu, ASME JDSMC 122, 2000):
 ///     heat_transfer (float | None): convective coefficient h, W/(m^2 K), in
 ///         [0, 1e6] (0: adiabatic walls). Turns the energy equation on: the
 ///         chamber temperatures become states. None: Eq. (3) with the
 ///         parameters' polytropic n.
-///     wall_temperature (float): T_wall, K, in (0, 2000] (default 293.15).
+///     wall_temperature (float): T_wall, K, in [1, 2000] (default 293.15).
 ///     supply_temperature (float): T_s of supply and ambient air, K, in
-///         (0, 2000] (default 293.15).
+///         [1, 2000] (default 293.15).
 ///
 /// Friction (replaces the parameters' damping and coulomb_friction):
 ///     friction (str | None): "stribeck" (static curve, Armstrong-Hélouvry
@@ -53,7 +58,8 @@ use crate::persist::persist_cloned;
 ///     friction_smoothing (float): stribeck only: sign smoothing v_ε, m/s,
 ///         in (0, 100] (default 1e-3).
 ///     bristle_stiffness (float): lugre only: σ0, N/m (default 1e5).
-///     bristle_damping (float): lugre only: σ1, N s/m (default 1e3).
+///     bristle_damping (float): lugre only: σ1, N s/m (default 1e3: the
+///         bristle mode on 10.43 kg damped at ζ = 0.49).
 ///     Levels and coefficients are within [0, 1e9]; the defaults are
 ///     assumptions for a 27 mm cylinder, to be identified.
 ///
@@ -62,7 +68,9 @@ use crate::persist::persist_cloned;
 ///     tube_length (float | None): length L_t of each valve-to-chamber
 ///         tube, m, in (0, 100]. None: no tubes.
 ///     tube_diameter (float): inner diameter D_t, m, in (0, 0.1] (default 4e-3).
-///     tube_delay (bool): delay the valve flow by L_t/c (default True).
+///     tube_delay (bool): delay the valve flow by L_t/c, as a first-order
+///         lag of that time constant (a lumped tube has no waves, and so no
+///         resonance; default True).
 ///     tube_resistance (bool): the friction pressure drop in series with
 ///         the valve (default True); with tube_segments, the friction of
 ///         the line (False: a frictionless line).
@@ -289,7 +297,9 @@ impl PyFidelity {
     }
 
     /// ISO 6358 (C, b, m) of standard nominal flow Qn (l/min ANR at 6 bar
-    /// gauge upstream and 1 bar drop, VDI 3290; in (0, 1e6]).
+    /// gauge upstream and 1 bar drop, VDI 3290; in (0, 1e6]). A datasheet
+    /// Qn in Nl/min (DIN 1343, 0 °C) is 9.1 % more mass per litre than ANR:
+    /// pass 1.0905 times it.
     #[staticmethod]
     #[pyo3(signature = (qn, b = 0.3, m = 0.5))]
     fn iso6358_from_qn(
@@ -393,23 +403,25 @@ fn parse_friction(model: Option<&Bound<'_, PyAny>>, given: [(&str, Option<f64>);
         }
         Some("stribeck") => {
             refuse(&["bristle_stiffness", "bristle_damping"], "applies to friction=\"lugre\" only")?;
+            let d = Stribeck::default();
             Ok(Some(Friction::Stribeck(Stribeck {
-                f_s: get("friction_static", 15.0),
-                f_c: get("friction_coulomb", 10.0),
-                b: get("friction_viscous", 13.1),
-                v_s: get("stribeck_velocity", 0.01),
-                v_eps: get("friction_smoothing", 1e-3),
+                f_s: get("friction_static", d.f_s),
+                f_c: get("friction_coulomb", d.f_c),
+                b: get("friction_viscous", d.b),
+                v_s: get("stribeck_velocity", d.v_s),
+                v_eps: get("friction_smoothing", d.v_eps),
             })))
         }
         Some("lugre") => {
             refuse(&["friction_smoothing"], "applies to friction=\"stribeck\" only")?;
+            let d = LuGre::default();
             Ok(Some(Friction::LuGre(LuGre {
-                sigma0: get("bristle_stiffness", 1e5),
-                sigma1: get("bristle_damping", 1e3),
-                sigma2: get("friction_viscous", 13.1),
-                f_c: get("friction_coulomb", 10.0),
-                f_s: get("friction_static", 15.0),
-                v_s: get("stribeck_velocity", 0.01),
+                sigma0: get("bristle_stiffness", d.sigma0),
+                sigma1: get("bristle_damping", d.sigma1),
+                sigma2: get("friction_viscous", d.sigma2),
+                f_c: get("friction_coulomb", d.f_c),
+                f_s: get("friction_static", d.f_s),
+                v_s: get("stribeck_velocity", d.v_s),
             })))
         }
         Some(other) => Err(input_error(format!(
@@ -429,12 +441,11 @@ const FULL_STATE_FIELDS: [&str; 10] = ["x", "v", "p_a", "p_b", "t_a", "t_b", "z"
 /// Args:
 ///     params (ActuatorParams): the plant's physics.
 ///     fidelity (Fidelity): its options.
-///     dt (float): RK4 step, s, within (0, 1] (default 1e-4); the tubes'
-///         delay L/c must fit in 65536 steps, a segmented line's step limit
-///         hold (``Fidelity``'s tube_segments).
+///     dt (float): RK4 step, s, within (0, 1] (default 1e-4); a segmented
+///         line's step limit must hold (``Fidelity``'s tube_segments).
 ///     state (tuple | None): initial (x, v, p_a, p_b) (chambers at the
-///         parameters' temperature, z = 0) or (x, v, p_a, p_b, t_a, t_b, z);
-///         default at rest as ``Plant``'s.
+///         parameters' temperature, z = 0) or (x, v, p_a, p_b, t_a, t_b, z),
+///         temperatures in [1, 2000] K; default at rest as ``Plant``'s.
 ///
 /// The whole changing state (the extended state, the lagged valve areas,
 /// the clock, and the tubes' flows in transit and the mass and energy
@@ -618,7 +629,7 @@ impl PyFidelityPlant {
     }
 
     /// Air in each tube (a, b) beyond what the chambers count, kg: a
-    /// lumped tube's air in transit in its delay line (0 after a reset and
+    /// lumped tube's air in transit in its transport lag (0 after a reset and
     /// without a delay), or all of a segmented line's air. Chamber air plus
     /// this changes by exactly the valves' flow.
     #[getter]
@@ -645,7 +656,9 @@ impl PyFidelityPlant {
         Ok(Some(d))
     }
 
-    /// The tubes' transport delay, in plant steps (0: none).
+    /// The lumped tubes' transport lag (time constant L/c, a first-order
+    /// lag of the chambers' inflow) in plant steps, rounded (0: none, also
+    /// when L/c < dt/2 or with tube_segments).
     #[getter]
     fn delay_steps(&self) -> PyResult<usize> {
         Ok(self.plant()?.delay_steps())

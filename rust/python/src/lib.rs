@@ -57,6 +57,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(functions::derivative, m)?)?;
     m.add_function(wrap_pyfunction!(functions::wall_force, m)?)?;
     m.add_function(wrap_pyfunction!(sim::simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(plant::_stop_token, m)?)?;
+    m.add_function(wrap_pyfunction!(plant::_request_stop, m)?)?;
     m.add_function(wrap_pyfunction!(sim::simulate_batch, m)?)?;
     m.add_class::<vecenv::PyEnvBatch>()?;
     m.add_function(wrap_pyfunction!(vecenv::_restore_env_batch, m)?)?;
@@ -64,7 +66,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("DEFAULT_K", control::DEFAULT_K)?;
     m.add("DEFAULT_PHI", control::DEFAULT_PHI)?;
     m.add("MAX_STEPS", pneuctl_core::plant::MAX_STEPS)?;
-    m.add("MAX_RUNS", pneuctl_core::sim::MAX_RUNS)?;
+    m.add("MAX_RUNS", pneuctl_core::batch::MAX_RUNS)?;
     m.add("MAX_SUBSTEPS", pneuctl_core::sim::MAX_SUBSTEPS)?;
     m.add("MAX_RECORDED", pneuctl_core::sim::MAX_RECORDED)?;
     m.add("MAX_THREADS", pneuctl_core::sim::MAX_THREADS)?;
