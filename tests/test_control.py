@@ -89,7 +89,12 @@ def test_max_mode_stays_near_the_band_ceiling() -> None:
 
 @pytest.mark.parametrize("k_d", [20000.0, 1000.0])
 def test_infeasible_stiffness_is_flagged_and_force_still_tracks(k_d: float) -> None:
-    r = pc.simulate(P, pc.SlidingModeController(P), duration=4.0, x_ref=X_SINE, k_ref=k_d)
+    if k_d < 2000.0:
+        # below the band at every sample (its floor is ~2 kN/m, both chambers near p_atm): said as a likely slip
+        with pytest.warns(pc.PneuctlWarning, match=r"below anything this actuator reaches"):
+            r = pc.simulate(P, pc.SlidingModeController(P), duration=4.0, x_ref=X_SINE, k_ref=k_d)
+    else:
+        r = pc.simulate(P, pc.SlidingModeController(P), duration=4.0, x_ref=X_SINE, k_ref=k_d)
     sel = _after(r)
     outside = (k_d < r.k_min) | (k_d > r.k_max)
     assert np.count_nonzero(outside[sel]) > 100
@@ -337,3 +342,77 @@ def test_a_diverging_closed_loop_names_substeps() -> None:
     with pytest.raises(pc.InputError, match="substeps"):
         pc.simulate(p, pc.SlidingModeController(p), duration=1.0, x_ref=pc.Reference.sine(0.04, 2.0),
                     k_ref=5000.0, substeps=1, dt_control=2e-2)
+
+
+def test_unit_slips_in_demands_and_durations_warn() -> None:
+    # x_d = 10 (mm) gave F_d = 41,720 N, duration = 6000 (ms) ran 6 million samples and a k_d of
+    # 50 kN/m outside the band ran: each silently.
+    with pytest.warns(pc.PneuctlWarning, match=r"x_d = 10 m, outside the stroke \[-0\.05, 0\.05\] m.*mm given as m\?"):
+        pc.PositionController(P).step((0.0, 0.0, 3e5, 3e5), x_d=10.0)
+    c = pc.SlidingModeController(P)
+    # warned before the run (an error here, as pytest is configured), so the 6e6 samples never run
+    with pytest.raises(pc.PneuctlWarning, match=r"duration = 6000 s is 6e\+06 controller samples.*ms given as s\?"):
+        pc.simulate(P, c, duration=6000.0, x_ref=0.0, k_ref=6000.0, record_every=0)
+    with pytest.raises(pc.PneuctlWarning, match=r"duration = 6000 s"):
+        pc.simulate_batch(P, c, n=2, duration=6000.0, x_ref=0.0, k_ref=6000.0, record_every=0)
+    band = r"k_d \(within \[50000, 50000\] N/m\) was outside the feasible stiffness band .* at every recorded sample"
+    with pytest.warns(pc.PneuctlWarning, match=band):
+        r = pc.simulate(P, c, duration=0.2, x_ref=0.0, k_ref=5e4)
+    assert np.all(r.k_d > r.k_max)
+    with pytest.warns(pc.PneuctlWarning, match="run 0: " + band):
+        pc.simulate_batch(P, c, n=2, duration=0.2, x_ref=0.0, k_ref=5e4)
+    # inside the band at times (a demand the actuator reaches), and no band at all (force control with
+    # a 4-way valve): silent
+    pc.simulate(P, c, duration=0.2, x_ref=0.0, k_ref=pc.Reference.steps([0.1], [5e4], initial=6000.0))
+    pc.simulate(P, pc.FourWayForceController(P), duration=0.2, f_ref=20.0)
+
+
+def _documented_nans() -> set[str]:
+    """The result fields docs/data.md's "NaN by design" table lists."""
+    import pathlib
+    import re
+
+    text = (pathlib.Path(__file__).parent.parent / "docs" / "data.md").read_text()
+    table = text.split("### NaN by design", 1)[1].split("\n## ", 1)[0]
+    names: set[str] = set()
+    for row in table.splitlines():
+        if row.startswith("| ") and not row.startswith(("| Result", "| ---")):
+            first = row.split("|")[1]
+            names |= {a or b for a, b in re.findall(r'`(?:metrics\(\)\["(\w+)"\]|(\w+))`', first)}
+    return names
+
+
+def test_every_nan_a_result_holds_is_the_documented_one() -> None:
+    # k_min/k_max with a FourWayForceController and rms_k_rel in the min/max stiffness modes were NaN
+    # undocumented: the docs' table now lists each NaN, and the runs hold exactly those.
+    x = pc.Reference.sine(0.02, 1.0)
+    wall = (0.0, 1e5, 10.0)
+    law = pc.ContactForceLaw(50.0, 900.0)
+    runs = {
+        ("track", "position"): (pc.SlidingModeController(P), {"x_ref": x, "k_ref": 6000.0}),
+        ("track", "force"): (pc.SlidingModeController(P), {"f_ref": 20.0, "k_ref": 6000.0}),
+        ("track", "law"): (pc.SlidingModeController(P), {"force_law": law, "wall": wall, "k_ref": 6000.0}),
+        ("min", "position"): (pc.SlidingModeController(P, mode="min_stiffness"), {"x_ref": x}),
+        ("max", "force"): (pc.SlidingModeController(P, mode="max_stiffness"), {"f_ref": 20.0}),
+        ("4way", "position"): (pc.FourWayForceController(P), {"x_ref": x}),
+        ("4way", "force"): (pc.FourWayForceController(P), {"f_ref": 20.0}),
+    }
+    expected = {
+        ("track", "position"): set(),
+        ("track", "force"): {"x_d", "rms_x", "max_x"},
+        ("track", "law"): {"x_d", "rms_x", "max_x"},
+        ("min", "position"): {"rms_k_rel"},
+        ("max", "force"): {"x_d", "rms_x", "max_x", "rms_k_rel"},
+        ("4way", "position"): {"k_min", "k_max", "rms_k_rel"},
+        ("4way", "force"): {"x_d", "k_min", "k_max", "rms_x", "max_x", "rms_k_rel"},
+    }
+    seen: set[str] = set()
+    for key, (ctrl, kw) in runs.items():
+        r = pc.simulate(P, ctrl, duration=1.5, **kw)
+        nan_cols = {k for k, v in r.arrays().items() if v.dtype.kind == "f" and np.any(np.isnan(v))}
+        # a column is NaN throughout or not at all
+        assert all(np.all(np.isnan(r.arrays()[k])) for k in nan_cols), key
+        nan_metrics = {k for k, v in r.metrics().items() if isinstance(v, float) and math.isnan(v)}
+        assert nan_cols | nan_metrics == expected[key], key
+        seen |= nan_cols | nan_metrics
+    assert seen == _documented_nans()

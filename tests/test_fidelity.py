@@ -459,6 +459,7 @@ def test_a_steady_open_valve_settles_through_the_lumped_tube() -> None:
 
 
 @pytest.mark.parametrize("law", ["isentropic", "iso6358"])
+@pytest.mark.filterwarnings("ignore:parameter mass:pneuctl.PneuctlWarning")  # 1e6 kg holds the piston: no slip
 def test_an_open_port_at_its_source_keeps_the_first_law(law: str) -> None:
     # Review (issue 20, item 9): a rigid adiabatic chamber 1 kPa below supply at 400 K
     # fell to 349.7 K in 1 s at dt = 1e-4 with the valve open (400.02 K by the first

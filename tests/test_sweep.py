@@ -543,6 +543,7 @@ def test_a_terminals_ctrl_c_stops_the_workers_batches(tmp_path) -> None:
     assert float(line.split()[2]) < 0.05, line
 
 
+@pytest.mark.filterwarnings("ignore:duration = :pneuctl.PneuctlWarning")  # a long run on purpose: it is stopped
 def test_a_stopped_sweeps_queued_chunk_returns_at_once() -> None:
     from pneuctl.sweep import SweepStopped, _run_chunk, _Stop, _Task
 

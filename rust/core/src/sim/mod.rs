@@ -13,7 +13,7 @@ mod trace;
 
 pub(crate) use run::{run, samples_per_poll, Controls};
 pub use run::{simulate, simulate_polled};
-pub use setup::{Setup, MAX_SAMPLES, MAX_SUBSTEPS, MAX_THREADS};
+pub use setup::{Setup, DT_CONTROL_MIN, MAX_SAMPLES, MAX_SUBSTEPS, MAX_THREADS};
 pub(crate) use trace::Rows;
 pub use trace::{Record, Row, Trace, MAX_RECORDED};
 
