@@ -22,7 +22,8 @@ def batch() -> pc.BatchResult:
     return pc.simulate_batch(P, C, duration=0.01, x_ref=0.0, k_ref=5000.0, n=3)
 
 
-@pytest.mark.parametrize("bad", [1.0, "0", True, np.bool_(False), None, slice(0, 2), [0], np.float64(1.0)])
+@pytest.mark.parametrize("bad", [1.0, "0", True, np.bool_(False), None, slice(0, 2), [0], np.float64(1.0),
+                                 np.array([0, 1]), np.array([1])])
 def test_a_run_index_that_is_no_integer_is_a_type_error(batch: pc.BatchResult, bad: Any) -> None:
     # batch[1.0] raised numpy's IndexError ("only integers, slices ...").
     with pytest.raises(pc.PneuctlTypeError, match=r"argument 'i': expected an integer run index"):
@@ -78,3 +79,46 @@ def test_plot_takes_a_path_like(batch: pc.BatchResult, tmp_path: Path) -> None:
     pytest.importorskip("matplotlib")
     batch[0].plot(path=tmp_path / "run.png", notes=("a note",), k_model=batch[0].k)
     assert (tmp_path / "run.png").stat().st_size > 0
+
+
+class _LyingLength:
+    """Claims 1e18 items (numpy's np.ndim would try to allocate them)."""
+
+    def __len__(self) -> int:
+        return 10**18
+
+    def __getitem__(self, i: int) -> float:
+        if i < 3:
+            return 0.0
+        raise IndexError(i)
+
+
+@pytest.mark.parametrize("call", [
+    lambda v: pc.physics.force(v, P), lambda v: pc.physics.stiffness(v, P),
+    lambda v: pc.physics.mass_flow(v, 1e5, 1e-6, P), lambda v: pc.physics.mass_flow(6e5, v, 1e-6, P),
+    lambda v: pc.physics.mass_flow(6e5, 1e5, v, P),
+])
+def test_the_physics_helpers_trust_no_len(call: Any) -> None:
+    # a MemoryError from np.ndim building an array of 1e18 items (fuzz_api, lying __len__)
+    with pytest.raises((pc.InputError, pc.PneuctlTypeError)):
+        call(_LyingLength())
+
+
+@pytest.mark.parametrize("env", ["CylinderEnv", "ForceStiffnessEnv"])
+def test_an_array_task_is_refused_at_once_by_name(env: str) -> None:
+    # a ValueError ("truth value of an array"), and a broadcast view of 4e9 entries compared for 10 s
+    pytest.importorskip("gymnasium")
+    from pneuctl import gym
+
+    for task in (np.array(["position", "contact"]), np.broadcast_to(0.0, (10**9, 4))):
+        with pytest.raises((pc.InputError, pc.PneuctlTypeError), match="task"):
+            getattr(gym, env)(task=task)
+
+
+def test_control_per_step_none_is_its_default() -> None:
+    # the batch took None as the default, the render rate's int(None) did not
+    pytest.importorskip("gymnasium")
+    from pneuctl import gym
+
+    env = gym.ForceStiffnessEnv(control_per_step=None)
+    assert env.metadata["render_fps"] == gym.ForceStiffnessEnv().metadata["render_fps"]

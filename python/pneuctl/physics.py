@@ -6,6 +6,7 @@ evaluated in Rust in one call.
 
 from __future__ import annotations
 
+import numbers
 from typing import Any
 
 import numpy as np
@@ -16,11 +17,23 @@ from ._core import ActuatorParams, InputError
 __all__ = ["force", "mass_flow", "stiffness"]
 
 
+def _ndim(x: Any) -> int:
+    """Dimensions of a number, an ndarray or a (nested) list or tuple, read
+    without converting it; -1 for anything else (the core's intake, which
+    trusts no ``__len__``, names what it is: numpy's ``np.ndim`` would
+    build an array from any object with a ``__len__``, however large it
+    claims to be)."""
+    if isinstance(x, np.ndarray):
+        return x.ndim
+    if isinstance(x, (numbers.Number, np.generic)):
+        return 0
+    if isinstance(x, (list, tuple)):
+        return 1 + (max(_ndim(x[0]), 0) if x and isinstance(x[0], (list, tuple, np.ndarray)) else 0)
+    return -1
+
+
 def _is_scalar(*xs: Any) -> bool:
-    try:
-        return all(np.ndim(x) == 0 for x in xs)
-    except ValueError:  # a ragged list: the array path names it
-        return False
+    return all(_ndim(x) == 0 for x in xs)
 
 
 def mass_flow(p_up: Any, p_down: Any, area: Any, params: ActuatorParams) -> Any:
@@ -68,11 +81,7 @@ def _states(state: Any) -> Any:
     of states, else None (one state: the core checks it)."""
     if isinstance(state, (tuple, str, bytes, dict)):
         return None
-    try:
-        two_d = np.ndim(state) == 2
-    except ValueError:  # ragged: the one-state path names it
-        return None
-    return state if two_d else None
+    return state if _ndim(state) == 2 else None
 
 
 def force(state: Any, params: ActuatorParams) -> Any:

@@ -312,10 +312,14 @@ class BatchResult:
         """Run ``i`` (an integer, negative from the end) as a SimResult;
         PneuctlTypeError for anything else, IndexError (also an
         InputError) outside [-N, N)."""
-        if isinstance(i, (bool, np.bool_)) or not hasattr(i, "__index__"):
-            raise _core.PneuctlTypeError(f"argument 'i': expected an integer run index, got {type(i).__name__}")
+        try:
+            if isinstance(i, (bool, np.bool_)):
+                raise TypeError
+            i = operator.index(i)  # an array (even of one integer) has no single index
+        except TypeError:
+            raise _core.PneuctlTypeError(
+                f"argument 'i': expected an integer run index, got {type(i).__name__}") from None
         n = len(self)
-        i = operator.index(i)
         if not -n <= i < n:
             raise RunIndexError(f"argument i = {i} is invalid: must be within [-{n}, {n}) (the batch has {n} runs)")
         d = {k: v[i] for k, v in self.arrays.items()}

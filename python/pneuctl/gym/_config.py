@@ -78,7 +78,7 @@ def make_batch(
     environments' docstrings for every option)."""
     if isinstance(reference, str) and reference == "fig4":
         reference = FIG4
-    contact = task == "contact"
+    contact = isinstance(task, str) and task == "contact"  # anything else: the batch names it
     if initial_x is None:
         initial_x = -0.02 if contact else 0.0
     if error_scale is None:
@@ -140,9 +140,14 @@ def check_option_names(options: dict[str, Any], owner: str) -> None:
 def agent_step(kind: Kind, options: dict[str, Any]) -> float:
     """The simulated time one agent step covers, s: the controller period
     (valves), or ``control_per_step`` of them (force_stiffness)."""
-    dt = float(options.get("dt_control", OPTIONS["dt_control"]))
+    # called once the batch took the options: each is a valid number, or None for its default
+    def given(name: str) -> Any:
+        v = options.get(name)
+        return OPTIONS[name] if v is None else v
+
+    dt = float(given("dt_control"))
     if kind == "force_stiffness":
-        dt *= int(options.get("control_per_step", OPTIONS["control_per_step"]))
+        dt *= int(given("control_per_step"))
     return dt
 
 
