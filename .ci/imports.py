@@ -26,7 +26,6 @@ import argparse
 import ast
 import re
 import sys
-from collections import defaultdict
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]

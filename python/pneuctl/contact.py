@@ -83,7 +83,6 @@ from typing import Any, Literal
 import numpy as np
 
 from . import _core, _json
-from .sweep import _integer
 from ._core import (
     ActuatorParams,
     ContactForceLaw,
@@ -94,6 +93,7 @@ from ._core import (
     SlidingModeController,
 )
 from .sim import SimResult, simulate, simulate_batch
+from .sweep import _integer
 
 __all__ = [
     "CONTROLLERS",
