@@ -38,7 +38,7 @@ DEMO_DT = (1e-6, 1e-3)
 DEMO_PHASE_MAX = 10.0
 #: Plant steps one demo runs at most (4 phases; about 2 us each on this shared 2-core machine: ~20 s).
 DEMO_STEPS_MAX = 10_000_000
-#: Noise seeds per cell of the contact study, at most (10: the full study, ~4 min of CPU).
+#: Noise seeds per cell of the contact study, at most (10: the full study, ~3 min of CPU): contact.SEEDS_MAX.
 SEEDS_MAX = 1_000
 #: Benches of the robustness study: at least (its statistics) and at most (two runs each, ~24 ms of CPU per run).
 RUNS_MIN, RUNS_MAX = 10, 1_000_000
@@ -255,8 +255,8 @@ def parser() -> argparse.ArgumentParser:
                    help=f"run only these ({', '.join([*SCENARIOS, 'fidelity'])})")
     r.add_argument("--quiet", action="store_true", help="no progress display")
     r.add_argument("--contact", choices=("full", "quick", "none"), default="full",
-                   help="the contact-stability study: full (default, about 1 min on 2 cores), quick "
-                        "(reduced grid, about 6 s) or none")
+                   help="the contact-stability study: full (default, about 3 min of CPU), quick "
+                        "(reduced grid, about 30 s of CPU) or none")
     r.add_argument("--no-contact", action="store_true", help="skip the contact-stability study (= --contact none)")
     r.add_argument("--fidelity", choices=("full", "quick", "none"), default="full",
                    help="the paper's tasks on the full plant (ISO 6358 valve, energy equation, Stribeck, tubes): "
@@ -265,11 +265,11 @@ def parser() -> argparse.ArgumentParser:
     r.set_defaults(func=_reproduce, parser=r)
 
     c = sub.add_parser("contact", help="the contact-stability study: which mechanism gives stability, what the "
-                                       "second valve buys (about 1 min on 2 cores; --quick: about 6 s)")
+                                       "second valve buys (about 3 min of CPU; --quick: about 30 s)")
     out_option(c)
-    c.add_argument("--quick", action="store_true", help="reduced grid: 3 walls, 3 seeds, fewer sweep values")
+    c.add_argument("--quick", action="store_true", help="reduced grid: 2 walls, 2 seeds, fewer sweep values")
     c.add_argument("--seeds", type=integer(1, SEEDS_MAX), default=None,
-                   help=f"noise seeds per cell, 1 to {SEEDS_MAX} (default 10, quick 3)")
+                   help=f"noise seeds per cell, 1 to {SEEDS_MAX} (default 10, quick 2)")
     c.add_argument("--quiet", action="store_true", help="no progress display")
     c.add_argument("--no-plots", action="store_true", help="skip the PNG plots (no matplotlib needed)")
     c.set_defaults(func=_contact, parser=c)
