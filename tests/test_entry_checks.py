@@ -110,7 +110,13 @@ def test_an_array_task_is_refused_at_once_by_name(env: str) -> None:
     pytest.importorskip("gymnasium")
     from pneuctl import gym
 
-    for task in (np.array(["position", "contact"]), np.broadcast_to(0.0, (10**9, 4))):
+    class NeverCompared:
+        def __eq__(self, other: object) -> bool:  # an array compares element by element: 4e9 of them here
+            raise AssertionError("the task was compared before it was checked")
+
+        __hash__ = object.__hash__
+
+    for task in (np.array(["position", "contact"]), np.broadcast_to(0.0, (10**9, 4)), NeverCompared()):
         with pytest.raises((pc.InputError, pc.PneuctlTypeError), match="task"):
             getattr(gym, env)(task=task)
 

@@ -111,8 +111,8 @@ class _PneuctlEnv(gymnasium.Env[ObsType, ActType]):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise _core.InputError(f"argument render_mode = {render_mode!r} is invalid: must be None or 'rgb_array'")
         _config.check_option_names(options, type(self).__name__)
-        self._contact = options.get("task", "position") == "contact"
         self._core = _config.make_batch(self._kind, 1, "disabled", **options)
+        self._contact = options.get("task") == "contact"  # a str by now: the batch took it
         self.metadata = {**self.metadata, "render_fps": 1.0 / _config.agent_step(self._kind, options)}
         low, high = _config.obs_box(self._core.obs_dim)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
