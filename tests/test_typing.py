@@ -54,7 +54,9 @@ def test_user_code_type_checks_under_mypy_strict(tmp_path: Path) -> None:
     pytest.importorskip("matplotlib")
     script = tmp_path / "user.py"
     script.write_text(USER_CODE)
-    env = {**os.environ, "MYPYPATH": str(ROOT / "python")}
+    # mypy finds pneuctl where a user's mypy does: installed, with its py.typed (errors inside an installed
+    # package are not the user's, e.g. the frames extra's pandas missing from its TYPE_CHECKING import)
+    env = {k: v for k, v in os.environ.items() if k != "MYPYPATH"}
     r = subprocess.run([sys.executable, "-m", "mypy", "--strict", "--no-error-summary", "--cache-dir",
                         str(tmp_path / "cache"), str(script)], cwd=tmp_path, env=env, capture_output=True, text=True,
                        timeout=600, check=False)
