@@ -19,14 +19,7 @@ from ._core import (
     FidelityPlant,
     FourWayForceController,
     ImpedanceLaw,
-    InfeasibleError,
-    InputError,
-    InUseError,
-    ParameterError,
     Plant,
-    PneuctlError,
-    PneuctlTypeError,
-    PneuctlWarning,
     PositionController,
     Reference,
     Sensors,
@@ -41,6 +34,15 @@ from ._core import (
     valve_area_for,
     valve_flow,
     wall_force,
+)
+from .errors import (
+    InfeasibleError,
+    InputError,
+    InUseError,
+    ParameterError,
+    PneuctlError,
+    PneuctlTypeError,
+    PneuctlWarning,
 )
 from .physics import force, mass_flow, stiffness
 from .sim import BatchResult, SimResult, simulate, simulate_batch

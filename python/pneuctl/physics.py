@@ -12,7 +12,8 @@ from typing import Any
 import numpy as np
 
 from . import _core
-from ._core import ActuatorParams, InputError
+from ._core import ActuatorParams
+from .errors import InputError
 
 __all__ = ["force", "mass_flow", "stiffness"]
 
