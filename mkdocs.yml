@@ -24,6 +24,7 @@ nav:
   - "Tutorial: your own kHz loop": tutorial.md
   - Experiments: experiments.md
   - Contact study: contact.md
+  - Contact analysis: contact-analysis.md
   - "Objects are data": data.md
   - "Interoperability: gymnasium, python-control": interop.md
   - Sweeps on any executor: sweep.md

@@ -3,11 +3,19 @@
     python .ci/imports.py            # print every circle; exit 1 if there is one
     python .ci/imports.py --graph    # print every edge too
 
-Python (``python/pneuctl``): a node is a module file; an edge A -> B is an
-import of B anywhere in A (at the top or inside a function: a lazy import
-hides a circle, it does not remove it), except under ``if TYPE_CHECKING:``
-(annotations only, never run). The library (every module outside
-``pneuctl.studies``) must import nothing from ``pneuctl.studies``.
+Python (``python/pneuctl``): a node is a module file (``_core.pyi`` stands
+for the compiled module); an edge A -> B is an import of B anywhere in A (at
+the top or inside a function: a lazy import hides a circle, it does not
+remove it), except under ``if TYPE_CHECKING:`` (annotations only, never
+run). ``from package import name`` is an import of the submodule ``name``
+when there is one, else of the package.
+
+Layers: the library (every module outside ``pneuctl.studies``) imports
+nothing from ``pneuctl.studies``, except ``pneuctl.cli`` (the top layer),
+which may import a study inside a function (the command that runs it),
+never at module level. The old paths of the moved studies
+(``DEPRECATED``: thin modules forwarding to ``pneuctl.studies``) count as
+studies.
 
 Rust (``rust/core/src``): a node is a module file; an edge A -> B is a path
 ``crate::b::...``, ``super::...`` or ``self::...`` in A's code (``use`` lines
@@ -48,18 +56,26 @@ def _is_type_checking(test: ast.expr) -> bool:
     )
 
 
-def _imports(tree: ast.AST, module: str, is_pkg: bool) -> list[str]:
-    """Modules named by the imports of a module, leaving out TYPE_CHECKING blocks."""
-    found: list[str] = []
+#: The old paths of the moved studies, kept for one release (they forward to pneuctl.studies).
+DEPRECATED = frozenset(f"pneuctl.{m}" for m in (
+    "contact", "contact_analysis", "contact_plots", "fidelity", "robustness", "scenarios"))
+#: The one library module that may import a study, inside a function.
+TOP = "pneuctl.cli"
+
+
+def _imports(tree: ast.AST, module: str, is_pkg: bool) -> list[tuple[str, bool]]:
+    """(module named, whether at module level) for every import of a module, leaving out TYPE_CHECKING blocks.
+    ``from X import a`` names ``X.a`` (a submodule, or the longest module prefix: X itself)."""
+    found: list[tuple[str, bool]] = []
     package = module if is_pkg else module.rpartition(".")[0]
 
-    def visit(node: ast.AST) -> None:
+    def visit(node: ast.AST, top: bool) -> None:
         if isinstance(node, ast.If) and _is_type_checking(node.test):
             for n in node.orelse:
-                visit(n)
+                visit(n, top)
             return
         if isinstance(node, ast.Import):
-            found.extend(a.name for a in node.names)
+            found.extend((a.name, top) for a in node.names)
         elif isinstance(node, ast.ImportFrom):
             if node.level:
                 base = package.split(".")
@@ -67,40 +83,50 @@ def _imports(tree: ast.AST, module: str, is_pkg: bool) -> list[str]:
                 stem = ".".join(base + ([node.module] if node.module else []))
             else:
                 stem = node.module or ""
-            found.append(stem)
-            found.extend(f"{stem}.{a.name}" for a in node.names)
+            found.extend((f"{stem}.{a.name}", top) for a in node.names)
+        inner = top and not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda))
         for child in ast.iter_child_nodes(node):
-            visit(child)
+            visit(child, inner)
 
-    visit(tree)
+    visit(tree, True)
     return found
 
 
-def python_graph() -> dict[str, set[str]]:
+def _python_imports() -> dict[str, set[tuple[str, bool]]]:
+    """Every module file's imports of our own modules: {module: {(target, at module level)}}."""
     files = {_py_module(p): p for p in PKG.rglob("*.py")}
-    graph: dict[str, set[str]] = {m: set() for m in files}
+    nodes = set(files) | {_py_module(p) for p in PKG.rglob("*.pyi") if _py_module(p) not in files}
+    out: dict[str, set[tuple[str, bool]]] = {m: set() for m in nodes}
     for module, path in files.items():
         tree = ast.parse(path.read_text(), str(path))
-        for name in _imports(tree, module, path.name == "__init__.py"):
-            # the longest prefix that is one of our module files
+        for name, top in _imports(tree, module, path.name == "__init__.py"):
+            # the longest prefix that is one of our modules
             parts = name.split(".")
-            while parts and ".".join(parts) not in files:
+            while parts and ".".join(parts) not in nodes:
                 parts.pop()
             target = ".".join(parts)
             if target and target != module:
-                graph[module].add(target)
-    return graph
+                out[module].add((target, top))
+    return out
 
 
-def python_layering(graph: dict[str, set[str]]) -> list[str]:
-    """Library modules that import a study."""
+def python_graph() -> dict[str, set[str]]:
+    return {m: {t for t, _ in ts} for m, ts in _python_imports().items()}
+
+
+def _is_study(module: str) -> bool:
     studies = "pneuctl.studies"
+    return module == studies or module.startswith(studies + ".") or module in DEPRECATED
+
+
+def python_layering() -> list[str]:
+    """Library modules that import a study (``TOP`` may, inside a function)."""
     return [
-        f"{m} imports {t}"
-        for m, ts in sorted(graph.items())
-        if not (m == studies or m.startswith(studies + "."))
-        for t in sorted(ts)
-        if t == studies or t.startswith(studies + ".")
+        f"{m} imports {t}" + (" at module level" if top else "")
+        for m, ts in sorted(_python_imports().items())
+        if not _is_study(m)
+        for t, top in sorted(ts)
+        if _is_study(t) and (top or m != TOP)
     ]
 
 
@@ -252,7 +278,7 @@ def main() -> int:
         print(f"{name}: {len(graph)} modules, {sum(map(len, graph.values()))} edges, {len(found)} circles")
         bad += len(found)
         if name == "python/pneuctl":
-            for line in python_layering(graph):
+            for line in python_layering():
                 print(f"{name}: the library imports a study: {line}")
                 bad += 1
     return 1 if bad else 0

@@ -16,6 +16,7 @@ import pytest
 
 import pneuctl as pc
 from pneuctl import cli
+from pneuctl.studies.reproduce import reproduce, write_index
 
 # (command line, the option the error must name)
 HOSTILE: list[tuple[str, str]] = [
@@ -96,7 +97,7 @@ def test_an_unreachable_dask_scheduler_is_an_error_naming_the_option(tmp_path) -
 
 
 def test_a_bad_executor_leaves_no_folder_from_python_either(tmp_path) -> None:
-    from pneuctl import robustness
+    from pneuctl.studies import robustness
 
     with pytest.raises(pc.InputError, match="executor = 'bogus'"):
         robustness.write_study(out=tmp_path / "results", runs=10, executor="bogus", quiet=True)
@@ -107,10 +108,10 @@ def test_a_missing_matplotlib_is_refused_before_the_study(tmp_path) -> None:
     code = textwrap.dedent("""
         import sys
         sys.modules["matplotlib"] = None  # import matplotlib now raises ImportError
-        import pneuctl.contact
+        import pneuctl.studies.contact.report
         def study(*a, **k):
             raise SystemExit("the study ran")
-        pneuctl.contact.write_study = study
+        pneuctl.studies.contact.report.write_study = study
         from pneuctl.cli import main
         raise SystemExit(main(sys.argv[1:]))
     """)
@@ -123,8 +124,8 @@ def test_a_missing_matplotlib_is_refused_before_the_study(tmp_path) -> None:
 
 
 def test_no_plots_reaches_the_studies(tmp_path, monkeypatch) -> None:
-    import pneuctl.contact
-    import pneuctl.scenarios
+    import pneuctl.studies.contact.report
+    import pneuctl.studies.reproduce
 
     seen: dict[str, object] = {}
 
@@ -137,8 +138,8 @@ def test_no_plots_reaches_the_studies(tmp_path, monkeypatch) -> None:
         seen["reproduce"] = kw
         return 0
 
-    monkeypatch.setattr(pneuctl.contact, "write_study", contact_study)
-    monkeypatch.setattr(pneuctl.scenarios, "reproduce", reproduce)
+    monkeypatch.setattr(pneuctl.studies.contact.report, "write_study", contact_study)
+    monkeypatch.setattr(pneuctl.studies.reproduce, "reproduce", reproduce)
     assert cli.main(["contact", "--quick", "--no-plots", "--quiet", "--out", str(tmp_path / "c")]) == 0
     assert seen["contact"] == {"quick": True, "quiet": True, "seeds": None, "plots": False}
     assert cli.main(["reproduce", "--no-plots", "--quiet", "--only", "fig4", "fidelity", "--out",
@@ -170,7 +171,7 @@ def test_the_demo_still_runs(tmp_path) -> None:
 
 def test_the_unknown_scenario_message_lists_every_name() -> None:
     with pytest.raises(pc.InputError, match=r"known: .*fig5_bench, fidelity"):
-        pc.scenarios.reproduce(only=["nope"])
+        reproduce(only=["nope"])
 
 
 def test_the_readme_lists_every_command() -> None:
@@ -190,7 +191,7 @@ def test_a_partial_run_shows_only_its_own_results(tmp_path) -> None:
                        ("fidelity.png", "png"), ("robustness.md", "# r\n")]:
         (tmp_path / name).write_text(text)
         os.utime(tmp_path / name, (old, old))
-    pc.scenarios.reproduce(out=tmp_path, only=["fig4"], quiet=True)
+    reproduce(out=tmp_path, only=["fig4"], quiet=True)
     index = (tmp_path / "index.html").read_text()
     assert "<img src='fig4.png'" in index
     shown, older = index.split("Older results in this folder", 1)
@@ -205,7 +206,7 @@ def test_a_partial_run_shows_only_its_own_results(tmp_path) -> None:
 def test_the_index_shows_the_fidelity_figure(tmp_path) -> None:
     (tmp_path / "fidelity.md").write_text("# f\n")
     (tmp_path / "fidelity.png").write_text("png")
-    pc.scenarios.write_index(tmp_path, [], since=time.time() - 60)
+    write_index(tmp_path, [], since=time.time() - 60)
     index = (tmp_path / "index.html").read_text()
     assert "<img src='fidelity.png'" in index and "href='fidelity.md'" in index
     assert "Older results" not in index

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import pneuctl as pc
-from pneuctl.contact import ContactSetup, contact_metrics, run_contact, verdict
+from pneuctl.studies.bench import ContactSetup, contact_metrics, run_contact, verdict
 
 P = pc.ActuatorParams()
 
@@ -170,7 +170,8 @@ def test_metrics_and_verdicts_on_synthetic_signals() -> None:
 # ----------------------------------------------------- the central findings, on a reduced grid
 
 def _cells(contender, k_envs, setups, seeds=3):
-    from pneuctl.contact import Cell, run_cells, summarize
+    from pneuctl.studies.bench import summarize
+    from pneuctl.studies.contact.experiments import Cell, run_cells
 
     cells = [Cell(contender, k, 1000 + 7919 * s, cs) for cs in setups for k in k_envs for s in range(seeds)]
     ms = run_cells(cells)
@@ -179,7 +180,7 @@ def _cells(contender, k_envs, setups, seeds=3):
 
 @pytest.fixture(scope="module")
 def ablation_small():
-    from pneuctl.contact import CONTROLLERS, Contender
+    from pneuctl.studies.bench import CONTROLLERS, Contender
 
     setups = [ContactSetup(zeta_env=0.1), ContactSetup(zeta_env=0.01)]
     walls = [1e4, 1e6]
@@ -218,9 +219,10 @@ def test_above_the_force_loop_bandwidth_the_ripple_orders_by_stiffness() -> None
     """A wall moving at 200 Hz under a held contact: the actuator force
     ripples as its air spring, more the stiffer it is set; the contact
     force (what the wall feels) is the same for every setting."""
-    from pneuctl.contact import _Progress, disturbance
+    from pneuctl.studies.contact.experiments import disturbance
+    from pneuctl.studies.harness import Progress
 
-    rows = disturbance([200.0], [(1e5, 5e-5)], 1, _Progress(True))
+    rows = disturbance([200.0], [(1e5, 5e-5)], 1, Progress(True))
     act = {str(r["stiffness"]): r["actuator_force_ripple"] for r in rows}
     con = {str(r["stiffness"]): r["contact_force_ripple"] for r in rows}
     assert act["3000.0"] < act["6000.0"] < act["12000.0"]
@@ -235,7 +237,7 @@ def test_a_sweep_cell_over_its_seeds() -> None:
     as an actuator-force limit cycle) on every seed; at 1 kHz no seed does."""
     from dataclasses import replace
 
-    from pneuctl.contact import CONTROLLERS
+    from pneuctl.studies.bench import CONTROLLERS
 
     slow, fast = _cells(CONTROLLERS["proposed"], [1e5], [replace(ContactSetup(), dt_control=2e-3),
                                                           ContactSetup()], seeds=4)
@@ -245,9 +247,10 @@ def test_a_sweep_cell_over_its_seeds() -> None:
 
 
 def test_impacts_match_the_momentum_prediction_on_a_stiff_wall() -> None:
-    from pneuctl.contact import _Progress, impacts
+    from pneuctl.studies.contact.experiments import impacts
+    from pneuctl.studies.harness import Progress
 
-    rows = impacts([1e7], 1, _Progress(True))
+    rows = impacts([1e7], 1, Progress(True))
     for r in rows:
         assert r["impact_peak_fine"] == pytest.approx(r["predicted_impact_peak"], rel=0.05)
         assert r["impact_peak_sampled"] <= r["impact_peak_fine"]
@@ -259,7 +262,7 @@ def test_impacts_match_the_momentum_prediction_on_a_stiff_wall() -> None:
 def test_the_quick_study_writes_its_report_and_json(tmp_path) -> None:
     import json
 
-    from pneuctl.contact import write_study
+    from pneuctl.studies.contact.report import write_study
 
     write_study(tmp_path, quick=True, quiet=True, plots=False, k_envs=[1e5], seeds=1)
     md = (tmp_path / "contact.md").read_text()
@@ -282,7 +285,7 @@ def test_the_quick_study_writes_its_report_and_json(tmp_path) -> None:
             assert key in rows[0], (var, key)
     assert 0.0 <= data["analysis"]["agreement"] <= 1.0 and "k_f_boundary" in data["analysis"]
     # finding 1's count is the table's: the proposed law's cells whose word verdict is stable
-    from pneuctl.contact import CONTROLLERS
+    from pneuctl.studies.bench import CONTROLLERS
 
     mine = [r for r in data["ablation"] if r["contender"] == CONTROLLERS["proposed"].name]
     n_stable = sum(r["verdict"] == "stable" for r in mine)
@@ -296,7 +299,8 @@ def test_the_quick_study_writes_its_report_and_json(tmp_path) -> None:
 
 
 def test_a_single_run_matches_the_batch() -> None:
-    from pneuctl.contact import CONTROLLERS, Cell, run_cells
+    from pneuctl.studies.bench import CONTROLLERS
+    from pneuctl.studies.contact.experiments import Cell, run_cells
 
     cs = ContactSetup()
     m = run_cells([Cell(CONTROLLERS["proposed"], 1e6, 7, cs)])[0]
@@ -312,7 +316,7 @@ def _fake_runs(*verdicts: str) -> list[dict]:
 
 
 def test_a_tie_or_a_plurality_is_not_stable() -> None:
-    from pneuctl.contact import summarize
+    from pneuctl.studies.bench import summarize
 
     tie = summarize(_fake_runs(*["stable"] * 5, *["sustained oscillation"] * 5))
     assert tie["verdict"] != "stable" and tie["verdict"] == "sustained oscillation"
@@ -323,7 +327,7 @@ def test_a_tie_or_a_plurality_is_not_stable() -> None:
 
 
 def test_wilson_interval_and_when_two_cells_differ() -> None:
-    from pneuctl.contact import fractions_differ, summarize, wilson_interval
+    from pneuctl.studies.bench import fractions_differ, summarize, wilson_interval
 
     # textbook values: 5/10 -> 0.2366-0.7634, 0/3 -> 0-0.5615, 10/10 -> 0.7225-1
     assert wilson_interval(5, 10) == pytest.approx((0.23659, 0.76341), abs=1e-5)
@@ -338,11 +342,13 @@ def test_wilson_interval_and_when_two_cells_differ() -> None:
 
 
 def test_the_analysis_counts_a_cell_stable_by_the_same_rule() -> None:
-    from pneuctl.contact import cell_verdict
+    from pneuctl.studies.bench import cell_verdict
 
     assert cell_verdict({"stable": 5, "sustained oscillation": 5}) == "sustained oscillation"
     assert cell_verdict({"stable": 3, "no contact": 0}) == "stable"
-    src = __import__("inspect").getsource(__import__("pneuctl.contact_analysis", fromlist=["x"]).study_predictions)
+    from pneuctl.studies.contact.analysis.validation import study_predictions
+
+    src = __import__("inspect").getsource(study_predictions)
     assert "fraction_stable\"] >= 0.5" not in src and "== \"stable\"" in src
 
 
@@ -351,7 +357,7 @@ def test_the_analysis_counts_a_cell_stable_by_the_same_rule() -> None:
 def test_stationary_noise_is_not_growth() -> None:
     """Issue 20's reproducer: the last 0.5 s at 4.07 N against 2.14 N before
     is a wander of a stationary ripple (1.4-4.1 N over 10 s), not growth."""
-    from pneuctl.contact import CONTROLLERS
+    from pneuctl.studies.bench import CONTROLLERS
 
     cs = ContactSetup(zeta_env=0.01)
     r = run_contact(CONTROLLERS["proposed"], 3e6, cs, seed=617)
@@ -369,7 +375,7 @@ def replace_setup(cs: ContactSetup, **kw) -> ContactSetup:
 
 
 def test_growth_trend_on_synthetic_ripples() -> None:
-    from pneuctl.contact import growth_trend
+    from pneuctl.studies.bench import growth_trend
 
     rng = np.random.default_rng(5)
     t = np.arange(0.0, 5.0, 1e-3)
@@ -394,7 +400,8 @@ def test_a_cell_has_its_noise_floor_from_the_linear_loop() -> None:
     """The floor is the sensors' noise through the cell's linearised loop: it
     grows with the wall's stiffness, it reaches the 3e6 N/m, ζ 0.01 cell's
     few newtons, and a loop predicted unstable has none."""
-    from pneuctl.contact import CONTROLLERS, Cell, Contender, noise_floor, run_cells
+    from pneuctl.studies.bench import CONTROLLERS, Contender
+    from pneuctl.studies.contact.experiments import Cell, noise_floor, run_cells
 
     cs = ContactSetup(zeta_env=0.01)
     floors = [noise_floor(CONTROLLERS["proposed"], cs, k) for k in (1e4, 1e6, 3e6)]
@@ -411,7 +418,8 @@ def test_a_retuned_500_hz_loop_is_stable_where_the_1_khz_gains_fail() -> None:
     """At 500 Hz the 1 kHz boundary layer gives k1 T / phi1 = 1, the limit
     with one sample of delay; scaled with the period (the same k T / phi) the
     loop is stable."""
-    from pneuctl.contact import CONTROLLERS, Cell, run_cells, summarize
+    from pneuctl.studies.bench import CONTROLLERS, summarize
+    from pneuctl.studies.contact.experiments import Cell, run_cells
 
     cs = ContactSetup()
     slow = cs.retuned(2e-3)
@@ -424,7 +432,7 @@ def test_a_retuned_500_hz_loop_is_stable_where_the_1_khz_gains_fail() -> None:
 
 
 def test_every_law_gets_the_same_damping() -> None:
-    from pneuctl.contact import STRONGEST_BASELINE, Contender, build
+    from pneuctl.studies.bench import STRONGEST_BASELINE, Contender, build
 
     cs = ContactSetup()
     b_d = cs.approach_damping(P)
@@ -437,7 +445,7 @@ def test_every_law_gets_the_same_damping() -> None:
 
 
 def test_lowest_stable_rate() -> None:
-    from pneuctl.contact import lowest_stable_rate
+    from pneuctl.studies.contact.experiments import lowest_stable_rate
 
     def row(var, rate, verdict):
         return {var: rate, "controller": "c", "zeta_env": 0.1, "verdict": verdict}
@@ -458,7 +466,7 @@ def _synthetic_study(prop_stable: int, four_stable: int) -> dict:
     """A study whose ablation holds the proposed law at (3e6, ζ 0.01) with
     ``prop_stable`` of 10 seeds stable and the 4-way with ``four_stable``;
     every other cell of the two (and of the strongest baseline) all stable."""
-    from pneuctl.contact import CONTROLLERS, STRONGEST_BASELINE, ZETAS, Contender, summarize
+    from pneuctl.studies.bench import CONTROLLERS, STRONGEST_BASELINE, ZETAS, Contender, summarize
 
     prop, four = CONTROLLERS["proposed"], Contender("exogenous", "4-way", "4-way", "released")
     rows = []
@@ -476,7 +484,7 @@ def _synthetic_study(prop_stable: int, four_stable: int) -> dict:
 
 
 def test_finding_one_says_what_its_table_says() -> None:
-    from pneuctl.contact import findings
+    from pneuctl.studies.contact.report import findings
 
     tie = findings(_synthetic_study(5, 5))[0]
     assert "every wall" not in tie
@@ -498,8 +506,8 @@ def test_the_sweep_figure_labels_its_axes_with_units_and_explains_empty_cells() 
     pytest.importorskip("matplotlib")
     import matplotlib.pyplot as plt
 
-    from pneuctl.contact import CONTROLLERS, STRONGEST_BASELINE
-    from pneuctl.contact_plots import plot_sweeps
+    from pneuctl.studies.bench import CONTROLLERS, STRONGEST_BASELINE
+    from pneuctl.studies.contact.plots import plot_sweeps
 
     def row(var, v, z, name, k):
         return {var: v, "zeta_env": z, "controller": name, "k_env": k, "fraction_stable": 0.5, "stable_seeds": 1,
@@ -522,7 +530,7 @@ def test_the_sweep_figure_labels_its_axes_with_units_and_explains_empty_cells() 
 
 
 def test_the_rate_table_puts_fixed_and_retuned_side_by_side() -> None:
-    from pneuctl.contact import SWEEP_NAMES, rate_table
+    from pneuctl.studies.contact.report import SWEEP_NAMES, rate_table
 
     name = next(iter(SWEEP_NAMES))
 
@@ -541,9 +549,17 @@ def test_the_rate_table_puts_fixed_and_retuned_side_by_side() -> None:
 @pytest.mark.parametrize("seeds", [0, -3, 1001, 2.5, True])
 def test_the_study_refuses_a_seed_count_outside_its_bound_before_work(seeds: object) -> None:
     # seeds=0 used to print "3 walls x 0 seeds" and die in a ZeroDivisionError
-    from pneuctl import contact
-    from pneuctl.cli import SEEDS_MAX
+    from pneuctl.studies.contact.experiments import run_study
 
-    assert contact.SEEDS_MAX == SEEDS_MAX  # the command line's bound is the study's
     with pytest.raises((pc.InputError, pc.PneuctlTypeError), match="seeds"):
-        contact.run_study(quick=True, quiet=True, seeds=seeds)
+        run_study(quick=True, quiet=True, seeds=seeds)
+
+
+def test_the_command_line_takes_the_studys_seed_bound() -> None:
+    """One definition of the bound: ``pneuctl contact --seeds`` reads the study's SEEDS_MAX."""
+    from pneuctl.cli import parser
+    from pneuctl.studies.bench import SEEDS_MAX
+
+    assert parser().parse_args(["contact", "--seeds", str(SEEDS_MAX)]).seeds == SEEDS_MAX
+    with pytest.raises(SystemExit):
+        parser().parse_args(["contact", "--seeds", str(SEEDS_MAX + 1)])

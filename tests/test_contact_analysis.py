@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import pneuctl as pc
-from pneuctl.contact import ContactSetup
-from pneuctl.contact_analysis import (
+from pneuctl.studies.bench import ContactSetup
+from pneuctl.studies.contact.analysis import (
     ContinuousPlant,
     DiscreteController,
     LoopConfig,
@@ -512,7 +512,7 @@ def test_config_validation() -> None:
 
 
 def test_agreement_scores_against_the_base_rate() -> None:
-    from pneuctl.contact_analysis import agreement_scores
+    from pneuctl.studies.contact.analysis.validation import agreement_scores
 
     # "always stable" on 80 stable and 20 not: 80 % right, no better than the base rate
     always = agreement_scores([(True, True)] * 80 + [(True, False)] * 20)

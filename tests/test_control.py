@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import pneuctl as pc
-from pneuctl.scenarios import SCENARIOS, run_scenario
+from pneuctl.studies.scenarios import SCENARIOS, run_scenario
 
 P = pc.ActuatorParams()
 X_SINE = pc.Reference.sine(0.04, 0.5)

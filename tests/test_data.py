@@ -473,7 +473,7 @@ def test_metrics_defaults_work_on_any_run_length() -> None:
 
 
 def test_summary_json_is_strict(tmp_path) -> None:
-    from pneuctl.scenarios import reproduce
+    from pneuctl.studies.reproduce import reproduce
 
     reproduce(out=tmp_path, only=["fig7"], quiet=True, plots=False)
     text = (tmp_path / "summary.json").read_text()

@@ -71,7 +71,8 @@ def test_page_code_runs(page: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPa
 
 
 #: The modules the API page documents by a members list (``::: pneuctl.gym``).
-MODULE_ENTRIES = ("plotting", "scenarios", "contact", "gym", "interop")
+MODULE_ENTRIES = ("plotting", "studies.scenarios", "studies.reproduce", "studies.bench", "studies.contact", "gym",
+                  "interop")
 #: Modules every one of whose public names (``__all__``) the page lists.
 WHOLE_MODULES = ("gym", "interop")
 
@@ -96,11 +97,11 @@ def test_api_page_lists_every_public_name_of_gym_and_interop(module: str) -> Non
 def test_api_page_names_every_public_name_and_nothing_else() -> None:
     entries = API_ENTRY.findall((DOCS / "api.md").read_text())
     # Entries of the pure-Python modules (pneuctl.plotting.plot_result,
-    # pneuctl.contact with a members list) name what those modules export.
+    # pneuctl.studies.bench with a members list) name what those modules export.
     import importlib
 
     for e in (e for e in entries if "." in e or e in MODULE_ENTRIES):
-        mod, _, name = e.partition(".")
+        mod, name = (e, "") if e in MODULE_ENTRIES else (e.rpartition(".")[0], e.rpartition(".")[2])
         m = importlib.import_module(f"pneuctl.{mod}")
         assert not name or name in m.__all__, f"api.md documents {e}, which pneuctl.{mod} does not export"
     named = [e for e in entries if "." not in e and e not in MODULE_ENTRIES]

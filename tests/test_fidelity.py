@@ -17,9 +17,11 @@ import numpy as np
 import pytest
 
 import pneuctl as pc
-from pneuctl import contact, scenarios
-from pneuctl import fidelity as F
 from pneuctl.sim import _ARRAYS
+from pneuctl.studies import bench, scenarios
+from pneuctl.studies import fidelity as F
+from pneuctl.studies.contact.experiments import Cell, run_cells
+from pneuctl.studies.reproduce import reproduce
 
 P = pc.ActuatorParams()
 SIM = {"duration": 0.3, "x_ref": pc.Reference.sine(0.02, 1.0), "k_ref": 7000.0}
@@ -74,14 +76,14 @@ def _default_plant_digests() -> dict[str, str]:
     for name, sc in scenarios.SCENARIOS.items():
         r = scenarios.run_scenario(sc)
         out[f"scenario/{name}"] = _digest(r.arrays(), r.final_state)
-    for name in contact.CONTROLLERS:
+    for name in bench.CONTROLLERS:
         for k in (1e4, 3e6):
-            r = contact.run_contact(name, k)
+            r = bench.run_contact(name, k)
             out[f"contact/{name}/{k:g}"] = _digest(r.arrays(), r.final_state)
-    cells = [contact.Cell(c, k, s, contact.ContactSetup())
-             for c in (contact.CONTROLLERS["proposed"], contact.STRONGEST_BASELINE)
+    cells = [Cell(c, k, s, bench.ContactSetup())
+             for c in (bench.CONTROLLERS["proposed"], bench.STRONGEST_BASELINE)
              for k in (3e5, 1e7) for s in (1000, 8919)]
-    for c, m in zip(cells, contact.run_cells(cells), strict=True):
+    for c, m in zip(cells, run_cells(cells), strict=True):
         cols = ("t", "f", "f_env", "f_env_peak", "contact_losses", "v", "x", "k")
         out[f"cells/{c.contender.name}/{c.k_env:g}/{c.seed}"] = _digest(m["trace"], None, cols)
     return out
@@ -323,12 +325,12 @@ def test_the_fidelity_study_writes_its_report(tmp_path) -> None:
 
 
 def test_reproduce_runs_the_fidelity_study_alone(tmp_path) -> None:
-    assert scenarios.reproduce(tmp_path, only=["fidelity"], quiet=True, plots=False, fidelity="quick") == 0
+    assert reproduce(tmp_path, only=["fidelity"], quiet=True, plots=False, fidelity="quick") == 0
     assert (tmp_path / "fidelity.md").exists() and (tmp_path / "fidelity.json").exists()
     summary = (tmp_path / "summary.md").read_text()
     assert "The paper's tasks on the full plant" in summary
     with pytest.raises(pc.InputError, match="unknown scenario"):
-        scenarios.reproduce(tmp_path, only=["fidelty"], quiet=True, plots=False)
+        reproduce(tmp_path, only=["fidelty"], quiet=True, plots=False)
 
 
 def test_the_full_plant_steps_from_python() -> None:

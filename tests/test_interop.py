@@ -14,7 +14,7 @@ control = pytest.importorskip("control")
 
 import pneuctl as pc  # noqa: E402
 from pneuctl import interop  # noqa: E402
-from pneuctl.scenarios import SCENARIOS, initial_state, run_scenario  # noqa: E402
+from pneuctl.studies.scenarios import SCENARIOS, initial_state, run_scenario  # noqa: E402
 
 FLOORS = np.array([1e-3, 1e-3, 1e3, 1e3])  # x m, v m/s, p_a Pa, p_b Pa: relative errors above these
 

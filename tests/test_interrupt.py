@@ -100,8 +100,8 @@ def test_an_interrupt_inside_an_exec_still_exits_130_under_python_m(tmp_path) ->
         import sys
         def boom(*a, **k):
             exec("raise KeyboardInterrupt")
-        import pneuctl.contact
-        pneuctl.contact.write_study = boom
+        import pneuctl.studies.contact.report
+        pneuctl.studies.contact.report.write_study = boom
         sys.argv = ["pneuctl", "contact", "--quick", "--quiet", "--out", sys.argv[1]]
         import runpy
         runpy.run_module("pneuctl.cli", run_name="__main__")

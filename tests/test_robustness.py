@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 import pneuctl as pc
-from pneuctl import robustness as rb
 from pneuctl.cli import main
+from pneuctl.studies import robustness as rb
 
 RUNS = 40
 

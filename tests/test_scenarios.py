@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 import pneuctl as pc
-from pneuctl import scenarios as S
 from pneuctl.physics import stiffness
+from pneuctl.studies import reproduce as R
+from pneuctl.studies import scenarios as S
 
 
 @pytest.mark.parametrize("name", ["fig4", "fig5", "fig6", "fig7", "fig8", "robust"])
@@ -58,7 +59,7 @@ def test_fig6_steps_are_true_steps_and_the_pd_loop_answers_critically_damped() -
 
 def test_scenario_figures_and_the_index(tmp_path) -> None:
     pytest.importorskip("matplotlib")
-    S.reproduce(out=tmp_path, only=["fig4", "fig8"], quiet=True)
+    R.reproduce(out=tmp_path, only=["fig4", "fig8"], quiet=True)
     for name in ("fig4", "fig8"):
         assert (tmp_path / f"{name}.png").stat().st_size > 20_000
     index = (tmp_path / "index.html").read_text()
@@ -151,7 +152,7 @@ def test_fidelity_headline_on_the_contact_force_follows_its_table() -> None:
     """fidelity.md said "holds the contact force within 0.32 N ... every
     wall" beside "50.3 N ± 10.69, sustained oscillation": 0.32 N was only
     the mean. The sentence is made from the table's verdicts and amplitudes."""
-    from pneuctl import fidelity as F
+    from pneuctl.studies import fidelity as F
 
     def cell(verdict: str, force: float, amp: float) -> dict:
         return {"full": {"verdict": verdict, "steady_force": force, "osc_amplitude": amp}}

@@ -38,8 +38,6 @@ DEMO_DT = (1e-6, 1e-3)
 DEMO_PHASE_MAX = 10.0
 #: Plant steps one demo runs at most (4 phases; about 2 us each on this shared 2-core machine: ~20 s).
 DEMO_STEPS_MAX = 10_000_000
-#: Noise seeds per cell of the contact study, at most (10: the full study, ~3 min of CPU): contact.SEEDS_MAX.
-SEEDS_MAX = 1_000
 #: Benches of the robustness study: at least (its statistics) and at most (two runs each, ~24 ms of CPU per run).
 RUNS_MIN, RUNS_MAX = 10, 1_000_000
 #: Base seeds of the robustness study (it derives seed + 1 and seed + 2 from it).
@@ -202,7 +200,7 @@ def _check_demo(ap: argparse.ArgumentParser, args: argparse.Namespace) -> None:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from .scenarios import reproduce
+    from .studies.reproduce import reproduce
 
     contact = "none" if args.no_contact else args.contact
     return reproduce(out=args.out, only=args.only, quiet=args.quiet, contact=contact, fidelity=args.fidelity,
@@ -210,7 +208,7 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def _contact(args: argparse.Namespace) -> int:
-    from .contact import write_study
+    from .studies.contact.report import write_study
 
     write_study(out=args.out, quick=args.quick, quiet=args.quiet, seeds=args.seeds, plots=not args.no_plots)
     if not args.quiet:
@@ -219,7 +217,7 @@ def _contact(args: argparse.Namespace) -> int:
 
 
 def _robustness(a: argparse.Namespace) -> int:
-    from .robustness import write_study
+    from .studies.robustness import write_study
 
     write_study(out=a.out, runs=a.runs, seed=a.seed, executor=a.executor, quiet=a.quiet, plots=not a.no_plots)
     if not a.quiet:
@@ -229,7 +227,9 @@ def _robustness(a: argparse.Namespace) -> int:
 
 def parser() -> argparse.ArgumentParser:
     """The ``pneuctl`` argument parser (every option typed, with its bound)."""
-    from .scenarios import SCENARIOS
+    # The studies' own names and bounds, read when the parser is built (importing pneuctl.cli imports no study).
+    from .studies.bench import SEEDS_MAX
+    from .studies.scenarios import SCENARIOS
 
     ap = _Parser(prog="pneuctl", description="Independent force/stiffness control of pneumatic actuators.")
     ap.add_argument("--version", action="version", version=f"pneuctl {_core.__version__}")
@@ -274,7 +274,7 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--no-plots", action="store_true", help="skip the PNG plots (no matplotlib needed)")
     c.set_defaults(func=_contact, parser=c)
 
-    # ---- robustness: Monte Carlo over a bench's uncertainty (pneuctl.robustness, on pneuctl.sweep)
+    # ---- robustness: Monte Carlo over a bench's uncertainty (pneuctl.studies.robustness, on pneuctl.sweep)
     rb = sub.add_parser("robustness", help="Monte Carlo over a real bench's uncertainty: the Fig. 4 and the contact "
                                            "task on N random benches (default 5000: 10,000 runs, 1-3 min on 2 cores)")
     rb.add_argument("--runs", type=integer(RUNS_MIN, RUNS_MAX), default=5_000,

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from . import _core
-from ._core import PneuctlTypeError
+from .errors import PneuctlTypeError
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -27,7 +27,8 @@ if TYPE_CHECKING:
 __all__ = ["plot_result"]
 
 
-def _pyplot() -> Any:
+def pyplot() -> Any:
+    """``matplotlib.pyplot``, on the Agg backend unless a display or an interactive session asks for another."""
     try:
         import matplotlib
     except ImportError:  # pragma: no cover - depends on the environment
@@ -130,7 +131,7 @@ def plot_result(r: SimResult, title: str = "", path: str | os.PathLike[str] | No
     """
     k_model, steady_from = _check_arguments(r, title, path, stiffness_demand, band_edge, k_model, measured, notes,
                                             steady_from)
-    plt = _pyplot()
+    plt = pyplot()
     t = r.t
     steady = t >= min(steady_from, float(t[-1]) / 2) if len(t) else t.astype(bool)
     fig: Figure = plt.figure(figsize=(11, 10.5), constrained_layout=True)

@@ -1200,3 +1200,34 @@ def _cost(kwargs: Mapping[str, Any]) -> tuple[int, int]:
         return 1, 1
     recorded = 0 if every <= 0 else math.ceil(samples / every)
     return samples * max(1, substeps), recorded
+
+
+# ------------------------------------------------------------------------------------------------ executors
+
+
+def make_executor(spec: str) -> tuple[Any, Callable[[], None]]:
+    """(executor, close) for an executor named as ``--executor`` names it:
+    "threads" (None: this process, simulate_batch's threads on every core),
+    "processes" (a ProcessPoolExecutor, one worker per core, spawned) or
+    "dask://HOST:PORT" (a dask.distributed Client of that scheduler); for
+    :func:`sweep`'s ``executor``. Call ``close()`` when done."""
+    if spec == "threads":
+        return None, lambda: None
+    if spec == "processes":
+        import multiprocessing as mp
+
+        ex = cf.ProcessPoolExecutor(os.cpu_count() or 1, mp_context=mp.get_context("spawn"))
+        return ex, lambda: ex.shutdown(wait=True)
+    if spec.startswith("dask://"):
+        try:
+            distributed = importlib.import_module("distributed")
+        except ImportError as e:
+            raise _core.InputError('--executor dask://... needs dask.distributed: pip install "pneuctl[dask]"') from e
+        try:
+            client = distributed.Client("tcp://" + spec.removeprefix("dask://"), timeout="10s")
+        except (OSError, TimeoutError) as e:  # refused, unreachable, no such host: the address is the user's
+            raise _core.InputError(f"argument --executor {spec}: no Dask scheduler answered there within 10 s "
+                                   f"({type(e).__name__}: {e})") from e
+        return client, client.close
+    raise _core.InputError(f"argument executor = {spec!r} is invalid: expected threads, processes or "
+                           "dask://HOST:PORT")

@@ -27,12 +27,11 @@ as Eq. (18) of the measured state, which the controller tracks, and as the
 true plant's -dF/dx at fixed masses and entropies), the chamber
 temperatures, and on the contact task the verdicts (stable, sustained
 oscillation, unstable), steady force and ringing of the contact study's
-metrics (:func:`pneuctl.contact.contact_metrics`), one run per cell.
+metrics (:func:`pneuctl.studies.bench.contact_metrics`), one run per cell.
 """
 
 from __future__ import annotations
 
-import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -41,11 +40,11 @@ from typing import Any
 
 import numpy as np
 
-from . import _json
-from ._core import ActuatorParams, Fidelity, FourWayForceController, SlidingModeController
-from .contact import CONTROLLERS, STRONGEST_BASELINE, ContactSetup, Contender, build, contact_metrics, run_contact
+from .._core import ActuatorParams, Fidelity, FourWayForceController, SlidingModeController
+from ..sim import SimResult, simulate
+from .bench import CONTROLLERS, STRONGEST_BASELINE, ContactSetup, Contender, build, contact_metrics, run_contact
+from .harness import Progress, write_results
 from .scenarios import SCENARIOS, SKIP, initial_state
-from .sim import SimResult, simulate
 
 __all__ = ["VARIANTS", "Variant", "contact_task", "fig4_task", "findings", "run_study", "write_study"]
 
@@ -152,7 +151,7 @@ def run_study(quick: bool = False, quiet: bool = True,
     """Every variant on Fig. 4 and on the contact grid (``quick``: one wall,
     two contenders, Fig. 4 for 3 s). Returns the study as plain data (and
     the Fig. 4 runs under ``"_runs"`` for the plot)."""
-    say = progress or (lambda msg: None if quiet else print(msg, file=sys.stderr, flush=True))
+    say = progress or Progress(quiet).say
     fig4: dict[str, dict[str, float]] = {}
     runs: dict[str, SimResult] = {}
     for v in VARIANTS:
@@ -326,9 +325,9 @@ def report(study: dict[str, Any]) -> str:
 
 def plot_study(study: dict[str, Any], path: Path) -> None:
     """Fig. 4 on the ideal and the full plant: position, force, stiffness (Eq. (18) and true), temperatures."""
-    from .plotting import _pyplot
+    from ..plotting import pyplot
 
-    plt = _pyplot()
+    plt = pyplot()
     runs: dict[str, SimResult] = study["_runs"]
     fig, ax = plt.subplots(4, 1, figsize=(8, 10), sharex=True)
     ideal, full = runs["ideal"], runs["full"]
@@ -367,8 +366,7 @@ def write_study(out: str | Path = "pneuctl-results", quick: bool = False, quiet:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     study = run_study(quick=quick, quiet=quiet, progress=progress)
-    (out / "fidelity.md").write_text(report(study))
-    _json.write(out / "fidelity.json", to_json(study))
+    write_results(out, "fidelity", report(study), to_json(study))
     if plots:
         plot_study(study, out / "fidelity.png")
     return study

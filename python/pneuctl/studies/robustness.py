@@ -1,5 +1,35 @@
 """Monte-Carlo robustness: the paper's controller on benches it was not tuned for.
 
+The study's method (the last section of robustness.md) is :data:`METHOD`.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import _core
+from .._core import ActuatorParams, Sensors, SlidingModeController
+from ..sim import BatchResult
+from ..sweep import SweepResult, make_executor, sweep
+from .bench import CONTROLLERS, ContactSetup, build, contact_metrics
+from .harness import Progress, method_section, report_written, write_results
+from .scenarios import BENCH_SENSORS, SCENARIOS
+
+__all__ = ["TOLERANCES", "UNCERTAIN", "Uncertainty", "findings", "make_executor", "run_study", "sample",
+           "sensitivity", "write_study"]
+
+#: The study's method, the last section of robustness.md (a module-level string: ``python -OO`` keeps it).
+METHOD = """Monte-Carlo robustness: the paper's controller on benches it was not tuned for.
+
 A real bench differs from Table 1 in ways nobody measures exactly: the
 payload, the valves' discharge coefficient, how adiabatic the chambers
 are, friction, the bore, the supply pressure, the valve spool's lag, the
@@ -12,10 +42,10 @@ two tasks on each, with :func:`pneuctl.sweep`:
   RK4 substeps, the bench's sensors (noisy, quantized pressures, 1 µm
   encoder, one sample of delay; ``scenarios.BENCH_SENSORS``); metrics after
   the first second.
-- **Contact** (``contact.py``'s proposed controller, ``contact.build`` on
+- **Contact** (the contact bench's proposed controller, ``bench.build`` on
   ``ContactSetup()``): approach a 1e5 N/m wall (ζ_env 0.1) at 5 cm/s from
   rest 40 mm before it, hold F_c = 50 N; the contact study's sensors and
-  metrics (``contact.contact_metrics``: the verdict, the steady force and
+  metrics (``bench.contact_metrics``: the verdict, the steady force and
   the oscillation amplitude over the last 0.5 s).
 
 The controller keeps its nominal model (Table 1) in every run: it is tuned
@@ -39,30 +69,6 @@ parameter's deviation either way; corrected for its bias under no effect,
 (bins - 1) / (N - 1), and clipped at 0). Parameters are ranked by that
 first-order share; ρ gives the direction of the monotone part.
 """
-
-from __future__ import annotations
-
-import functools
-import math
-import os
-import sys
-import time
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
-from pathlib import Path
-from typing import Any
-
-import numpy as np
-
-from . import _core, _json
-from ._core import ActuatorParams, Sensors, SlidingModeController
-from .contact import CONTROLLERS, ContactSetup, build, contact_metrics
-from .scenarios import BENCH_SENSORS, SCENARIOS
-from .sim import BatchResult
-from .sweep import SweepResult, sweep
-
-__all__ = ["TOLERANCES", "UNCERTAIN", "Uncertainty", "findings", "make_executor", "run_study", "sample",
-           "sensitivity", "write_study"]
 
 
 @dataclass(frozen=True)
@@ -235,34 +241,6 @@ def quantiles(y: np.ndarray) -> dict[str, float]:
 
 # ------------------------------------------------------------------------------------------------ the study
 
-def make_executor(spec: str) -> tuple[Any, Callable[[], None]]:
-    """(executor, close) for a ``--executor`` value: "threads" (None: this
-    process, simulate_batch's threads on every core), "processes" (a
-    ProcessPoolExecutor, one worker per core, spawned) or
-    "dask://HOST:PORT" (a dask.distributed Client of that scheduler)."""
-    if spec == "threads":
-        return None, lambda: None
-    if spec == "processes":
-        import concurrent.futures as cf
-        import multiprocessing as mp
-
-        ex = cf.ProcessPoolExecutor(os.cpu_count() or 1, mp_context=mp.get_context("spawn"))
-        return ex, lambda: ex.shutdown(wait=True)
-    if spec.startswith("dask://"):
-        import importlib
-
-        try:
-            distributed = importlib.import_module("distributed")
-        except ImportError as e:
-            raise _core.InputError('--executor dask://... needs dask.distributed: pip install "pneuctl[dask]"') from e
-        try:
-            client = distributed.Client("tcp://" + spec.removeprefix("dask://"), timeout="10s")
-        except (OSError, TimeoutError) as e:  # refused, unreachable, no such host: the address is the user's
-            raise _core.InputError(f"argument --executor {spec}: no Dask scheduler answered there within 10 s "
-                                   f"({type(e).__name__}: {e})") from e
-        return client, client.close
-    raise _core.InputError(f"argument executor = {spec!r} is invalid: expected threads, processes or "
-                           "dask://HOST:PORT")
 
 
 def run_study(runs: int = DEFAULT_RUNS, seed: int = 0, executor: Any = None, quiet: bool = False) -> dict[str, Any]:
@@ -271,10 +249,7 @@ def run_study(runs: int = DEFAULT_RUNS, seed: int = 0, executor: Any = None, qui
     if isinstance(runs, bool) or not isinstance(runs, int) or runs < 10:
         raise _core.InputError(f"argument runs = {runs!r} is invalid: must be an integer >= 10")
 
-    def say(msg: str) -> None:
-        if not quiet:
-            print(msg, file=sys.stderr, flush=True)
-
+    say = Progress(quiet).say
     t0 = time.perf_counter()
     draws = sample(runs, seed)
     say(f"robustness: {runs} benches, Fig. 4 task ({SCENARIOS['fig4'].duration:g} s each)")
@@ -500,7 +475,7 @@ def report(study: Mapping[str, Any]) -> str:
     md += ["", "## Parameters", "", "| parameter | distribution | range | meaning |", "|---|---|---|---|"]
     md += [f"| {u.name} | {'log-uniform' if u.log else 'uniform'} | {_fmt(u.lo, u)} .. {_fmt(u.hi, u)} | {u.doc} |"
            for u in UNCERTAIN]
-    md += ["", "## Method", "", *(__doc__ or "").strip().splitlines()]
+    md += method_section(METHOD)
     return "\n".join(md) + "\n"
 
 
@@ -593,27 +568,15 @@ def write_study(out: str | Path = "pneuctl-results", runs: int = DEFAULT_RUNS, s
     finally:
         close()
     study["executor"] = executor
-    (out / "robustness.md").write_text(report(study))
-    _json.write(out / "robustness.json", {**to_json(study), "executor": executor})
+    written = write_results(out, "robustness", report(study), {**to_json(study), "executor": executor})
     np.savez_compressed(out / "robustness_runs.npz", verdict=study["verdict"],
                         **{f"draw.{k}": v for k, v in study["draws"].items()}, **study["per_run"])
-    written = [out / "robustness.md", out / "robustness.json", out / "robustness_runs.npz"]
+    written.append(out / "robustness_runs.npz")
     if plots:
         try:
             written += plot(study, out)
         except ImportError:
             if not quiet:
                 print("robustness: matplotlib is not installed: no plots", file=sys.stderr)
-    if not quiet:
-        print("wrote " + ", ".join(str(p) for p in written), file=sys.stderr)
+    report_written(written, quiet)
     return study
-
-
-def _main(argv: Sequence[str] | None = None) -> int:
-    from .cli import main
-
-    return main(["robustness", *(argv or sys.argv[1:])])
-
-
-if __name__ == "__main__":
-    raise SystemExit(_main())

@@ -10,7 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from .contact import CONTROLLERS, STRONGEST_BASELINE, ZETAS, _cell, _stiffness_tag
+from ..bench import CONTROLLERS, STRONGEST_BASELINE, ZETAS
+from .experiments import cell_summary
 
 __all__ = ["plot_all"]
 
@@ -45,7 +46,7 @@ def plot_ablation(study: dict[str, Any], path: Path) -> None:
         grid = np.full((len(contenders), len(ks)), np.nan)
         for i, c in enumerate(contenders):
             for j, k in enumerate(ks):
-                s = _cell(rows, c, k, z)
+                s = cell_summary(rows, c, k, z)
                 if s is not None:
                     grid[i, j] = s["fraction_stable"]
                     ax.text(j, i, f"{s['osc_amplitude_median']:.1f}", ha="center", va="center", fontsize=6.5,
@@ -137,7 +138,7 @@ def plot_sweeps(study: dict[str, Any], path: Path | None) -> Any:
     ``path``, or returned as a matplotlib Figure when it is None."""
     from matplotlib.patches import Patch
 
-    from .contact_analysis import sweep_key
+    from .analysis.validation import sweep_key
 
     plt = _plt()
     sw = study["sweeps"]
@@ -264,5 +265,3 @@ def plot_all(study: dict[str, Any], out: Path) -> list[Path]:
             written.append(out / name)
     return written
 
-
-_ = _stiffness_tag  # re-exported helper used by callers that label settings
