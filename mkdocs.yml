@@ -29,6 +29,7 @@ nav:
   - "Interoperability: gymnasium, python-control": interop.md
   - Sweeps on any executor: sweep.md
   - Benchmarks: benchmarks.md
+  - Inside pneuctl: inside.md
   - API reference: api.md
 
 markdown_extensions:
