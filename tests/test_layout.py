@@ -131,3 +131,17 @@ def test_the_commands_help_works_under_python_OO() -> None:
         out = subprocess.run([sys.executable, "-OO", "-m", "pneuctl.cli", cmd, "--help"], capture_output=True,
                              text=True, timeout=60)
         assert out.returncode == 0 and "--out" in out.stdout, out.stderr
+
+
+def test_the_contact_study_runs_without_scipy(tmp_path: Path) -> None:
+    """scipy (the analysis extra) is optional: without it the study runs and
+    writes its report, without the analysis section and the noise floors."""
+    code = ("import sys\n"
+            "sys.modules['scipy'] = sys.modules['scipy.linalg'] = None  # import scipy now raises ImportError\n"
+            "from pneuctl.studies.contact.report import write_study\n"
+            f"s = write_study({str(tmp_path)!r}, quick=True, quiet=True, plots=False, k_envs=[1e5], seeds=1)\n"
+            "assert 'analysis' not in s, sorted(s)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    md = (tmp_path / "contact.md").read_text()
+    assert "## Ablation" in md and "## Analysis" not in md

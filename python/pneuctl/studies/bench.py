@@ -176,7 +176,7 @@ def stiffness_tag(s: str | float) -> str:
     return s if isinstance(s, str) else f"{s / 1e3:g}k"
 
 
-#: The four contenders of the first study, by their old names (kept for the CLI and the tests).
+#: The four contenders of the first study, by name (the fidelity and robustness studies and the analysis run them).
 CONTROLLERS = {
     "proposed": Contender("exogenous", "3-way x2", 6000.0, "released"),
     "proposed_damping_kept": Contender("exogenous", "3-way x2", 6000.0, "kept"),

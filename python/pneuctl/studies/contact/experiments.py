@@ -403,25 +403,16 @@ def run_study(quick: bool = False, quiet: bool = False, seeds: int | None = None
     # The analysis needs scipy (scipy.linalg.expm: the "analysis" extra), which the package does not require:
     # without it the study runs without its analysis section (and noise_floor gives no floors).
     try:
-        from . import analysis
+        from .analysis.validation import study_predictions
     except ImportError:
-        analysis = None  # type: ignore[assignment]
-    if analysis is not None:
+        study_predictions = None  # type: ignore[assignment]
+    if study_predictions is not None:
         prog.say("  analysis: linearised sampled-data loops")
-        study["analysis"] = analyse(study)
+        study["analysis"] = study_predictions(study)
     study["elapsed_s"] = time.perf_counter() - prog.t0
     study["cpu_s"] = time.process_time() - cpu0
     study["machine"] = mach
     return study
-
-
-def analyse(study: dict[str, Any]) -> dict[str, Any]:
-    """Predicted verdicts of the linear analysis for the simulated cells, the
-    agreement, and the predicted boundaries (filled in by
-    :mod:`pneuctl.studies.contact.analysis`)."""
-    from .analysis.validation import study_predictions
-
-    return study_predictions(study)
 
 
 def cell_summary(rows: Sequence[dict[str, Any]], c: Contender, k: float, z: float) -> dict[str, Any] | None:
