@@ -117,7 +117,7 @@ class LoopConfig:
 
 def study_config(name: str, dt_control: float = 1e-3, **changes: Any) -> LoopConfig:
     """The :class:`LoopConfig` of one of the study's controllers
-    (:data:`pneuctl.contact.CONTROLLERS`, plus "proposed_four_way" and
+    (:data:`pneuctl.studies.bench.CONTROLLERS`, plus "proposed_four_way" and
     "proposed_four_way_damping_kept": the contact law on the baseline's
     4-way valve, and "proposed_pi_<k_p>_<k_i>": the proposed law with a PI
     on the load cell in contact) with the study's defaults (``ContactSetup()``), at
@@ -802,8 +802,8 @@ def velocity_term_boundaries(cfg: LoopConfig, zeta_env: float = 0.1, lo: float =
 
 
 def config_for(contender: Any, cs: Any) -> LoopConfig:
-    """The :class:`LoopConfig` of a :class:`pneuctl.contact.Contender` on the
-    setup ``cs`` (a :class:`pneuctl.contact.ContactSetup`).
+    """The :class:`LoopConfig` of a :class:`pneuctl.studies.bench.Contender` on the
+    setup ``cs`` (a :class:`pneuctl.studies.bench.ContactSetup`).
 
     The impedance law's damping switch is modelled as its damping: released
     in contact means B_d = 0 there. x_0's placement (rigid or known K_env)

@@ -232,7 +232,7 @@ def validate(controllers: Sequence[str] = VALIDATION_CONTROLLERS, k_envs: ArrayL
     a minute or two on two cores).
 
     Each cell (controller, ζ_env, rate Hz, K_env N/m) gets the simulator's
-    verdict (:func:`pneuctl.contact.contact_metrics` on today's simulator,
+    verdict (:func:`pneuctl.studies.bench.contact_metrics` on today's simulator,
     plant step held at 50 µs) and the linear prediction; ``agree`` compares
     "stable" with spectral radius < 1 (section 9 of docs/contact-analysis.md). With
     ``diagnose``, each disagreement gets its cause: a predicted-unstable
@@ -627,10 +627,10 @@ def sweep_key(value: float, k_env: float, zeta_env: float) -> str:
 
 
 def study_predictions(study: dict[str, Any]) -> dict[str, Any]:
-    """The analysis of a :func:`pneuctl.contact.run_study` result: the
+    """The analysis of a :func:`pneuctl.studies.contact.run_study` result: the
     predicted verdict of every simulated cell of the ablation and the
     sweeps (stable iff the linearised loop's spectral radius < 1; a
-    simulated cell counts as stable by :func:`pneuctl.contact.cell_verdict`: more than half its seeds), the
+    simulated cell counts as stable by :func:`pneuctl.studies.bench.cell_verdict`: more than half its seeds), the
     agreement, the disagreeing cells, the impedance law's predicted k_f
     boundary and the wall mode's predicted damping with the velocity damping
     released and kept."""
