@@ -28,7 +28,8 @@ __all__ = ["plot_result"]
 
 
 def pyplot() -> Any:
-    """``matplotlib.pyplot``, on the Agg backend unless a display or an interactive session asks for another."""
+    """``matplotlib.pyplot``; outside an interactive session (the REPL, IPython) a GUI backend is switched to
+    Agg, so that scripts and the studies write files without a display."""
     try:
         import matplotlib
     except ImportError:  # pragma: no cover - depends on the environment

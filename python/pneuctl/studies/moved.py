@@ -15,7 +15,7 @@ __all__ = ["forward", "warn_moved"]
 
 def warn_moved(old: str, new: str, stacklevel: int = 2) -> None:
     """Warn that ``old`` (a module or one of its names) is now ``new``."""
-    warnings.warn(f"{old} moved to {new}: import it from there ({old} is removed in the next release)",
+    warnings.warn(f"{old} moved to {new} ({old} is removed in the next release)",
                   DeprecationWarning, stacklevel=stacklevel + 1)
 
 
