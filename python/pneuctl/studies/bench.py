@@ -16,7 +16,6 @@ from typing import Any, Literal
 
 import numpy as np
 
-from .. import _core
 from .._core import (
     ActuatorParams,
     ContactForceLaw,
@@ -26,6 +25,7 @@ from .._core import (
     Sensors,
     SlidingModeController,
 )
+from ..errors import InputError
 from ..sim import SimResult, simulate
 
 __all__ = [
@@ -219,7 +219,7 @@ def build(c: Contender, cs: ContactSetup, p: ActuatorParams, k_env: float) -> di
         law = ImpedanceLaw(p, x0, cs.imp_stiffness, cs.approach_damping(p), c.k_f, cs.f_c,
                            release=release if c.damping == "released" else 0.0, hold=cs.hold)
     else:
-        raise _core.InputError(f"unknown contact law {c.law!r}: expected exogenous, impedance or pi")
+        raise InputError(f"unknown contact law {c.law!r}: expected exogenous, impedance or pi")
     return {"controller": ctrl, "force_law": law, "k_ref": k_ref}
 
 

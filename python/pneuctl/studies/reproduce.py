@@ -12,7 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from .. import _core, _json
+from .. import _json
+from ..errors import InputError
 from .harness import Progress
 from .scenarios import SCENARIOS, SKIP, Scenario, plot_scenario, run_scenario, scenario_metrics
 
@@ -152,7 +153,7 @@ def reproduce(out: str | Path = "pneuctl-results", only: Sequence[str] | None = 
     names = [n for n in only if n != "fidelity"] if only else list(SCENARIOS)
     unknown = [n for n in names if n not in SCENARIOS]
     if unknown:
-        raise _core.InputError(f"argument only: unknown scenario(s) {unknown}; known: "
+        raise InputError(f"argument only: unknown scenario(s) {unknown}; known: "
                                f"{', '.join([*SCENARIOS, 'fidelity'])}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from .. import _core
 from .._core import ActuatorParams, Sensors, SlidingModeController
+from ..errors import InputError
 from ..sim import BatchResult
 from ..sweep import SweepResult, make_executor, sweep
 from .bench import CONTROLLERS, ContactSetup, build, contact_metrics
@@ -247,7 +247,7 @@ def run_study(runs: int = DEFAULT_RUNS, seed: int = 0, executor: Any = None, qui
     """Draw ``runs`` benches, run both tasks on each, and summarise: the
     per-run values (``per_run``), quantiles, pass fractions, sensitivity."""
     if isinstance(runs, bool) or not isinstance(runs, int) or runs < 10:
-        raise _core.InputError(f"argument runs = {runs!r} is invalid: must be an integer >= 10")
+        raise InputError(f"argument runs = {runs!r} is invalid: must be an integer >= 10")
 
     say = Progress(quiet).say
     t0 = time.perf_counter()
