@@ -43,6 +43,71 @@ _ARRAYS = (
 _EXTENDED = ("t_a", "t_b", "z", "k_true")
 
 
+def run_metrics(arrays: Mapping[str, NDArray[Any]], dt_control: float,
+            skip: float | None = None) -> dict[str, NDArray[np.float64]]:
+    """Tracking errors of N runs after the first ``skip`` seconds, vectorised
+    over the runs: what :meth:`SimResult.metrics` gives for one run (N = 1)
+    and :func:`pneuctl.sweep.batch_metrics` for a batch.
+
+    Args:
+        arrays: (N, T) traces with a common time base (``t``, ``x``, ``x_d``,
+            ``f``, ``f_d``, ``k``, ``k_d``, ``saturated``, ``infeasible``,
+            and ``k_true`` on fidelity runs).
+        dt_control: the spacing of the recorded samples, s.
+        skip: settling time left out, s (default: 1 s, or half the run
+            when the run is shorter than 2 s).
+
+    Returns:
+        {name: (N,) array}: rms_x, max_x (m; NaN in force control), rms_f,
+        max_f (N), rms_k, max_k (N/m), rms_k_rel (RMS stiffness error over
+        the mean demand), time_saturated and time_infeasible (s, over the
+        whole run); with ``k_true`` also rms_k_true and rms_k_true_rel (the
+        true plant's stiffness against the demand).
+    """
+    a = arrays
+    if "t" not in a or a["t"].shape[1] == 0:
+        raise _core.InputError("no samples were recorded (record_every = 0): only final_state is known")
+    t = a["t"][0]
+    skip = min(1.0, 0.5 * float(t[-1])) if skip is None else _core._real(skip, "skip")
+    sel = t >= skip
+    if not np.isfinite(skip) or not np.any(sel):
+        raise _core.InputError(f"argument skip = {skip:.6g} is invalid: must be < the run length "
+                               f"{float(t[-1]):.6g} s")
+
+    def rms(e: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.asarray(np.sqrt(np.mean(e * e, axis=1)))
+
+    # t rises, so the kept samples are a suffix: slices keep every row C-contiguous, and numpy then sums
+    # each row pairwise, as it sums one run's 1-D array (a boolean mask would give an F-ordered copy).
+    i0 = int(np.argmax(sel))
+    nan = np.full(a["t"].shape[0], np.nan)
+    ex = a["x"][:, i0:] - a["x_d"][:, i0:]
+    ef = a["f"][:, i0:] - a["f_d"][:, i0:]
+    ek = a["k"][:, i0:] - a["k_d"][:, i0:]
+    has_x = np.all(np.isfinite(ex), axis=1)
+    mean_kd = np.mean(np.abs(a["k_d"][:, i0:]), axis=1)
+
+    def rel(e: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.asarray(np.divide(e, mean_kd, out=nan.copy(), where=mean_kd > 0))
+
+    rms_k = rms(ek)
+    out = {
+        "rms_x": np.where(has_x, rms(ex), nan),
+        "max_x": np.where(has_x, np.max(np.abs(ex), axis=1), nan),
+        "rms_f": rms(ef),
+        "max_f": np.max(np.abs(ef), axis=1),
+        "rms_k": rms_k,
+        "max_k": np.max(np.abs(ek), axis=1),
+        "rms_k_rel": rel(rms_k),
+        "time_saturated": np.count_nonzero(a["saturated"], axis=1).astype(np.float64) * dt_control,
+        "time_infeasible": np.count_nonzero(a["infeasible"], axis=1).astype(np.float64) * dt_control,
+    }
+    if a.get("k_true") is not None:
+        rms_k_true = rms(a["k_true"][:, i0:] - a["k_d"][:, i0:])
+        out |= {"rms_k_true": rms_k_true, "rms_k_true_rel": rel(rms_k_true)}
+    return out
+
+
 @dataclass(frozen=True)
 class SimResult:
     """A sampled closed-loop trajectory: one entry per controller sample,
@@ -143,40 +208,8 @@ class SimResult:
             whole run); on a fidelity run also rms_k_true and rms_k_true_rel
             (the true plant's stiffness against the demand).
         """
-        if len(self.t) == 0:
-            raise _core.InputError("no samples were recorded (record_every = 0): only final_state is known")
-        skip = min(1.0, 0.5 * float(self.t[-1])) if skip is None else _core._real(skip, "skip")
-        sel = self.t >= skip
-        if not np.isfinite(skip) or not np.any(sel):
-            raise _core.InputError(f"argument skip = {skip:.6g} is invalid: must be < the run length "
-                                   f"{float(self.t[-1]):.6g} s")
-
-        def rms(e: F64) -> float:
-            return float(np.sqrt(np.mean(e * e)))
-
-        ex = (self.x - self.x_d)[sel]
-        ef = (self.f - self.f_d)[sel]
-        ek = (self.k - self.k_d)[sel]
-        has_x = bool(np.all(np.isfinite(ex)))
-        mean_kd = float(np.mean(np.abs(self.k_d[sel])))
-        return {
-            "rms_x": rms(ex) if has_x else float("nan"),
-            "max_x": float(np.max(np.abs(ex))) if has_x else float("nan"),
-            "rms_f": rms(ef),
-            "max_f": float(np.max(np.abs(ef))),
-            "rms_k": rms(ek),
-            "max_k": float(np.max(np.abs(ek))),
-            "rms_k_rel": rms(ek) / mean_kd if mean_kd > 0 else float("nan"),
-            "time_saturated": float(np.count_nonzero(self.saturated)) * self.dt_control,
-            "time_infeasible": float(np.count_nonzero(self.infeasible)) * self.dt_control,
-        } | self._true_stiffness_metrics(sel, mean_kd)
-
-    def _true_stiffness_metrics(self, sel: Flags, mean_kd: float) -> dict[str, float]:
-        if self.k_true is None:
-            return {}
-        e = (self.k_true - self.k_d)[sel]
-        rms = float(np.sqrt(np.mean(e * e)))
-        return {"rms_k_true": rms, "rms_k_true_rel": rms / mean_kd if mean_kd > 0 else float("nan")}
+        one = run_metrics({k: v[np.newaxis] for k, v in self.arrays().items()}, self.dt_control, skip)
+        return {k: float(v[0]) for k, v in one.items()}
 
     def plot(self, title: str = "", path: str | os.PathLike[str] | None = None, **options: Any) -> Figure | None:
         """Position, force and stiffness panels like the paper's figures

@@ -47,7 +47,7 @@ from numpy.typing import NDArray
 
 from . import _core
 from ._core import ActuatorParams
-from .sim import BatchResult, SimResult, simulate_batch
+from .sim import BatchResult, SimResult, run_metrics, simulate_batch
 
 if TYPE_CHECKING:  # the frames extra; pneuctl imports neither unless to_pandas/to_xarray is called
     import pandas as pd
@@ -334,41 +334,25 @@ def batch_metrics(batch: BatchResult, skip: float | None = None) -> dict[str, np
     Returns:
         {name: (N,) array} with the keys of :meth:`SimResult.metrics`.
     """
-    a = batch.arrays
-    if "t" not in a or a["t"].shape[1] == 0:
-        raise _core.InputError("no samples were recorded (record_every = 0): only final_state is known")
-    t = a["t"][0]
-    skip = min(1.0, 0.5 * float(t[-1])) if skip is None else _core._real(skip, "skip")
-    sel = t >= skip
-    if not np.isfinite(skip) or not np.any(sel):
-        raise _core.InputError(f"argument skip = {skip:.6g} is invalid: must be < the run length "
-                               f"{float(t[-1]):.6g} s")
+    return run_metrics(batch.arrays, batch.dt_control, skip)
 
-    def rms(e: np.ndarray) -> np.ndarray:
-        return np.asarray(np.sqrt(np.mean(e * e, axis=1)))
 
-    # t rises, so the kept samples are a suffix: slices keep every row C-contiguous, and numpy then sums
-    # each row pairwise, as it sums one run's 1-D array (a boolean mask would give an F-ordered copy).
-    i0 = int(np.argmax(sel))
-    nan = np.full(len(batch), np.nan)
-    ex = a["x"][:, i0:] - a["x_d"][:, i0:]
-    ef = a["f"][:, i0:] - a["f_d"][:, i0:]
-    ek = a["k"][:, i0:] - a["k_d"][:, i0:]
-    has_x = np.all(np.isfinite(ex), axis=1)
-    mean_kd = np.mean(np.abs(a["k_d"][:, i0:]), axis=1)
-    rms_k = rms(ek)
-    dt = batch.dt_control
-    return {
-        "rms_x": np.where(has_x, rms(ex), nan),
-        "max_x": np.where(has_x, np.max(np.abs(ex), axis=1), nan),
-        "rms_f": rms(ef),
-        "max_f": np.max(np.abs(ef), axis=1),
-        "rms_k": rms_k,
-        "max_k": np.max(np.abs(ek), axis=1),
-        "rms_k_rel": np.divide(rms_k, mean_kd, out=nan.copy(), where=mean_kd > 0),
-        "time_saturated": np.count_nonzero(a["saturated"], axis=1).astype(np.float64) * dt,
-        "time_infeasible": np.count_nonzero(a["infeasible"], axis=1).astype(np.float64) * dt,
-    }
+#: The metrics of a fidelity run only, and what they equal on the paper's plant (whose true stiffness is the
+#: Eq. (18) stiffness the batch records as k_true: bitwise the same numbers).
+_TRUE_STIFFNESS_METRICS = {"rms_k_true": "rms_k", "rms_k_true_rel": "rms_k_rel"}
+
+
+def _true_stiffness_everywhere(dst: dict[str, np.ndarray] | None, src: Mapping[str, np.ndarray],
+                               ) -> tuple[dict[str, np.ndarray] | None, Mapping[str, np.ndarray]]:
+    """The kept metrics and a chunk's with the same keys when only some chunks have fidelity runs: a chunk of
+    the paper's plant alone gets the true-stiffness metrics one batch over every run would give it."""
+    if dst is None:
+        return dst, src
+    if set(_TRUE_STIFFNESS_METRICS) <= set(src) and not set(_TRUE_STIFFNESS_METRICS) <= set(dst):
+        dst = dst | {k: dst[v].copy() for k, v in _TRUE_STIFFNESS_METRICS.items()}
+    elif set(_TRUE_STIFFNESS_METRICS) <= set(dst) and not set(_TRUE_STIFFNESS_METRICS) <= set(src):
+        src = {**src, **{k: src[v] for k, v in _TRUE_STIFFNESS_METRICS.items()}}
+    return dst, src
 
 
 # ------------------------------------------------------------------------------------------------ seeds, chunks
@@ -755,7 +739,7 @@ class _Collector:
         if "arrays" in part:
             self.arrays = _fill(self.arrays, part["arrays"], a, b, self.n)
         if "metrics" in part:
-            self.metrics = _fill(self.metrics, part["metrics"], a, b, self.n)
+            self.metrics = _fill(*_true_stiffness_everywhere(self.metrics, part["metrics"]), a, b, self.n)
         if "value" in part:
             self.value = _fill_value(self.value, part["value"], a, b, self.n, reduce)
 
