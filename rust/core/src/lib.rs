@@ -27,6 +27,7 @@ pub mod params;
 pub mod plant;
 pub mod pool;
 pub mod reference;
+pub mod rk4;
 pub mod sensors;
 pub mod sim;
 pub mod snapshot;

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{bounded, g, CoreError, Result};
 use crate::model::{chamber_lengths, check_initial_state, check_state, force, valve_flow, State};
 use crate::params::Params;
+use crate::rk4::{weigh, Stage};
 
 /// Largest external load an input may carry, N (|f_ext| <= F_EXT_MAX).
 pub const F_EXT_MAX: f64 = 1.0e9;
@@ -295,30 +296,37 @@ pub fn rk4_step(p: &Params, s: &State, u: &Input, wall: Option<&Wall>, t: f64, d
     (s1, Vector2::new(dm[0], dm[1]))
 }
 
-/// [`rk4_step`] on plain fields: y1 = y + (k1 + 2 k2 + 2 k3 + k4) dt/6 with
-/// k2 at (t + dt/2, y + k1 dt/2), k3 at (t + dt/2, y + k2 dt/2), k4 at
-/// (t + dt, y + k3 dt).
+/// [`rk4_step`] on plain fields: [`crate::rk4::rk4`] of [`rates`] with the
+/// valve mass flows integrated alongside.
 // Measured: without forced inlining the RK4 stages stay calls (spills around
 // the flow evaluation, ~30 % slower closed loop); see BENCHMARKS.md.
 #[allow(clippy::inline_always)]
 #[inline(always)]
 fn rk4(p: &Params, s: &State, u: &Input, wall: Option<&Wall>, t: f64, dt: f64) -> (State, [f64; 2]) {
-    let h = 0.5 * dt;
-    let (t_mid, t_end) = (t + h, t + dt);
-    let k1 = rates(p, s.x, s.v, s.p_a, s.p_b, t, u, wall);
-    let k2 = rates(p, s.x + k1.dx * h, s.v + k1.dv * h, s.p_a + k1.dp_a * h, s.p_b + k1.dp_b * h, t_mid, u, wall);
-    let k3 = rates(p, s.x + k2.dx * h, s.v + k2.dv * h, s.p_a + k2.dp_a * h, s.p_b + k2.dp_b * h, t_mid, u, wall);
-    let k4 = rates(p, s.x + k3.dx * dt, s.v + k3.dv * dt, s.p_a + k3.dp_a * dt, s.p_b + k3.dp_b * dt, t_end, u, wall);
-    let w = dt / 6.0;
-    let comb = |a: f64, b: f64, c: f64, d: f64| (a + (b + c) * 2.0 + d) * w;
-    let s1 = State::new(
-        s.x + comb(k1.dx, k2.dx, k3.dx, k4.dx),
-        s.v + comb(k1.dv, k2.dv, k3.dv, k4.dv),
-        s.p_a + comb(k1.dp_a, k2.dp_a, k3.dp_a, k4.dp_a),
-        s.p_b + comb(k1.dp_b, k2.dp_b, k3.dp_b, k4.dp_b),
-    );
-    let dm = [comb(k1.mdot_a, k2.mdot_a, k3.mdot_a, k4.mdot_a), comb(k1.mdot_b, k2.mdot_b, k3.mdot_b, k4.mdot_b)];
-    (s1, dm)
+    crate::rk4::rk4(s, t, dt, |y: &State, t| {
+        let r = rates(p, y.x, y.v, y.p_a, y.p_b, t, u, wall);
+        let mdot = [r.mdot_a, r.mdot_b];
+        (r, mdot)
+    })
+}
+
+#[allow(clippy::inline_always)]
+impl Stage<Rates> for State {
+    #[inline(always)]
+    fn stage(&self, d: &Rates, h: f64) -> Self {
+        Self::new(self.x + d.dx * h, self.v + d.dv * h, self.p_a + d.dp_a * h, self.p_b + d.dp_b * h)
+    }
+
+    #[inline(always)]
+    fn step(&self, k: [&Rates; 4], w: f64) -> Self {
+        let [k1, k2, k3, k4] = k;
+        Self::new(
+            self.x + weigh(k1.dx, k2.dx, k3.dx, k4.dx, w),
+            self.v + weigh(k1.dv, k2.dv, k3.dv, k4.dv, w),
+            self.p_a + weigh(k1.dp_a, k2.dp_a, k3.dp_a, k4.dp_a, w),
+            self.p_b + weigh(k1.dp_b, k2.dp_b, k3.dp_b, k4.dp_b, w),
+        )
+    }
 }
 
 /// Everything about a [`Plant`] that changes as it runs (its parameters,

@@ -117,12 +117,13 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::extended::{chambers_and_piston, rk4_combine, valve_side, ExtState, Fluxes, ValveSide};
+use super::dynamics::{chambers_and_piston, valve_side, ExtState, Fluxes, ValveSide};
 use super::tube::{illinois, TubeLaw, MAX_SEGMENTS};
 use super::Fidelity;
 use crate::error::{g, CoreError, Result};
 use crate::params::Params;
 use crate::plant::{Input, Wall};
+use crate::rk4::{rk4, weigh, Stage};
 
 /// Radius of the left half-disk inside RK4's stability region:
 /// |1 + z + z²/2 + z³/6 + z⁴/24| <= 1 for |z| <= 2.61, Re z <= 0 (the
@@ -338,16 +339,35 @@ impl LineState {
         }
         Ok(())
     }
+}
 
-    /// `self + d h`, entry-wise (`d` a derivative, `h` a time, s).
-    #[inline]
-    fn add(&self, d: &Self, h: f64) -> Self {
+/// The lines' RK4 stages and step, entry-wise over every segment (the
+/// entries past the line's segments stay 0: their rates are 0).
+#[allow(clippy::inline_always)]
+impl Stage<LineState> for LineState {
+    /// `self + d h` (`d` a derivative, `h` a time, s).
+    #[inline(always)]
+    fn stage(&self, d: &Self, h: f64) -> Self {
         let mut out = *self;
         for j in 0..2 {
             for i in 0..MAX_SEGMENTS {
                 out.p[j][i] += d.p[j][i] * h;
                 out.m[j][i] += d.m[j][i] * h;
                 out.q[j][i] += d.q[j][i] * h;
+            }
+        }
+        out
+    }
+
+    #[inline(always)]
+    fn step(&self, k: [&Self; 4], w: f64) -> Self {
+        let [l1, l2, l3, l4] = k;
+        let mut out = *self;
+        for j in 0..2 {
+            for i in 0..MAX_SEGMENTS {
+                out.p[j][i] += weigh(l1.p[j][i], l2.p[j][i], l3.p[j][i], l4.p[j][i], w);
+                out.m[j][i] += weigh(l1.m[j][i], l2.m[j][i], l3.m[j][i], l4.m[j][i], w);
+                out.q[j][i] += weigh(l1.q[j][i], l2.q[j][i], l3.q[j][i], l4.q[j][i], w);
             }
         }
         out
@@ -472,7 +492,7 @@ pub fn derivative(
 
 /// One classical RK4 step of length `dt` (s) from time `t` (s) of the
 /// plant with segmented lines, `u` held (the stages as
-/// [`super::extended::rk4_step`]'s), the valves' node horizon `tau` (s;
+/// [`super::dynamics::rk4_step`]'s), the valves' node horizon `tau` (s;
 /// the plant passes [`VALVE_NODE_TAU`] dt, 0 makes the valves explicit).
 /// Returns the new states and the integrals of the [`Fluxes`] over the
 /// step with the same weights.
@@ -490,20 +510,9 @@ pub fn rk4_step(
     dt: f64,
     tau: f64,
 ) -> (ExtState, LineState, Fluxes) {
-    let h = 0.5 * dt;
-    let (t_mid, t_end) = (t + h, t + dt);
-    let (k1, l1, f1) = derivative(p, f, line, s, ls, u, wall, t, tau);
-    let (k2, l2, f2) = derivative(p, f, line, &s.add(&k1, h), &ls.add(&l1, h), u, wall, t_mid, tau);
-    let (k3, l3, f3) = derivative(p, f, line, &s.add(&k2, h), &ls.add(&l2, h), u, wall, t_mid, tau);
-    let (k4, l4, f4) = derivative(p, f, line, &s.add(&k3, dt), &ls.add(&l3, dt), u, wall, t_end, tau);
-    let w = dt / 6.0;
-    let mut ls1 = *ls;
-    for j in 0..2 {
-        for i in 0..line.n {
-            ls1.p[j][i] += (l1.p[j][i] + (l2.p[j][i] + l3.p[j][i]) * 2.0 + l4.p[j][i]) * w;
-            ls1.m[j][i] += (l1.m[j][i] + (l2.m[j][i] + l3.m[j][i]) * 2.0 + l4.m[j][i]) * w;
-            ls1.q[j][i] += (l1.q[j][i] + (l2.q[j][i] + l3.q[j][i]) * 2.0 + l4.q[j][i]) * w;
-        }
-    }
-    (rk4_combine(s, [&k1, &k2, &k3, &k4], dt), ls1, Fluxes::comb([&f1, &f2, &f3, &f4], w))
+    let ((s1, ls1), flux) = rk4(&(*s, *ls), t, dt, |(y, l): &(ExtState, LineState), t| {
+        let (d, dl, fl) = derivative(p, f, line, y, l, u, wall, t, tau);
+        ((d, dl), fl)
+    });
+    (s1, ls1, flux)
 }

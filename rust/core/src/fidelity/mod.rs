@@ -36,6 +36,7 @@
 //! tubes), Canudas de Wit, Olsson, Åström, Lischinsky, IEEE TAC 40(3) 1995
 //! (LuGre), Armstrong-Hélouvry (Stribeck).
 
+pub mod dynamics;
 pub mod extended;
 pub mod friction;
 pub mod iso6358;
