@@ -1,7 +1,8 @@
 """Type stub of ``pneuctl._core``, the compiled PyO3 module (rust/python/src).
 
 Hand-written signatures; keep them in step with the ``#[pyo3(signature = ...)]``
-attributes. The docstrings are copied from the compiled module by
+attributes (the run arguments of ``simulate`` and ``simulate_batch`` are checked
+against ``RUN_ARGUMENTS`` by tests/test_run_arguments.py). The docstrings are copied from the compiled module by
 ``python .ci/stub_docs.py`` (CI checks they match: ``--check``).
 Check with ``python -m mypy.stubtest pneuctl._core`` and
 ``python -m mypy --strict python/pneuctl/_core.pyi``.
@@ -25,6 +26,7 @@ __all__ = [
     "MAX_STEPS",
     "MAX_SUBSTEPS",
     "MAX_THREADS",
+    "RUN_ARGUMENTS",
     "ActuatorParams",
     "ContactForceLaw",
     "EnvBatch",
@@ -123,6 +125,12 @@ MAX_RECORDED: Final[int]
 MAX_THREADS: Final[int]
 """Most worker threads a batch may ask for: 1024."""
 
+RUN_ARGUMENTS: Final[tuple[_RunArgument, ...]]
+"""Every argument of a run, once (``controller``, then the keywords in the
+order of the signatures of ``simulate`` and ``simulate_batch``): the table
+``pneuctl.sweep`` builds its per-run rules from and the tests check the
+signatures against."""
+
 # ---------------------------------------------------------------- exceptions
 
 class PneuctlError(Exception):
@@ -169,6 +177,18 @@ class _FieldInfo(TypedDict):
     max: float
     min_exclusive: bool
     plausible: tuple[float, float] | None
+
+@type_check_only
+class _RunArgument(TypedDict):
+    """One run argument, an entry of ``RUN_ARGUMENTS``."""
+
+    name: str
+    what: str
+    default: float | int | None
+    required: bool
+    vary: Literal["shared", "list", "rows", "dict", "values", "batch"]
+    simulate: bool
+    simulate_batch: bool
 
 @type_check_only
 class _Segments(TypedDict):
@@ -1679,8 +1699,9 @@ class EnvBatch:
         """A copy that continues bitwise like the original."""
 
 def _restore_env_batch(data: bytes) -> EnvBatch:
-    """Rebuild a pickled ``EnvBatch`` (what its ``__reduce__`` names); raises
-    InputError for a foreign, newer or corrupted pickle.
+    """Rebuild an ``EnvBatch`` pickled by pneuctl 0.x before its pickles named
+    ``_restore`` (as every class's do); raises InputError for a foreign,
+    newer or corrupted pickle.
     """
 
 @type_check_only

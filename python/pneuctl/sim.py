@@ -6,7 +6,7 @@ import operator
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,6 +41,18 @@ _ARRAYS = (
 )
 #: The columns a run on a plant with fidelity options adds.
 _EXTENDED = ("t_a", "t_b", "z", "k_true")
+#: The keyword arguments of ``_core.simulate`` and ``_core.simulate_batch``: the run arguments
+#: (``_core.RUN_ARGUMENTS``, their one definition) each call takes, after ``params`` and ``controller``.
+_KEYWORDS = {call: tuple(a["name"] for a in _core.RUN_ARGUMENTS if a[call] and a["name"] != "controller")
+             for call in ("simulate", "simulate_batch")}
+#: The per-run parameter overrides ({keyword: (N,) values}).
+_OVERRIDES = tuple(a["name"] for a in _core.RUN_ARGUMENTS if a["vary"] == "dict")
+
+
+def _run_arguments(call: Literal["simulate", "simulate_batch"], given: Mapping[str, Any]) -> dict[str, Any]:
+    """The keyword arguments ``_core.<call>`` takes, from a wrapper's own (its ``locals()``): the wrappers
+    forward every run argument by the table, so none is written out twice."""
+    return {name: given[name] for name in _KEYWORDS[call]}
 
 
 def run_metrics(arrays: Mapping[str, NDArray[Any]], dt_control: float,
@@ -296,10 +308,7 @@ def simulate(
     Warns:
         PneuctlWarning: x_ref leaves the stroke (a unit slip, most likely).
     """
-    d = _core.simulate(params, controller, duration=duration, k_ref=k_ref, x_ref=x_ref, f_ref=f_ref,
-                       force_law=force_law, position=position, dt_control=dt_control, substeps=substeps,
-                       state=state, f_ext=f_ext, wall=wall, sensors=sensors,
-                       valve_time_constant=valve_time_constant, fidelity=fidelity, record_every=record_every)
+    d = _core.simulate(params, controller, **_run_arguments("simulate", locals()))
     return SimResult._from_core(d, float(d["dt_sample"]))
 
 
@@ -446,12 +455,10 @@ def simulate_batch(
     Returns:
         BatchResult
     """
-    d: dict[str, Any] = dict(_core.simulate_batch(
-        params, controller, duration=duration, k_ref=k_ref, x_ref=x_ref, f_ref=f_ref, force_law=force_law,
-        position=position, dt_control=dt_control, substeps=substeps, states=states,
-        plant=_overrides(plant, "plant"), model=_overrides(model, "model"), k=k, phi=phi, f_ext=f_ext, wall=wall,
-        walls=walls, sensors=sensors, seeds=seeds, valve_time_constant=valve_time_constant,
-        fidelity=fidelity, record_every=record_every, n=n, threads=threads, simd=simd))
+    kw = _run_arguments("simulate_batch", locals())
+    for name in _OVERRIDES:
+        kw[name] = _overrides(kw[name], name)
+    d: dict[str, Any] = dict(_core.simulate_batch(params, controller, **kw))
     fs = d.pop("final_state")
     dt_sample = float(d.pop("dt_sample"))
     return BatchResult(arrays=d, final_state=fs, dt_control=dt_sample)

@@ -55,15 +55,20 @@ if TYPE_CHECKING:  # the frames extra; pneuctl imports neither unless to_pandas/
 
 __all__ = ["SweepResult", "auto_chunk_size", "batch_metrics", "chunk_bounds", "run_seeds", "sweep"]
 
-#: simulate_batch's per-run array arguments: N rows along axis 0.
-_ROWS = ("states", "k", "phi", "walls", "seeds")
+#: simulate_batch's run arguments by how they may vary per run, from their one definition
+#: (``_core.RUN_ARGUMENTS``): the run arguments after ``controller``.
+_VARY = {a["name"]: a["vary"] for a in _core.RUN_ARGUMENTS if a["simulate_batch"] and a["name"] != "controller"}
+#: Per-run array arguments: N rows along axis 0.
+_ROWS = tuple(k for k, v in _VARY.items() if v == "rows")
 #: Arguments that are per run when given as a list (or a tuple) of N, shared otherwise.
-_LISTS = ("force_law", "x_ref", "f_ref", "k_ref", "f_ext", "sensors", "fidelity")
+_LISTS = tuple(k for k, v in _VARY.items() if v == "list")
 #: Per-run parameter overrides: {keyword: (N,) values}.
-_DICTS = ("plant", "model")
-#: Arguments shared by every run.
-_SHARED = ("duration", "position", "dt_control", "substeps", "wall", "record_every", "n", "threads", "simd")
-_KNOWN = frozenset((*_ROWS, *_LISTS, *_DICTS, *_SHARED, "valve_time_constant"))
+_DICTS = tuple(k for k, v in _VARY.items() if v == "dict")
+#: One number shared, or an (N,) array of them per run.
+_VALUES = tuple(k for k, v in _VARY.items() if v == "values")
+#: Arguments shared by every run, and how the batch runs (n, threads, simd).
+_SHARED = tuple(k for k, v in _VARY.items() if v in ("shared", "batch"))
+_KNOWN = frozenset(_VARY)
 # Every keyword of simulate_batch has its place above (checked by the tests).
 _BATCH_KEYWORDS = frozenset(inspect.signature(simulate_batch).parameters) - {"params", "controller"}
 _REDUCTIONS = ("trace", "final", "metrics")
@@ -530,7 +535,7 @@ def _plan(controller: Any, kwargs: dict[str, Any]) -> _Plan:
             continue
         elif name in _LISTS and _is_list(v):
             v, m = (list(v) if isinstance(v, tuple) else v), len(v)
-        elif name == "valve_time_constant" and np.ndim(v) >= 1:
+        elif name in _VALUES and np.ndim(v) >= 1:
             v, m = _length(v, name)
         else:
             shared[name] = v

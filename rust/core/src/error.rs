@@ -12,7 +12,7 @@ use thiserror::Error;
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum CoreError {
     /// A physical parameter broke its declared bound.
-    #[error("parameter {name} = {} is invalid: must be {bound}", g(*.value))]
+    #[error("parameter {name} = {} is invalid: must be {bound}", fmt_g(*.value))]
     InvalidParameter {
         /// Public (Python keyword) name of the parameter.
         name: &'static str,
@@ -30,7 +30,7 @@ pub enum CoreError {
         known: String,
     },
     /// A call argument (state, valve area, time step, gain, ...) broke its bound.
-    #[error("argument {name} = {} is invalid: must be {bound}", g(*.value))]
+    #[error("argument {name} = {} is invalid: must be {bound}", fmt_g(*.value))]
     InvalidArgument {
         /// Name of the argument, as the public API spells it.
         name: String,
@@ -84,7 +84,7 @@ pub type Result<T> = core::result::Result<T, CoreError>;
 /// `v` printed like C's `%.6g`: six significant digits, exponent form for
 /// very large or small magnitudes, trailing zeros dropped (`1e+308`,
 /// `0.001`, `123457`, `nan`, `inf`).
-pub fn g(v: f64) -> String {
+pub fn fmt_g(v: f64) -> String {
     if !v.is_finite() {
         return if v.is_nan() {
             "nan".into()
@@ -160,7 +160,7 @@ pub fn within(name: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<f64> {
 #[cold]
 #[inline(never)]
 fn outside(name: &str, v: f64, lo: f64, hi: f64, unit: &str) -> CoreError {
-    CoreError::arg(name, v, format!("finite and within [{}, {}]{}", g(lo), g(hi), unit_suffix(unit)))
+    CoreError::arg(name, v, format!("finite and within [{}, {}]{}", fmt_g(lo), fmt_g(hi), unit_suffix(unit)))
 }
 
 /// `Ok(v)` when `0 <= v <= hi` (and finite).
@@ -174,7 +174,7 @@ pub fn positive_at_most(name: &str, v: f64, hi: f64, unit: &str) -> Result<f64> 
     if v.is_finite() && v > 0.0 && v <= hi {
         Ok(v)
     } else {
-        Err(CoreError::arg(name, v, format!("finite and within (0, {}]{}", g(hi), unit_suffix(unit))))
+        Err(CoreError::arg(name, v, format!("finite and within (0, {}]{}", fmt_g(hi), unit_suffix(unit))))
     }
 }
 
@@ -216,7 +216,7 @@ mod tests {
             (5e-324, "4.94066e-324"),
             (999_999.5, "1e+06"),
         ] {
-            assert_eq!(g(v), want, "{v:e}");
+            assert_eq!(fmt_g(v), want, "{v:e}");
         }
     }
 

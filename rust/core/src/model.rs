@@ -7,7 +7,7 @@
 use nalgebra::{Matrix2, Vector2, Vector4};
 use serde::{Deserialize, Serialize};
 
-use crate::error::{bounded, g, CoreError, Result};
+use crate::error::{bounded, fmt_g, CoreError, Result};
 use crate::params::Params;
 
 /// State of the plant: position, velocity, the two chamber pressures.
@@ -91,8 +91,8 @@ pub fn check_state(p: &Params, s: &State) -> Result<()> {
                 format!(
                     "finite and within [{}, {}] Pa absolute ({P_MIN_FRACTION} p_atm to {P_MAX_FACTOR} \
                      p_supply){}",
-                    g(p_lo),
-                    g(p_hi),
+                    fmt_g(p_lo),
+                    fmt_g(p_hi),
                     pressure_slip(v, p.p_atm, p_lo, p_hi)
                 ),
             ));
@@ -104,7 +104,7 @@ pub fn check_state(p: &Params, s: &State) -> Result<()> {
         return Err(CoreError::arg(
             "state.x",
             s.x,
-            format!("inside the cylinder, |x| < L/2 + dead_length = {} m", g(lim)),
+            format!("inside the cylinder, |x| < L/2 + dead_length = {} m", fmt_g(lim)),
         ));
     }
     Ok(())
@@ -127,8 +127,8 @@ pub fn pressure_slip(v: f64, p_atm: f64, p_lo: f64, p_hi: f64) -> String {
     if plausible(v + p_atm) {
         hints.push(format!(
             "a gauge pressure? pressures are absolute: gauge + p_atm ({} Pa), so a vented chamber is {} Pa",
-            g(p_atm),
-            g(p_atm)
+            fmt_g(p_atm),
+            fmt_g(p_atm)
         ));
     }
     if hints.is_empty() {
@@ -143,7 +143,7 @@ pub fn check_initial_state(p: &Params, s: &State) -> Result<()> {
     check_state(p, s)?;
     let h = p.half_stroke();
     if s.x.abs() > h {
-        return Err(CoreError::arg("state.x", s.x, format!("within the stroke [-{0}, {0}] m", g(h))));
+        return Err(CoreError::arg("state.x", s.x, format!("within the stroke [-{0}, {0}] m", fmt_g(h))));
     }
     Ok(())
 }
@@ -381,9 +381,9 @@ pub fn stiffness_band(p: &Params, x: f64, f: f64) -> Result<(f64, f64)> {
     if !(f >= f_lo && f <= f_hi) {
         return Err(CoreError::Infeasible(format!(
             "force f = {} N is out of reach: with pressures in [p_atm, p_supply] it lies in [{}, {}] N",
-            g(f),
-            g(f_lo),
-            g(f_hi)
+            fmt_g(f),
+            fmt_g(f_lo),
+            fmt_g(f_hi)
         )));
     }
     Ok(stiffness_band_unchecked(p, x, f))

@@ -9,7 +9,7 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{g, CoreError, Result};
+use crate::error::{fmt_g, CoreError, Result};
 use crate::flow_table::{choked_power, critical_ratio, FlowTable};
 
 /// The bound a single parameter must satisfy (checked at construction).
@@ -43,9 +43,9 @@ impl Bound {
         // (the gym environments build one per episode inside a step).
         let u = if unit == "1" { String::new() } else { format!(" {unit}") };
         let words = match self {
-            Bound::Range(lo, hi) => format!("finite and within [{}, {}]{u}", g(lo), g(hi)),
-            Bound::NonNegative(hi) => format!("finite and within [0, {}]{u}", g(hi)),
-            Bound::Above(lo, hi) => format!("finite and within ({}, {}]{u}", g(lo), g(hi)),
+            Bound::Range(lo, hi) => format!("finite and within [{}, {}]{u}", fmt_g(lo), fmt_g(hi)),
+            Bound::NonNegative(hi) => format!("finite and within [0, {}]{u}", fmt_g(hi)),
+            Bound::Above(lo, hi) => format!("finite and within ({}, {}]{u}", fmt_g(lo), fmt_g(hi)),
             Bound::UnitInterval => "finite and in (0, 1]".to_string(),
         };
         Err(CoreError::InvalidParameter { name, value, bound: words })
@@ -209,9 +209,9 @@ impl ParamValues {
                     format!(
                         "parameter {} = {}{u} is far outside the range of real pneumatic actuators [{}, {}]{u}: {}",
                         f.name,
-                        g(v),
-                        g(pl.lo),
-                        g(pl.hi),
+                        fmt_g(v),
+                        fmt_g(pl.lo),
+                        fmt_g(pl.hi),
                         pl.hint
                     )
                 })
@@ -301,21 +301,21 @@ impl Params {
             return Err(CoreError::InvalidParameter {
                 name: "p_supply",
                 value: v.p_s,
-                bound: format!("> p_atm = {} Pa{slip}", g(v.p_atm)),
+                bound: format!("> p_atm = {} Pa{slip}", fmt_g(v.p_atm)),
             });
         }
         if v.n < 1.0 || v.n > v.k {
             return Err(CoreError::InvalidParameter {
                 name: "polytropic_n",
                 value: v.n,
-                bound: format!("within [1, kappa = {}]", g(v.k)),
+                bound: format!("within [1, kappa = {}]", fmt_g(v.k)),
             });
         }
         if v.a_r >= v.a_a {
             return Err(CoreError::InvalidParameter {
                 name: "area_rod",
                 value: v.a_r,
-                bound: format!("< area_a = {} m^2", g(v.a_a)),
+                bound: format!("< area_a = {} m^2", fmt_g(v.a_a)),
             });
         }
         Ok(Self::fold(v))

@@ -5,7 +5,7 @@
 use nalgebra::{Vector2, Vector4};
 use serde::{Deserialize, Serialize};
 
-use crate::error::{bounded, g, CoreError, Result};
+use crate::error::{bounded, fmt_g, CoreError, Result};
 use crate::model::{chamber_lengths, check_initial_state, check_state, force, valve_flow, State};
 use crate::params::Params;
 use crate::rk4::{weigh, Stage};
@@ -39,7 +39,7 @@ pub fn check_area(p: &Params, name: &str, a: f64) -> Result<f64> {
         Err(CoreError::arg(
             name,
             a,
-            format!("finite and within [-valve_area_max, valve_area_max] = [-{0}, {0}] m^2", g(p.a_v_max)),
+            format!("finite and within [-valve_area_max, valve_area_max] = [-{0}, {0}] m^2", fmt_g(p.a_v_max)),
         ))
     }
 }
@@ -504,15 +504,15 @@ pub(crate) fn divergence(p: &Params, dt: f64, t: f64, f_ext: f64) -> CoreError {
             format!(
                 "within what the end stops can hold, |f_ext| < stop_stiffness dead_length + p_supply area = {} N \
                  (the piston was pushed out of the cylinder at t = {} s)",
-                g(holdable),
-                g(t)
+                fmt_g(holdable),
+                fmt_g(t)
             ),
         );
     }
     CoreError::arg(
         "dt",
         dt,
-        format!("short enough for the plant's fastest dynamics: integration diverged at t = {} s", g(t)),
+        format!("short enough for the plant's fastest dynamics: integration diverged at t = {} s", fmt_g(t)),
     )
 }
 
@@ -666,7 +666,7 @@ impl Plant {
     /// Check a step count: 1 ..= [`MAX_STEPS`].
     pub fn check_steps(n: u64) -> Result<usize> {
         if n == 0 || n > MAX_STEPS {
-            return Err(CoreError::arg("n", n as f64, format!("an integer within [1, {}]", g(MAX_STEPS as f64))));
+            return Err(CoreError::arg("n", n as f64, format!("an integer within [1, {}]", fmt_g(MAX_STEPS as f64))));
         }
         usize::try_from(n).map_err(|_| CoreError::arg("n", n as f64, "a count this machine can address"))
     }

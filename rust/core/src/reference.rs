@@ -11,7 +11,7 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{bounded, g, CoreError, Result};
+use crate::error::{bounded, fmt_g, CoreError, Result};
 
 /// One sample of a reference: value and its first three time derivatives.
 pub type RefSample = [f64; 4];
@@ -127,7 +127,7 @@ fn check_samples(t: &[f64], y: &[f64]) -> Result<()> {
         return Err(CoreError::arg(
             "t",
             t.len() as f64,
-            format!("between 2 and {} samples long", g(MAX_SAMPLES as f64)),
+            format!("between 2 and {} samples long", fmt_g(MAX_SAMPLES as f64)),
         ));
     }
     for (i, (&ti, &yi)) in t.iter().zip(y).enumerate() {
@@ -137,7 +137,7 @@ fn check_samples(t: &[f64], y: &[f64]) -> Result<()> {
             return Err(CoreError::arg(
                 format!("t[{i}]"),
                 ti,
-                format!(">= t[{}] + {} s (strictly increasing)", i - 1, g(DT_MIN)),
+                format!(">= t[{}] + {} s (strictly increasing)", i - 1, fmt_g(DT_MIN)),
             ));
         }
     }
@@ -308,7 +308,7 @@ impl Reference {
         bounded("initial", initial, VALUE_MAX, "")?;
         if rise != 0.0 || rise.is_sign_negative() {
             crate::error::within("rise", rise, DT_MIN, 1.0e6, "s").map_err(|_| {
-                CoreError::arg("rise", rise, format!("0 (true steps) or within [{}, 1e+06] s", g(DT_MIN)))
+                CoreError::arg("rise", rise, format!("0 (true steps) or within [{}, 1e+06] s", fmt_g(DT_MIN)))
             })?;
         }
         if times.len() != values.len() {
@@ -322,7 +322,7 @@ impl Reference {
             return Err(CoreError::arg(
                 "times",
                 times.len() as f64,
-                format!("at most {} steps", g(MAX_SAMPLES as f64)),
+                format!("at most {} steps", fmt_g(MAX_SAMPLES as f64)),
             ));
         }
         for (i, (&ti, &vi)) in times.iter().zip(&values).enumerate() {

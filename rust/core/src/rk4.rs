@@ -15,8 +15,10 @@
 /// A state RK4 can step with derivatives `D`.
 pub trait Stage<D> {
     /// The stage's state `self + d h` (`h` a time, s), component-wise.
+    #[must_use]
     fn stage(&self, d: &D, h: f64) -> Self;
     /// The step's end `self + (k1 + (k2 + k3) * 2 + k4) * w`, component-wise.
+    #[must_use]
     fn step(&self, k: [&D; 4], w: f64) -> Self;
 }
 

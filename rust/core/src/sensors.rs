@@ -25,7 +25,7 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{at_most, g, positive_at_most, CoreError, Result};
+use crate::error::{at_most, fmt_g, positive_at_most, CoreError, Result};
 use crate::model::State;
 
 /// Sensor specification. All zeros but the velocity cutoff means exact
@@ -99,8 +99,8 @@ fn resolution(name: &str, v: f64, unit: &str) -> Result<f64> {
             v,
             format!(
                 "0 (no quantization) or within [{}, {}] {unit}",
-                g(SensorSpec::RESOLUTION_MIN),
-                g(SensorSpec::RESOLUTION_MAX)
+                fmt_g(SensorSpec::RESOLUTION_MIN),
+                fmt_g(SensorSpec::RESOLUTION_MAX)
             ),
         ))
     }

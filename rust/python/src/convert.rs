@@ -276,7 +276,7 @@ pub fn check_len(obj: &Bound<'_, PyAny>, name: Option<&str>, max: usize) -> PyRe
     match n {
         Some(n) if n > max => Err(input_error(format!(
             "{label}expected at most {} numbers, got {} (an object of length {})",
-            pneuctl_core::error::g(max as f64),
+            pneuctl_core::error::fmt_g(max as f64),
             type_name(obj),
             if n == usize::MAX { "past 2**63".to_string() } else { n.to_string() }
         ))),

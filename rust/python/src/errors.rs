@@ -131,12 +131,13 @@ pub fn in_use(what: &str) -> PyErr {
 /// that reaches `[lo, hi]` m) leaves the stroke `[-h, h]` m: most likely mm
 /// given as m. `single`: one value (said as `what = lo m`), not a range.
 pub fn warn_stroke(py: Python<'_>, what: &str, [lo, hi]: [f64; 2], h: f64, single: bool) -> PyResult<()> {
-    use pneuctl_core::error::g;
+    use pneuctl_core::error::fmt_g;
     if lo < -h || hi > h {
-        let span = if single { format!(" = {} m", g(lo)) } else { format!(" reaches [{}, {}] m", g(lo), g(hi)) };
+        let span =
+            if single { format!(" = {} m", fmt_g(lo)) } else { format!(" reaches [{}, {}] m", fmt_g(lo), fmt_g(hi)) };
         let msg = format!(
             "{what}{span}, outside the stroke [-{0}, {0}] m: the piston will run into an end stop (mm given as m?)",
-            g(h)
+            fmt_g(h)
         );
         return warn(py, &msg);
     }

@@ -523,10 +523,8 @@ impl PyFidelityPlant {
         let s = if n <= FIDELITY_POLL_STEPS {
             plant.step(&u, n).py()?
         } else {
-            let slot = std::sync::Mutex::new(None);
             let p: &mut FidelityPlant = &mut plant;
-            let r = py.detach(|| p.step_polled(&u, n, &mut || crate::plant::signals_ok(&slot)));
-            r.map_err(|e| crate::plant::interrupted(e, &slot))?
+            crate::interrupt::polled(py, |poll| p.step_polled(&u, n, poll))?
         };
         Ok(crate::convert::state_tuple(&s.state()))
     }

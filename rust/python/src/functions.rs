@@ -29,7 +29,7 @@ fn check_pressure(name: &str, v: f64) -> PyResult<f64> {
     } else {
         Err(input_error(format!(
             "argument {name} = {} is invalid: must be finite and within (0, 1e+10] Pa (absolute)",
-            pneuctl_core::error::g(v)
+            pneuctl_core::error::fmt_g(v)
         )))
     }
 }

@@ -15,9 +15,12 @@ mod convert;
 mod errors;
 mod fidelity;
 mod functions;
+mod interrupt;
 mod params;
 mod persist;
 mod plant;
+mod run_args;
+mod sensors;
 mod sim;
 mod vecenv;
 
@@ -36,7 +39,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<contact::PyFourWay>()?;
     m.add_class::<contact::PyContactLaw>()?;
     m.add_class::<contact::PyImpedanceLaw>()?;
-    m.add_class::<contact::PySensors>()?;
+    m.add_class::<sensors::PySensors>()?;
     m.add_class::<fidelity::PyFidelity>()?;
     m.add_class::<fidelity::PyFidelityPlant>()?;
     m.add_function(wrap_pyfunction!(persist::_restore, m)?)?;
@@ -57,12 +60,13 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(functions::derivative, m)?)?;
     m.add_function(wrap_pyfunction!(functions::wall_force, m)?)?;
     m.add_function(wrap_pyfunction!(sim::simulate, m)?)?;
-    m.add_function(wrap_pyfunction!(plant::_stop_token, m)?)?;
-    m.add_function(wrap_pyfunction!(plant::_request_stop, m)?)?;
+    m.add_function(wrap_pyfunction!(interrupt::_stop_token, m)?)?;
+    m.add_function(wrap_pyfunction!(interrupt::_request_stop, m)?)?;
     m.add_function(wrap_pyfunction!(sim::simulate_batch, m)?)?;
     m.add_class::<vecenv::PyEnvBatch>()?;
     m.add_function(wrap_pyfunction!(vecenv::_restore_env_batch, m)?)?;
     m.add_function(wrap_pyfunction!(sim::simd_paths, m)?)?;
+    m.add("RUN_ARGUMENTS", run_args::table(m.py())?)?;
     m.add("DEFAULT_K", control::DEFAULT_K)?;
     m.add("DEFAULT_PHI", control::DEFAULT_PHI)?;
     m.add("MAX_STEPS", pneuctl_core::plant::MAX_STEPS)?;

@@ -1,7 +1,8 @@
-//! `copy.copy`, `copy.deepcopy` and pickle for every class, from one place:
-//! each class says how it turns into its core value and back ([`Persist`]),
-//! and [`persist_methods!`] gives it `__reduce__`, `__copy__` and
-//! `__deepcopy__`. A pickle is `_restore(name, bytes)` with the bytes of
+//! `copy.copy`, `copy.deepcopy` and pickle for every class (`EnvBatch`
+//! included), from one place: each class says how it turns into its core
+//! value and back ([`Persist`]), [`persist_methods!`] gives it `__reduce__`,
+//! `__copy__` and `__deepcopy__`, and [`_restore`] rebuilds any of them from
+//! one registry ([`REGISTRY`]). A pickle is `_restore(name, bytes)` with the bytes of
 //! `pneuctl_core::snapshot` (magic, format version, type name, value), so a
 //! restored object continues bitwise like the original and a foreign,
 //! newer or corrupted pickle raises `InputError`, never a crash.
@@ -115,6 +116,16 @@ macro_rules! persist_cloned {
 }
 pub(crate) use persist_cloned;
 
+/// A registry entry: the class's snapshot name and its rebuilder.
+type Entry = (&'static str, fn(Python<'_>, &[u8]) -> PyResult<Py<PyAny>>);
+
+fn entry<T>() -> Entry
+where
+    T: Persist + Into<PyClassInitializer<T>>,
+{
+    (<T::Core as Snapshot>::NAME, restore_as::<T>)
+}
+
 fn restore_as<T>(py: Python<'_>, bytes: &[u8]) -> PyResult<Py<PyAny>>
 where
     T: Persist + Into<PyClassInitializer<T>>,
@@ -123,25 +134,35 @@ where
     Ok(Py::new(py, T::from_core(py, core)?)?.into_any())
 }
 
+/// Every class that pickles: the one list `_restore` reads (a class added
+/// to the module and given [`persist_methods!`] is added here).
+const REGISTRY: [fn() -> Entry; 12] = [
+    entry::<crate::params::PyParams>,
+    entry::<crate::plant::PyPlant>,
+    entry::<crate::control::PySmc>,
+    entry::<crate::control::PyPosition>,
+    entry::<crate::control::PyReference>,
+    entry::<crate::contact::PyFourWay>,
+    entry::<crate::contact::PyContactLaw>,
+    entry::<crate::contact::PyImpedanceLaw>,
+    entry::<crate::sensors::PySensors>,
+    entry::<crate::fidelity::PyFidelity>,
+    entry::<crate::fidelity::PyFidelityPlant>,
+    entry::<crate::vecenv::PyEnvBatch>,
+];
+
 /// Rebuild a pickled pneuctl object (what `__reduce__` names); raises InputError for a foreign, newer or
 /// corrupted pickle.
 #[pyfunction]
 pub fn _restore(py: Python<'_>, name: &str, data: &Bound<'_, PyAny>) -> PyResult<Py<PyAny>> {
-    use crate::contact::{PyContactLaw, PyFourWay, PyImpedanceLaw, PySensors};
-    use crate::control::{PyPosition, PyReference, PySmc};
+    restore(py, name, data)
+}
+
+/// [`_restore`]: the object named `name` from the pickle's bytes `data`.
+pub fn restore(py: Python<'_>, name: &str, data: &Bound<'_, PyAny>) -> PyResult<Py<PyAny>> {
     let bytes = data.cast::<PyBytes>().map_err(|_| type_error("a pneuctl pickle holds bytes"))?.as_bytes();
-    match name {
-        "ActuatorParams" => restore_as::<crate::params::PyParams>(py, bytes),
-        "Plant" => restore_as::<crate::plant::PyPlant>(py, bytes),
-        "SlidingModeController" => restore_as::<PySmc>(py, bytes),
-        "PositionController" => restore_as::<PyPosition>(py, bytes),
-        "Reference" => restore_as::<PyReference>(py, bytes),
-        "FourWayForceController" => restore_as::<PyFourWay>(py, bytes),
-        "ContactForceLaw" => restore_as::<PyContactLaw>(py, bytes),
-        "ImpedanceLaw" => restore_as::<PyImpedanceLaw>(py, bytes),
-        "Sensors" => restore_as::<PySensors>(py, bytes),
-        "Fidelity" => restore_as::<crate::fidelity::PyFidelity>(py, bytes),
-        "FidelityPlant" => restore_as::<crate::fidelity::PyFidelityPlant>(py, bytes),
-        other => Err(input_error(format!("cannot restore {other:?}: not a pneuctl class this version knows"))),
+    match REGISTRY.iter().map(|e| e()).find(|(n, _)| *n == name) {
+        Some((_, restore)) => restore(py, bytes),
+        None => Err(input_error(format!("cannot restore {name:?}: not a pneuctl class this version knows"))),
     }
 }

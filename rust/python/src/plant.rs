@@ -1,16 +1,14 @@
 //! `pneuctl.Plant`: the RK4 plant, stepped from Python.
 
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Mutex;
-use std::time::Duration;
 
 use pneuctl_core::plant::{FullState, Input, Plant, POLL_STEPS};
 use pneuctl_core::State;
-use pyo3::exceptions::PyKeyboardInterrupt;
 use pyo3::prelude::*;
 
 use crate::convert::{arg_class, arg_int, arg_opt_real, arg_opt_wall, arg_real, lock, real_vec, state_tuple};
 use crate::errors::{input_error, IntoPyResult};
+use crate::interrupt::polled;
 use crate::params::PyParams;
 use crate::persist::{persist_methods, Persist};
 
@@ -64,114 +62,6 @@ impl Persist for PyPlant {
 
 persist_methods!(PyPlant);
 
-/// Stop requests for long calls on threads Ctrl-C never reaches (Python
-/// runs signal handlers on the main thread only): the tokens of the threads
-/// asked to stop. `pneuctl.sweep` asks this of the threads of a thread pool
-/// that run its chunks when it is interrupted or fails.
-static STOP_REQUESTS: Mutex<Vec<u64>> = Mutex::new(Vec::new());
-/// The next thread's token.
-static NEXT_TOKEN: AtomicU64 = AtomicU64::new(1);
-thread_local! {
-    /// This thread's token: a number no other thread of the process gets.
-    static TOKEN: u64 = NEXT_TOKEN.fetch_add(1, Ordering::Relaxed);
-}
-
-/// Whether a stop was requested for the calling thread.
-fn stop_requested() -> bool {
-    let me = TOKEN.with(|t| *t);
-    STOP_REQUESTS.lock().is_ok_and(|s| s.contains(&me))
-}
-
-/// The calling thread's stop token, for :func:`_request_stop`: a number
-/// unique in the process.
-#[pyfunction]
-pub fn _stop_token() -> u64 {
-    TOKEN.with(|t| *t)
-}
-
-/// Ask the long calls (simulate, simulate_batch, Plant.step, ...) of the
-/// thread with this token to stop, ``stop=True``: the running one raises
-/// KeyboardInterrupt within its next poll (~20 ms), and so does every later
-/// one on that thread until the request is cleared (``stop=False``).
-#[pyfunction]
-pub fn _request_stop(
-    #[pyo3(from_py_with = crate::convert::arg_seed)] token: u64,
-    #[pyo3(from_py_with = crate::convert::arg_bool)] stop: bool,
-) {
-    let mut s = STOP_REQUESTS.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
-    s.retain(|&t| t != token);
-    if stop {
-        s.push(token);
-    }
-}
-
-/// Poll Python for signals from inside a detached section: false (and the
-/// exception kept in `slot`) when a handler raised, e.g. KeyboardInterrupt,
-/// or when a stop was requested for this thread (`_request_stop`).
-pub fn signals_ok(slot: &Mutex<Option<PyErr>>) -> bool {
-    Python::attach(|py| {
-        let polled = if stop_requested() {
-            Err(PyKeyboardInterrupt::new_err(
-                "stopped on request: pneuctl.sweep stops the chunks in flight when it is interrupted or fails",
-            ))
-        } else {
-            py.check_signals()
-        };
-        match polled {
-            Ok(()) => true,
-            Err(e) => {
-                if let Ok(mut s) = slot.lock() {
-                    *s = Some(e);
-                }
-                false
-            }
-        }
-    })
-}
-
-/// Run `work` on a scoped worker thread while the calling thread (the GIL
-/// released) checks for Ctrl-C every 20 ms; a signal clears `go`, which the
-/// work reads between slices, and its Python error is kept in `slot`.
-/// Returns the work's result (`None` if it panicked). The caller wakes the
-/// moment the work ends: the worker raises a flag before it unparks the
-/// caller, so a wake-up is never missed for the 20 ms of a park.
-pub fn watched<R: Send>(go: &AtomicBool, slot: &Mutex<Option<PyErr>>, work: impl FnOnce() -> R + Send) -> Option<R> {
-    /// Raises `done` and wakes the caller when the work ends, by return or by panic.
-    struct Done<'a>(&'a AtomicBool, std::thread::Thread);
-    impl Drop for Done<'_> {
-        fn drop(&mut self) {
-            self.0.store(true, Ordering::Release);
-            self.1.unpark();
-        }
-    }
-    let done = AtomicBool::new(false);
-    std::thread::scope(|sc| {
-        let guard = Done(&done, std::thread::current());
-        let worker = sc.spawn(move || {
-            let _guard = guard;
-            work()
-        });
-        while !done.load(Ordering::Acquire) {
-            std::thread::park_timeout(Duration::from_millis(20));
-            if !done.load(Ordering::Acquire) && go.load(Ordering::Relaxed) && !signals_ok(slot) {
-                go.store(false, Ordering::Relaxed);
-            }
-        }
-        worker.join().ok()
-    })
-}
-
-/// The core error of an interruptible call as a Python exception: the
-/// exception a signal handler raised, if that is what stopped it.
-pub fn interrupted(e: pneuctl_core::CoreError, slot: &Mutex<Option<PyErr>>) -> PyErr {
-    if matches!(e, pneuctl_core::CoreError::Interrupted) {
-        if let Some(err) = slot.lock().ok().and_then(|mut s| s.take()) {
-            return err;
-        }
-    }
-    crate::errors::to_py(e)
-}
-
 #[pymethods]
 impl PyPlant {
     #[new]
@@ -220,10 +110,8 @@ impl PyPlant {
         if n <= POLL_STEPS {
             return Ok(state_tuple(&plant.step(&u, n).py()?));
         }
-        let slot = Mutex::new(None);
         let p: &mut Plant = &mut plant;
-        let r = py.detach(|| p.step_polled(&u, n, &mut || signals_ok(&slot)));
-        r.map(|s| state_tuple(&s)).map_err(|e| interrupted(e, &slot))
+        polled(py, |poll| p.step_polled(&u, n, poll)).map(|s| state_tuple(&s))
     }
 
     /// Back to t = 0 at ``state`` (default: at rest, as at construction),

@@ -8,429 +8,22 @@
 //! Result arrays are built only after the loop, never with an exception
 //! pending.
 
-use std::sync::atomic::AtomicBool;
-use std::sync::Mutex;
-
-use numpy::{PyArray1, PyArrayMethods, PyUntypedArrayMethods};
-use pneuctl_core::batch::{check_batch_size, simulate_batch_record, MAX_RUNS};
-use pneuctl_core::control::PositionController;
-use pneuctl_core::fidelity::Fidelity;
+use numpy::{PyArray1, PyArrayMethods};
+use pneuctl_core::batch::{check_batch_size, simulate_batch_record};
 use pneuctl_core::plant::Wall;
-use pneuctl_core::sensors::SensorSpec;
-use pneuctl_core::sim::{simulate_polled, ForceDemand, Record, Row, Setup, Trace, ValveController};
-use pneuctl_core::{Mode, Params, Reference, SimdPath, State};
+use pneuctl_core::sim::{simulate_polled, Record, Row, Setup, Trace, ValveController};
+use pneuctl_core::{Mode, SimdPath, State};
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList, PyTuple};
+use pyo3::types::PyDict;
 
-use crate::contact::{PyContactLaw, PyFourWay, PyImpedanceLaw, PySensors};
-use crate::control::{reference, PyPosition, PySmc};
-use crate::convert::{
-    arg_class, arg_int, arg_opt_class, arg_opt_dict, arg_opt_int, arg_opt_wall, arg_real, real_rows, real_vec_max,
-    type_name, wall_from,
-};
+use crate::control::PyPosition;
+use crate::convert::{arg_class, arg_int, arg_opt_class, arg_opt_dict, arg_opt_int, arg_opt_wall, arg_real, type_name};
 use crate::errors::{input_error, type_error, IntoPyResult};
 use crate::fidelity::PyFidelity;
+use crate::interrupt::{polled, sliced};
 use crate::params::PyParams;
-use crate::plant::{interrupted, signals_ok, watched};
-
-/// The inner controller given from Python (a snapshot of it: the run works
-/// on its own copy).
-fn inner(obj: &Bound<'_, PyAny>) -> PyResult<Option<ValveController>> {
-    if let Ok(c) = obj.cast::<PySmc>() {
-        return Ok(Some(ValveController::Independent(c.get().ctrl()?.clone())));
-    }
-    if let Ok(c) = obj.cast::<PyFourWay>() {
-        return Ok(Some(ValveController::FourWay(c.get().inner.clone())));
-    }
-    Ok(None)
-}
-
-fn inner_model(i: &ValveController) -> &Params {
-    match i {
-        ValveController::Independent(c) => c.model(),
-        ValveController::FourWay(c) => c.model(),
-    }
-}
-
-/// A contact law given from Python (a snapshot of it).
-fn law(obj: &Bound<'_, PyAny>) -> PyResult<Option<ForceDemand>> {
-    if let Ok(l) = obj.cast::<PyContactLaw>() {
-        return Ok(Some(ForceDemand::Contact(l.get().law()?.clone())));
-    }
-    if let Ok(l) = obj.cast::<PyImpedanceLaw>() {
-        return Ok(Some(ForceDemand::Impedance(l.get().law()?.clone())));
-    }
-    Ok(None)
-}
-
-/// One value for every run, or one per run.
-#[derive(Clone)]
-enum PerRun<T> {
-    Shared(T),
-    Each(Vec<T>),
-}
-
-impl<T: Clone> PerRun<T> {
-    fn get(&self, i: usize) -> T {
-        match self {
-            Self::Shared(v) => v.clone(),
-            Self::Each(v) => v[i].clone(),
-        }
-    }
-
-    fn iter(&self) -> Box<dyn Iterator<Item = &T> + '_> {
-        match self {
-            Self::Shared(v) => Box::new(std::iter::once(v)),
-            Self::Each(v) => Box::new(v.iter()),
-        }
-    }
-}
-
-/// A per-run option reduced to its shared value (None when it varies per run).
-fn shared_only<T: Copy>(r: &PerRun<Option<T>>) -> PerRun<Option<T>> {
-    match r {
-        PerRun::Shared(v) => PerRun::Shared(*v),
-        PerRun::Each(_) => PerRun::Shared(None),
-    }
-}
-
-/// The batch size and the argument that set it.
-type Size = Option<(usize, &'static str)>;
-
-/// Length of a per-run argument, checked against the batch size seen so far.
-fn agree(n: &mut Size, len: usize, name: &'static str) -> PyResult<()> {
-    match *n {
-        Some((m, other)) if m != len => Err(input_error(format!(
-            "argument {name} has {len} runs but {other} has {m}: every per-run argument must have the same length"
-        ))),
-        _ => {
-            *n = Some((len, name));
-            Ok(())
-        }
-    }
-}
-
-/// The items of a per-run sequence (a list or tuple, not text or a
-/// mapping), at most [`MAX_RUNS`] of them; None for any other object.
-fn sequence<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Option<Vec<Bound<'py, PyAny>>>> {
-    crate::convert::list_items(obj, Some(name), MAX_RUNS)
-}
-
-/// `parse` of one value shared by all runs, or of each item of a sequence
-/// (one per run); `parse` returns None for an object of the wrong kind.
-fn per_run<'py, T>(
-    obj: &Bound<'py, PyAny>,
-    name: &'static str,
-    what: &str,
-    size: &mut Size,
-    parse: impl Fn(&Bound<'py, PyAny>) -> PyResult<Option<T>>,
-) -> PyResult<PerRun<T>> {
-    if let Some(v) = parse(obj)? {
-        return Ok(PerRun::Shared(v));
-    }
-    let Some(items) = sequence(obj, name)? else {
-        return Err(type_error(format!(
-            "argument '{name}': expected {what}, or a list of them (one per run), got {}",
-            type_name(obj)
-        )));
-    };
-    agree(size, items.len(), name)?;
-    let mut out = Vec::with_capacity(items.len());
-    for (i, item) in items.iter().enumerate() {
-        match parse(item) {
-            Ok(Some(v)) => out.push(v),
-            Ok(None) => {
-                return Err(type_error(format!("argument '{name}'[{i}]: expected {what}, got {}", type_name(item))))
-            }
-            Err(e) => return Err(in_run(i)(e)),
-        }
-    }
-    Ok(PerRun::Each(out))
-}
-
-/// A reference or a number, shared or per run.
-fn refs(obj: Option<&Bound<'_, PyAny>>, name: &'static str, size: &mut Size) -> PyResult<Option<PerRun<Reference>>> {
-    let Some(o) = obj else { return Ok(None) };
-    let one = |x: &Bound<'_, PyAny>| -> PyResult<Option<Reference>> {
-        if x.is_instance_of::<PyList>() || x.is_instance_of::<PyTuple>() {
-            Ok(None)
-        } else {
-            reference(x, name).map(Some)
-        }
-    };
-    per_run(o, name, "a Reference or a number", size, one).map(Some)
-}
-
-/// Per-run parameter overrides: dict keyword -> (N,) values.
-fn overrides(obj: Option<&Bound<'_, PyDict>>, name: &'static str, n: &mut Size) -> PyResult<Vec<(String, Vec<f64>)>> {
-    let Some(d) = obj else { return Ok(Vec::new()) };
-    let mut out = Vec::new();
-    for (k, v) in d.iter() {
-        let key: String =
-            k.extract().map_err(|_| type_error(format!("argument '{name}': keys must be parameter names")))?;
-        // At most one value per run: checked before the values are copied.
-        let vals = real_vec_max(&v, Some(&format!("{name}[{key:?}]")), MAX_RUNS)?;
-        agree(n, vals.len(), name)?;
-        out.push((key, vals));
-    }
-    Ok(out)
-}
-
-fn with_overrides(base: &Params, ov: &[(String, Vec<f64>)], i: usize) -> PyResult<Params> {
-    if ov.is_empty() {
-        return Ok(base.clone());
-    }
-    let mut v = *base.values();
-    for (k, vals) in ov {
-        v.set(k, vals[i]).py()?;
-    }
-    Params::new(v).py()
-}
-
-/// An error of run `i`: the same exception class, its message prefixed
-/// with the run (an interrupt passes unchanged).
-fn in_run(i: usize) -> impl Fn(PyErr) -> PyErr {
-    move |e| {
-        Python::attach(|py| {
-            if e.is_instance_of::<pyo3::exceptions::PyKeyboardInterrupt>(py) {
-                return e;
-            }
-            let msg = e.value(py).str().map_or_else(|_| String::new(), |m| m.to_string());
-            PyErr::from_type(e.get_type(py), format!("run {i}: {msg}"))
-        })
-    }
-}
-
-/// The parsed arguments of a call, shared or per run.
-struct Calls {
-    ctrl: PerRun<ValveController>,
-    x_ref: Option<PerRun<Reference>>,
-    f_ref: Option<PerRun<Reference>>,
-    law: Option<PerRun<ForceDemand>>,
-    k_ref: Option<PerRun<Reference>>,
-    f_ext: Option<PerRun<Reference>>,
-    position: Option<PositionController>,
-    states: Option<Vec<[f64; 4]>>,
-    plant_ov: Vec<(String, Vec<f64>)>,
-    model_ov: Vec<(String, Vec<f64>)>,
-    k: Option<Vec<[f64; 2]>>,
-    phi: Option<Vec<[f64; 2]>>,
-    wall: PerRun<Option<Wall>>,
-    sensors: PerRun<Option<SensorSpec>>,
-    seeds: Option<Vec<u64>>,
-    valve_tau: PerRun<Option<f64>>,
-    fidelity: PerRun<Fidelity>,
-    dt_control: f64,
-    substeps: usize,
-    duration: f64,
-    record_every: usize,
-}
-
-impl Calls {
-    /// Check that exactly one force-demand source is given.
-    fn check_demand(&self) -> PyResult<()> {
-        match (&self.x_ref, &self.f_ref, &self.law) {
-            (Some(_), None, None) | (None, Some(_), None) | (None, None, Some(_)) => Ok(()),
-            _ => Err(input_error(
-                "give exactly one of x_ref (position control), f_ref (force control) and force_law (contact)",
-            )),
-        }
-    }
-
-    /// The setup of run `i` on plant parameters `base` (with overrides).
-    fn setup(&self, base: &Params, i: usize) -> PyResult<Setup> {
-        let plant = with_overrides(base, &self.plant_ov, i)?;
-        let mut ctrl = self.ctrl.get(i);
-        let per_run_ctrl = !self.model_ov.is_empty() || self.k.is_some() || self.phi.is_some();
-        if per_run_ctrl {
-            match &ctrl {
-                ValveController::Independent(c) => {
-                    let m = with_overrides(c.model(), &self.model_ov, i)?;
-                    let kappa = self.k.as_ref().map_or(c.kappa(), |r| r[i]);
-                    let layer = self.phi.as_ref().map_or(c.phi(), |r| r[i]);
-                    ctrl = ValveController::Independent(
-                        pneuctl_core::SlidingModeController::new(m, kappa, layer, c.mode()).py()?,
-                    );
-                }
-                ValveController::FourWay(_) => {
-                    return Err(input_error("per-run model, k and phi apply to a SlidingModeController only"));
-                }
-            }
-        }
-        let demand = match (&self.x_ref, &self.f_ref, &self.law) {
-            (Some(x), _, _) => {
-                let outer = match &self.position {
-                    Some(p) => p.clone(),
-                    // The default outer loop follows the controller's (possibly per-run) model.
-                    None => PositionController::new(inner_model(&ctrl).clone(), 20.0).py()?,
-                };
-                ForceDemand::Position { outer, x_ref: x.get(i) }
-            }
-            (None, Some(f), _) => ForceDemand::Direct { f_ref: f.get(i) },
-            (None, None, Some(l)) => l.get(i),
-            (None, None, None) => return Err(input_error("no force demand")),
-        };
-        let needs_k = matches!(&ctrl, ValveController::Independent(c) if c.mode() == Mode::Track);
-        let k_ref = match &self.k_ref {
-            Some(k) => k.get(i),
-            None if needs_k => {
-                return Err(input_error("k_ref is required in mode \"track\" (a stiffness demand, N/m)"));
-            }
-            None => Reference::Constant(0.0),
-        };
-        let mut sensors = self.sensors.get(i);
-        if let (Some(seeds), Some(sp)) = (&self.seeds, sensors.as_mut()) {
-            sp.seed = seeds[i];
-        }
-        let initial = self.states.as_ref().map(|r| pneuctl_core::State::new(r[i][0], r[i][1], r[i][2], r[i][3]));
-        let s = Setup {
-            plant,
-            initial,
-            ctrl,
-            demand,
-            k_ref,
-            f_ext: self.f_ext.as_ref().map(|r| r.get(i)),
-            wall: self.wall.get(i),
-            sensors,
-            valve_tau: self.valve_tau.get(i),
-            fidelity: self.fidelity.get(i),
-            dt_control: self.dt_control,
-            substeps: self.substeps,
-            duration: self.duration,
-            record_every: self.record_every,
-        };
-        s.validate().py()?;
-        Ok(s)
-    }
-
-    /// A setup from the arguments every run shares (per-run ones left at
-    /// neutral values, per-run controllers and laws at their first): its
-    /// check blames the shared arguments alone, so an error there is not
-    /// said to be a run's.
-    fn probe(&self, base: &Params) -> PyResult<Setup> {
-        let neutral = |r: &Option<PerRun<Reference>>| match r {
-            Some(PerRun::Shared(v)) => Some(PerRun::Shared(v.clone())),
-            Some(PerRun::Each(_)) => Some(PerRun::Shared(Reference::Constant(0.0))),
-            None => None,
-        };
-        let probe = Calls {
-            ctrl: PerRun::Shared(self.ctrl.get(0)),
-            x_ref: neutral(&self.x_ref),
-            f_ref: neutral(&self.f_ref),
-            law: self.law.as_ref().map(|l| PerRun::Shared(l.get(0))),
-            k_ref: neutral(&self.k_ref).or(Some(PerRun::Shared(Reference::Constant(0.0)))),
-            f_ext: neutral(&self.f_ext),
-            position: self.position.clone(),
-            states: None,
-            plant_ov: Vec::new(),
-            model_ov: Vec::new(),
-            k: None,
-            phi: None,
-            wall: shared_only(&self.wall),
-            sensors: shared_only(&self.sensors),
-            seeds: None,
-            valve_tau: shared_only(&self.valve_tau),
-            fidelity: match &self.fidelity {
-                PerRun::Shared(f) => PerRun::Shared(*f),
-                PerRun::Each(_) => PerRun::Shared(Fidelity::default()),
-            },
-            dt_control: self.dt_control,
-            substeps: self.substeps,
-            duration: self.duration,
-            record_every: self.record_every,
-        };
-        probe.setup(base, 0)
-    }
-
-    /// A `PneuctlWarning` when a position reference leaves the stroke
-    /// (once per call, for the first run whose reference does); whether it
-    /// warned.
-    fn warn_stroke(&self, py: Python<'_>, base: &Params) -> PyResult<bool> {
-        let Some(x) = &self.x_ref else { return Ok(false) };
-        let h = base.half_stroke();
-        for (i, r) in x.iter().enumerate() {
-            let (lo, hi) = r.range();
-            if lo < -h || hi > h {
-                let run = if matches!(x, PerRun::Each(_)) { format!(" (run {i})") } else { String::new() };
-                crate::errors::warn_stroke(py, &format!("x_ref{run}"), [lo, hi], h, false)?;
-                return Ok(true);
-            }
-        }
-        Ok(false)
-    }
-}
-
-#[allow(clippy::too_many_arguments)]
-fn parse<'py>(
-    controller: &Bound<'py, PyAny>,
-    duration: f64,
-    k_ref: Option<&Bound<'py, PyAny>>,
-    x_ref: Option<&Bound<'py, PyAny>>,
-    f_ref: Option<&Bound<'py, PyAny>>,
-    force_law: Option<&Bound<'py, PyAny>>,
-    position: Option<&Bound<'py, PyPosition>>,
-    dt_control: f64,
-    substeps: i64,
-    f_ext: Option<&Bound<'py, PyAny>>,
-    sensors: Option<&Bound<'py, PyAny>>,
-    valve_time_constant: Option<&Bound<'py, PyAny>>,
-    record_every: i64,
-    size: &mut Size,
-) -> PyResult<Calls> {
-    let ctrl = per_run(controller, "controller", "a SlidingModeController or a FourWayForceController", size, inner)?;
-    let law =
-        force_law.map(|o| per_run(o, "force_law", "a ContactForceLaw or an ImpedanceLaw", size, law)).transpose()?;
-    let sensors = match sensors {
-        None => PerRun::Shared(None),
-        Some(o) => per_run(o, "sensors", "a Sensors or None", size, |x| {
-            if x.is_none() {
-                Ok(Some(None))
-            } else {
-                Ok(x.cast::<PySensors>().ok().map(|s| Some(s.get().inner)))
-            }
-        })?,
-    };
-    let valve_tau = match valve_time_constant {
-        None => PerRun::Shared(None),
-        Some(o) if o.is_none() => PerRun::Shared(None),
-        Some(o) => {
-            if let Ok(v) = crate::convert::real(o, "valve_time_constant") {
-                PerRun::Shared(Some(v))
-            } else {
-                let v = real_vec_max(o, Some("valve_time_constant"), MAX_RUNS)?;
-                agree(size, v.len(), "valve_time_constant")?;
-                PerRun::Each(v.into_iter().map(Some).collect())
-            }
-        }
-    };
-    let calls = Calls {
-        ctrl,
-        x_ref: refs(x_ref, "x_ref", size)?,
-        f_ref: refs(f_ref, "f_ref", size)?,
-        law,
-        k_ref: refs(k_ref, "k_ref", size)?,
-        f_ext: refs(f_ext, "f_ext", size)?,
-        position: position.map(|p| p.get().inner.clone()),
-        states: None,
-        plant_ov: Vec::new(),
-        model_ov: Vec::new(),
-        k: None,
-        phi: None,
-        wall: PerRun::Shared(None),
-        sensors,
-        seeds: None,
-        valve_tau,
-        fidelity: PerRun::Shared(Fidelity::default()),
-        dt_control,
-        substeps: crate::convert::count(substeps, "substeps")?,
-        duration,
-        record_every: usize::try_from(record_every).map_err(|_| {
-            input_error(format!("argument record_every = {record_every} is invalid: must be an integer >= 0"))
-        })?,
-    };
-    calls.check_demand()?;
-    Ok(calls)
-}
+use crate::run_args::{in_run, RunArgs, Runs, Size};
+use crate::sensors::PySensors;
 
 /// The trace's columns, passed to `$put` as `f64 columns; bool columns`.
 macro_rules! trace_columns {
@@ -487,39 +80,42 @@ pub fn simulate<'py>(
     f_ext: Option<&Bound<'py, PyAny>>,
     #[pyo3(from_py_with = arg_opt_wall)] wall: Option<Wall>,
     #[pyo3(from_py_with = arg_opt_class::<PySensors>)] sensors: Option<Bound<'py, PySensors>>,
-    #[pyo3(from_py_with = arg_opt_real_loose)] valve_time_constant: Option<f64>,
+    valve_time_constant: Option<&Bound<'py, PyAny>>,
     #[pyo3(from_py_with = arg_opt_class::<PyFidelity>)] fidelity: Option<Bound<'py, PyFidelity>>,
     #[pyo3(from_py_with = arg_int)] record_every: i64,
 ) -> PyResult<Bound<'py, PyDict>> {
     let params = params.get();
-    let mut size: Size = Some((1, "simulate"));
-    let mut calls = parse(
+    let args = RunArgs {
         controller,
         duration,
         k_ref,
         x_ref,
         f_ref,
         force_law,
-        position.as_ref(),
+        position: position.as_ref(),
         dt_control,
         substeps,
+        state,
+        states: None,
+        plant: None,
+        model: None,
+        k: None,
+        phi: None,
         f_ext,
-        sensors.as_ref().map(Bound::as_any),
-        None,
+        wall,
+        walls: None,
+        sensors: sensors.as_ref().map(Bound::as_any),
+        seeds: None,
+        valve_time_constant,
+        fidelity: fidelity.as_ref().map(Bound::as_any),
         record_every,
-        &mut size,
-    )?;
-    calls.wall = PerRun::Shared(wall);
-    calls.valve_tau = PerRun::Shared(valve_time_constant);
-    calls.fidelity = PerRun::Shared(fidelity.map_or_else(Fidelity::default, |f| f.get().inner));
-    calls.states = state.map(|s| crate::convert::state(s).map(|s| [s.to_array()])).transpose()?.map(Vec::from);
-    let slipped = calls.warn_stroke(py, &params.0)?;
-    let s = calls.setup(&params.0, 0)?;
+    };
+    let runs = args.parse(py, &mut Some((1, "simulate")), true)?;
+    let slipped = runs.warn_stroke(py, &params.0)?;
+    let s = runs.setup(&params.0, 0)?;
     warn_duration(py, s.duration, s.dt_control)?;
     let dt_sample = s.dt_control * s.record_every.max(1) as f64;
-    let slot = Mutex::new(None);
-    let tr = py.detach(|| simulate_polled(&s, &mut || signals_ok(&slot)));
-    let tr = tr.map_err(|e| interrupted(e, &slot))?;
+    let tr = polled(py, |poll| simulate_polled(&s, poll))?;
     if let Some(msg) = band_slip(&tr.k_d, &tr.k_min, &tr.k_max).filter(|_| !slipped && tracks(&s)) {
         crate::errors::warn(py, &msg)?;
     }
@@ -533,13 +129,13 @@ pub const DURATION_PLAUSIBLE: f64 = 1000.0;
 
 /// A `PneuctlWarning` for a run longer than [`DURATION_PLAUSIBLE`].
 fn warn_duration(py: Python<'_>, duration: f64, dt_control: f64) -> PyResult<()> {
-    use pneuctl_core::error::g;
+    use pneuctl_core::error::fmt_g;
     if duration > DURATION_PLAUSIBLE {
         let msg = format!(
             "duration = {} s is {} controller samples, more than {} s of simulated time: ms given as s?",
-            g(duration),
-            g((duration / dt_control).round()),
-            g(DURATION_PLAUSIBLE)
+            fmt_g(duration),
+            fmt_g((duration / dt_control).round()),
+            fmt_g(DURATION_PLAUSIBLE)
         );
         return crate::errors::warn(py, &msg);
     }
@@ -560,7 +156,7 @@ fn tracks(s: &Setup) -> bool {
 /// was inside the band at least once, or there is no band (NaN: a 4-way
 /// valve, or the min/max stiffness modes' k_d) or no sample.
 fn band_slip(k_d: &[f64], k_min: &[f64], k_max: &[f64]) -> Option<String> {
-    use pneuctl_core::error::g;
+    use pneuctl_core::error::fmt_g;
     let n = k_d.len().min(k_min.len()).min(k_max.len());
     if n == 0 {
         return None;
@@ -584,10 +180,10 @@ fn band_slip(k_d: &[f64], k_min: &[f64], k_max: &[f64]) -> Option<String> {
     Some(format!(
         "k_d (within [{}, {}] N/m) was outside the feasible stiffness band [k_min, k_max] (within [{}, {}] N/m) at \
          every recorded sample, so the controller only ever clamped it to the band: {slip}",
-        g(d_lo),
-        g(d_hi),
-        g(b_lo),
-        g(b_hi)
+        fmt_g(d_lo),
+        fmt_g(d_hi),
+        fmt_g(b_lo),
+        fmt_g(b_hi)
     ))
 }
 
@@ -633,11 +229,6 @@ pub fn simd_paths(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
 /// threads a batch starts.
 pub(crate) fn available_cores() -> usize {
     std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
-}
-
-/// [`crate::convert::arg_opt_real`], named for `simulate`'s valve lag.
-fn arg_opt_real_loose(obj: &Bound<'_, PyAny>) -> PyResult<Option<f64>> {
-    crate::convert::arg_opt_real(obj)
 }
 
 /// Run N independent closed loops in parallel (rayon, GIL released,
@@ -695,131 +286,48 @@ pub fn simulate_batch<'py>(
             })
         })
         .transpose()?;
-    let mut size: Size = n.map(|m| (m, "n"));
-    let mut calls = parse(
+    let args = RunArgs {
         controller,
         duration,
         k_ref,
         x_ref,
         f_ref,
         force_law,
-        position.as_ref(),
+        position: position.as_ref(),
         dt_control,
         substeps,
+        state: None,
+        states,
+        plant: plant.as_ref(),
+        model: model.as_ref(),
+        k,
+        phi,
         f_ext,
+        wall,
+        walls,
         sensors,
+        seeds,
         valve_time_constant,
+        fidelity,
         record_every,
-        &mut size,
-    )?;
-    if let Some(o) = states {
-        let r = real_rows::<4>(o, "states", MAX_RUNS)?;
-        agree(&mut size, r.len(), "states")?;
-        calls.states = Some(r);
-    }
-    for (o, name, slot) in [(k, "k", &mut calls.k), (phi, "phi", &mut calls.phi)] {
-        if let Some(o) = o {
-            let r = real_rows::<2>(o, name, MAX_RUNS)?;
-            agree(&mut size, r.len(), name)?;
-            *slot = Some(r);
-        }
-    }
-    if let Some(o) = fidelity {
-        calls.fidelity = per_run(o, "fidelity", "a Fidelity or None", &mut size, |x| {
-            if x.is_none() {
-                Ok(Some(Fidelity::default()))
-            } else {
-                Ok(x.cast::<PyFidelity>().ok().map(|f| f.get().inner))
-            }
-        })?;
-    }
-    calls.plant_ov = overrides(plant.as_ref(), "plant", &mut size)?;
-    calls.model_ov = overrides(model.as_ref(), "model", &mut size)?;
-    calls.wall = match (wall, walls) {
-        (Some(_), Some(_)) => return Err(input_error("give wall (shared) or walls (per run), not both")),
-        (w, None) => PerRun::Shared(w),
-        (None, Some(o)) => {
-            let a = crate::convert::real_array_max(o, Some("walls"), MAX_RUNS * 5)?;
-            let shape = a.shape().to_vec();
-            let cols = match shape[..] {
-                [_, c] if c == 3 || c == 5 => c,
-                _ => {
-                    return Err(input_error(format!(
-                        "argument 'walls': expected shape (N, 3) (x_wall, k_env, b_env) or (N, 5) (with amplitude, \
-                         freq), got {shape:?}"
-                    )))
-                }
-            };
-            let flat = real_vec_max(&a.reshape([shape[0] * cols])?.into_any(), Some("walls"), MAX_RUNS * 5)?;
-            agree(&mut size, shape[0], "walls")?;
-            let mut each = Vec::with_capacity(shape[0]);
-            for (i, row) in flat.chunks_exact(cols).enumerate() {
-                each.push(Some(wall_from(row, "walls").map_err(in_run(i))?));
-            }
-            PerRun::Each(each)
-        }
     };
-    if let Some(o) = seeds {
-        // An integer array as Python ints: through the float intake a seed
-        // above 2**53 would lose its low bits (and the run its noise).
-        crate::convert::check_len(o, Some("seeds"), MAX_RUNS)?;
-        let listed = match o.getattr("dtype").and_then(|d| d.getattr("kind")).map(|k| k.to_string()) {
-            Ok(kind) if kind == "i" || kind == "u" => Some(o.call_method0("tolist")?),
-            _ => None,
-        };
-        let o = listed.as_ref().unwrap_or(o);
-        let items = match sequence(o, "seeds")? {
-            Some(items) => Ok(items),
-            None => crate::convert::real_array_max(o, Some("seeds"), MAX_RUNS)
-                .and_then(|a| a.try_iter()?.collect::<PyResult<Vec<_>>>()),
-        };
-        let items = items.map_err(|_| type_error("argument 'seeds': expected a sequence of integer seeds"))?;
-        let mut v = crate::convert::try_vec(items.len(), Some("seeds"))?;
-        for item in &items {
-            // A float array from the intake holds whole numbers: take them as ints.
-            let as_int = match item.extract::<f64>() {
-                Ok(f) if item.cast::<pyo3::types::PyInt>().is_err() && f.fract() == 0.0 && f >= 0.0 => {
-                    pyo3::types::PyInt::new(py, f as u64).into_any()
-                }
-                _ => item.clone(),
-            };
-            v.push(crate::convert::seed(&as_int, Some("seeds"))?);
-        }
-        agree(&mut size, v.len(), "seeds")?;
-        if calls.sensors.iter().any(Option::is_none) {
-            return Err(input_error("argument seeds needs sensors (the seeds replace the sensors' noise seed)"));
-        }
-        calls.seeds = Some(v);
-    }
-    let Some((count, size_from)) = size else {
-        return Err(input_error(
-            "give the batch size: n, or per-run arguments (states, plant, model, k, phi, walls, seeds, lists of \
-             controllers, laws or references)",
-        ));
-    };
-    if count == 0 {
-        return Err(input_error(format!("argument {size_from} gives 0 runs: a batch needs at least 1 run")));
-    }
-    if count > MAX_RUNS {
-        return Err(input_error(format!(
-            "argument {size_from} gives {count} runs: at most {MAX_RUNS} per call (split the sweep, or use \
-             pneuctl.sweep)"
-        )));
-    }
+    let mut size: Size = n.map(|m| (m, "n"));
+    let runs = args.parse(py, &mut size, false)?;
+    let count = Runs::count(size)?;
     // The shared arguments are checked once, on run 0, before anything is
     // allocated for the outputs; an error there is not blamed on a run.
-    let probe = calls.probe(&params.0)?;
+    let probe = runs.probe(&params.0)?;
     let t_len = probe.recorded(probe.check().py()?);
-    check_batch_size(count, count.saturating_mul(t_len), calls.record_every).py()?;
+    check_batch_size(count, count.saturating_mul(t_len), runs.record_every).py()?;
     // One warning per slip: a reference past the stroke puts the piston on
     // an end stop, whose stiffness band then says nothing more.
-    let slipped = calls.warn_stroke(py, &params.0)?;
-    warn_duration(py, calls.duration, calls.dt_control)?;
+    let slipped = runs.warn_stroke(py, &params.0)?;
+    warn_duration(py, runs.duration, runs.dt_control)?;
     let mut setups = Vec::with_capacity(count);
     for i in 0..count {
-        setups.push(calls.setup(&params.0, i).map_err(in_run(i))?);
+        setups.push(runs.setup(&params.0, i).map_err(in_run(i))?);
     }
-    let dt_sample = calls.dt_control * calls.record_every.max(1) as f64;
+    let dt_sample = runs.dt_control * runs.record_every.max(1) as f64;
     // The fidelity columns, for every run, when any run has an option on.
     let extended = setups.iter().any(|s| !s.fidelity.is_off());
     let temps: Vec<f64> = setups.iter().map(|s| s.plant.t).collect();
@@ -828,17 +336,11 @@ pub fn simulate_batch<'py>(
     // No more threads than runs or cores: more would only wait (1,024
     // threads for 4 runs started about 880 OS threads).
     let threads = threads.map(|t| t.min(count).min(available_cores()));
-    let go = AtomicBool::new(true);
-    let slot = Mutex::new(None);
-    let results = py.detach(|| {
-        watched(&go, &slot, || simulate_batch_record(&setups, &mut rows, threads, &go, path))
-            .unwrap_or_else(|| Err(pneuctl_core::CoreError::arg("threads", 0.0, "worker threads that do not panic")))
+    let results = sliced(py, ("threads", "worker threads that do not panic"), |go| {
+        simulate_batch_record(&setups, &mut rows, threads, go, path)
     });
     drop(rows);
-    let results = results.map_err(|e| interrupted(e, &slot))?;
-    if let Some(e) = slot.lock().ok().and_then(|mut s| s.take()) {
-        return Err(e);
-    }
+    let results = results?;
     for (i, r) in results.into_iter().enumerate() {
         r.py().map_err(in_run(i))?;
     }

@@ -8,22 +8,21 @@ use std::sync::Mutex;
 
 use numpy::{PyArray1, PyArrayMethods, PyUntypedArrayMethods};
 use pneuctl_core::plant::POLL_STEPS;
-use pneuctl_core::snapshot;
 use pneuctl_core::vecenv::{
     flag, Autoreset, DemandSpec, EnvSpec, Kind, Randomize, StepBuffers, Target, Task, VecEnv, OBS_BOUND,
 };
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyTuple};
 
-use crate::contact::PySensors;
 use crate::control::PySmc;
 use crate::convert::{
-    arg_class, arg_int, arg_opt_class, arg_opt_dict, arg_opt_int, arg_opt_real, arg_real, arg_str, lock, real,
-    real_array, real_vec, type_name,
+    arg_class, arg_int, arg_opt_class, arg_opt_dict, arg_opt_int, arg_opt_real, arg_real, arg_str, real, real_array,
+    real_vec, type_name,
 };
 use crate::errors::{input_error, type_error, IntoPyResult};
+use crate::interrupt::sliced;
 use crate::params::PyParams;
-use crate::plant::{interrupted, watched};
+use crate::sensors::PySensors;
 
 /// RK4 steps above which a step runs on a worker thread, polling Ctrl-C.
 const POLL_WORK: usize = 8 * POLL_STEPS;
@@ -136,11 +135,7 @@ pub struct PyEnvBatch {
     inner: Mutex<VecEnv>,
 }
 
-impl PyEnvBatch {
-    fn batch(&self) -> PyResult<std::sync::MutexGuard<'_, VecEnv>> {
-        lock(&self.inner, "EnvBatch")
-    }
-}
+crate::persist::persist_locked!(PyEnvBatch, VecEnv, "EnvBatch", batch);
 
 /// Step `v` with `actions` into `o`, the GIL released; a long step runs on
 /// a worker while this thread polls for Ctrl-C.
@@ -149,12 +144,7 @@ fn run_step(py: Python<'_>, v: &mut VecEnv, actions: &[f64], o: &mut StepBuffers
     if v.len() * v.spec().work() <= POLL_WORK {
         return py.detach(|| v.step(actions, o.out(), &go)).py();
     }
-    let slot = Mutex::new(None);
-    let r = py.detach(|| {
-        watched(&go, &slot, || v.step(actions, o.out(), &go))
-            .unwrap_or_else(|| Err(pneuctl_core::CoreError::arg("step", 0.0, "a worker that does not panic")))
-    });
-    r.map_err(|e| interrupted(e, &slot))
+    sliced(py, ("step", "a worker that does not panic"), |go| v.step(actions, o.out(), go))
 }
 
 fn info_of<'py>(py: Python<'py>, flags: u8) -> PyResult<Bound<'py, PyDict>> {
@@ -482,23 +472,6 @@ impl PyEnvBatch {
         })
     }
 
-    /// Pickle support: the whole batch (every episode, generator and controller), versioned.
-    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyBytes>,))> {
-        let bytes = snapshot::save(&*self.batch()?).py()?;
-        let restore = py.import("pneuctl._core")?.getattr("_restore_env_batch")?;
-        Ok((restore, (PyBytes::new(py, &bytes),)))
-    }
-
-    /// A copy that continues bitwise like the original.
-    fn __copy__(&self) -> PyResult<Self> {
-        Ok(Self { inner: Mutex::new(self.batch()?.clone()) })
-    }
-
-    /// A copy that continues bitwise like the original.
-    fn __deepcopy__(&self, _memo: &Bound<'_, PyAny>) -> PyResult<Self> {
-        self.__copy__()
-    }
-
     fn __repr__(&self) -> PyResult<String> {
         let v = self.batch()?;
         Ok(format!("EnvBatch(num_envs={}, obs_dim={})", v.len(), v.obs_dim()))
@@ -509,10 +482,12 @@ fn index_error(i: i64, n: usize) -> PyErr {
     input_error(format!("argument i = {i} is invalid: must be an environment index within [0, {n})"))
 }
 
-/// Rebuild a pickled ``EnvBatch`` (what its ``__reduce__`` names); raises
-/// InputError for a foreign, newer or corrupted pickle.
+/// Rebuild an ``EnvBatch`` from a pickle of an earlier pneuctl, whose
+/// ``EnvBatch`` pickles named this function (they now name ``_restore``, as
+/// every class's do); raises InputError for a foreign, newer or corrupted
+/// pickle.
 #[pyfunction]
-pub fn _restore_env_batch(data: &Bound<'_, PyAny>) -> PyResult<PyEnvBatch> {
-    let bytes = data.cast::<PyBytes>().map_err(|_| type_error("an EnvBatch pickle holds bytes"))?.as_bytes();
-    Ok(PyEnvBatch { inner: Mutex::new(snapshot::load::<VecEnv>(bytes).py()?) })
+pub fn _restore_env_batch(py: Python<'_>, data: &Bound<'_, PyAny>) -> PyResult<Py<PyAny>> {
+    data.cast::<PyBytes>().map_err(|_| type_error("an EnvBatch pickle holds bytes"))?;
+    crate::persist::restore(py, "EnvBatch", data)
 }

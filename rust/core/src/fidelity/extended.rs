@@ -17,7 +17,7 @@ use super::line::{self, Line, LineState};
 use super::thermal;
 use super::tube::Tube;
 use super::Fidelity;
-use crate::error::{bounded, g, positive_at_most, CoreError, Result};
+use crate::error::{bounded, fmt_g, positive_at_most, CoreError, Result};
 use crate::model::{check_initial_state, check_state, State};
 use crate::params::Params;
 use crate::plant::{check_area, Actuator, Input, Plant, Wall, T_MAX};
@@ -440,9 +440,9 @@ fn line_divergence(line: &Line, dt: f64, t: f64) -> CoreError {
             "few enough for dt = {} s: the tube line diverged at t = {} s (most likely at the valve end, where an \
              open valve near its source's pressure is stiffer than any step into a segment of {} m^3); use fewer \
              segments or a shorter step",
-            g(dt),
-            g(t),
-            g(line.v_seg)
+            fmt_g(dt),
+            fmt_g(t),
+            fmt_g(line.v_seg)
         ),
     )
 }

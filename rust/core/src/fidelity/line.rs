@@ -120,7 +120,7 @@ use serde::{Deserialize, Serialize};
 use super::dynamics::{chambers_and_piston, valve_side, ExtState, Fluxes, ValveSide};
 use super::tube::{illinois, TubeLaw, MAX_SEGMENTS};
 use super::Fidelity;
-use crate::error::{g, CoreError, Result};
+use crate::error::{fmt_g, CoreError, Result};
 use crate::params::Params;
 use crate::plant::{Input, Wall};
 use crate::rk4::{rk4, weigh, Stage};
@@ -234,18 +234,18 @@ impl Line {
             format!(
                 "<= {fit} at dt = {} s: the waves' step limit is dt <= 1.3 L_seg/c = {} s (L_seg = tube_length/\
                  tube_segments = {} m, c = {} m/s); use fewer segments or a shorter step (more substeps)",
-                g(dt),
-                g(limit),
-                g(self.dx),
-                g(self.c)
+                fmt_g(dt),
+                fmt_g(limit),
+                fmt_g(self.dx),
+                fmt_g(self.c)
             )
         } else {
             let what = if friction >= thermal { "wall friction" } else { "segment heat transfer" };
             format!(
                 "a line whose {what} allows this step: dt = {} s exceeds 2.61/rate = {} s (the rate does not \
                  depend on the segments: widen the tube or shorten the step)",
-                g(dt),
-                g(limit)
+                fmt_g(dt),
+                fmt_g(limit)
             )
         };
         Err(CoreError::arg("tube_segments", self.n as f64, why))

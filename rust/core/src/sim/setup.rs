@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::control::SlidingModeController;
-use crate::error::{g, positive_at_most, within, CoreError, Result};
+use crate::error::{fmt_g, positive_at_most, within, CoreError, Result};
 use crate::fidelity::Fidelity;
 use crate::model::State;
 use crate::params::Params;
@@ -74,7 +74,7 @@ impl Setup {
             return Err(CoreError::arg(
                 "substeps",
                 self.substeps as f64,
-                format!("an integer within [1, {}]", g(MAX_SUBSTEPS as f64)),
+                format!("an integer within [1, {}]", fmt_g(MAX_SUBSTEPS as f64)),
             ));
         }
         let n = (self.duration / self.dt_control).round();
@@ -82,7 +82,7 @@ impl Setup {
             return Err(CoreError::arg(
                 "duration",
                 self.duration,
-                format!("between 1 and {} controller samples of {} s", g(MAX_SAMPLES), g(self.dt_control)),
+                format!("between 1 and {} controller samples of {} s", fmt_g(MAX_SAMPLES), fmt_g(self.dt_control)),
             ));
         }
         if n * self.substeps as f64 > MAX_STEPS as f64 {
@@ -91,8 +91,8 @@ impl Setup {
                 self.duration,
                 format!(
                     "short enough that the run takes at most {} plant steps (duration/dt_control x substeps = {})",
-                    g(MAX_STEPS as f64),
-                    g(n * self.substeps as f64)
+                    fmt_g(MAX_STEPS as f64),
+                    fmt_g(n * self.substeps as f64)
                 ),
             ));
         }
@@ -105,7 +105,7 @@ impl Setup {
                     return Err(CoreError::arg(
                         name,
                         if lo < -limit { lo } else { hi },
-                        format!("within [-{0}, {0}] at all times", g(limit)),
+                        format!("within [-{0}, {0}] at all times", fmt_g(limit)),
                     ));
                 }
             }

@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::control::SlidingModeController;
-use crate::error::{at_most, bounded, g, positive_at_most, CoreError, Result};
+use crate::error::{at_most, bounded, fmt_g, positive_at_most, CoreError, Result};
 use crate::params::Params;
 use crate::plant::{ValveLag, Wall};
 use crate::reference::Reference;
@@ -154,14 +154,14 @@ pub(super) fn range(name: &str, r: (f64, f64), lo: f64, hi: f64, unit: &str) -> 
     crate::error::within(name, r.0, lo, hi, unit)?;
     crate::error::within(name, r.1, lo, hi, unit)?;
     if r.0 > r.1 {
-        return Err(CoreError::arg(name, r.0, format!("<= the range's upper end {}", g(r.1))));
+        return Err(CoreError::arg(name, r.0, format!("<= the range's upper end {}", fmt_g(r.1))));
     }
     Ok(())
 }
 
 pub(super) fn count(name: &str, n: usize, max: usize) -> Result<usize> {
     if n == 0 || n > max {
-        return Err(CoreError::arg(name, n as f64, format!("an integer within [1, {}]", g(max as f64))));
+        return Err(CoreError::arg(name, n as f64, format!("an integer within [1, {}]", fmt_g(max as f64))));
     }
     Ok(n)
 }
@@ -205,7 +205,11 @@ impl EnvSpec {
                 at_most("zeta_env", *zeta_env, 100.0, "")?;
                 range("f_c", *f_c, -1.0e6, 1.0e6, "N")?;
                 if self.initial_x.1 >= *x_wall {
-                    return Err(CoreError::arg("initial_x", self.initial_x.1, format!("< x_wall = {} m", g(*x_wall))));
+                    return Err(CoreError::arg(
+                        "initial_x",
+                        self.initial_x.1,
+                        format!("< x_wall = {} m", fmt_g(*x_wall)),
+                    ));
                 }
             }
         }
@@ -240,7 +244,7 @@ impl EnvSpec {
                 });
             }
             if lo.partial_cmp(hi) == Some(core::cmp::Ordering::Greater) || !lo.is_finite() || !hi.is_finite() {
-                return Err(CoreError::arg(format!("randomize[{name:?}]"), *lo, format!("<= {}", g(*hi))));
+                return Err(CoreError::arg(format!("randomize[{name:?}]"), *lo, format!("<= {}", fmt_g(*hi))));
             }
             // Each randomisable parameter is bounded alone: both ends valid means every draw is.
             for v in [*lo, *hi] {
