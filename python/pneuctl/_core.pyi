@@ -1699,9 +1699,10 @@ class EnvBatch:
         """A copy that continues bitwise like the original."""
 
 def _restore_env_batch(data: bytes) -> EnvBatch:
-    """Rebuild an ``EnvBatch`` pickled by pneuctl 0.x before its pickles named
-    ``_restore`` (as every class's do); raises InputError for a foreign,
-    newer or corrupted pickle.
+    """Rebuild an ``EnvBatch`` from a pickle of an earlier pneuctl, whose
+    ``EnvBatch`` pickles named this function (they now name ``_restore``, as
+    every class's do); raises InputError for a foreign, newer or corrupted
+    pickle.
     """
 
 @type_check_only
