@@ -59,7 +59,7 @@ impl Vary {
 
 /// A run argument's default.
 #[derive(Clone, Copy, PartialEq, Debug)]
-pub enum Default {
+pub enum ArgDefault {
     /// No default: the caller must give it.
     Required,
     /// None.
@@ -78,7 +78,7 @@ pub struct RunArg {
     /// what it takes (the type named in its errors)
     pub what: &'static str,
     /// its default
-    pub default: Default,
+    pub default: ArgDefault,
     /// whether (and how) it may vary per run in a batch
     pub vary: Vary,
     /// ``simulate`` takes it
@@ -87,7 +87,7 @@ pub struct RunArg {
     pub simulate_batch: bool,
 }
 
-const fn arg(name: &'static str, what: &'static str, default: Default, vary: Vary, calls: (bool, bool)) -> RunArg {
+const fn arg(name: &'static str, what: &'static str, default: ArgDefault, vary: Vary, calls: (bool, bool)) -> RunArg {
     RunArg { name, what, default, vary, simulate: calls.0, simulate_batch: calls.1 }
 }
 
@@ -102,38 +102,38 @@ const REF: &str = "a Reference or a number";
 /// positional, the others keyword-only). Bounds are checked by the core's
 /// [`Setup::validate`] (and named in its errors).
 pub const RUN_ARGUMENTS: &[RunArg] = &[
-    arg("controller", "a SlidingModeController or a FourWayForceController", Default::Required, Vary::List, BOTH),
-    arg("duration", "simulated time, s (whole controller samples)", Default::Required, Vary::Shared, BOTH),
-    arg("k_ref", REF, Default::None, Vary::List, BOTH),
-    arg("x_ref", REF, Default::None, Vary::List, BOTH),
-    arg("f_ref", REF, Default::None, Vary::List, BOTH),
-    arg("force_law", "a ContactForceLaw or an ImpedanceLaw", Default::None, Vary::List, BOTH),
-    arg("position", "a PositionController", Default::None, Vary::Shared, BOTH),
-    arg("dt_control", "the controller period, s", Default::Real(1e-3), Vary::Shared, BOTH),
-    arg("substeps", "RK4 steps per controller period", Default::Int(10), Vary::Shared, BOTH),
-    arg("state", "an initial state (x, v, p_a, p_b)", Default::None, Vary::Shared, ONE),
-    arg("states", "(N, 4) initial states", Default::None, Vary::Rows, BATCH),
-    arg("plant", "{parameter keyword: (N,) values} overriding params", Default::None, Vary::Dict, BATCH),
+    arg("controller", "a SlidingModeController or a FourWayForceController", ArgDefault::Required, Vary::List, BOTH),
+    arg("duration", "simulated time, s (whole controller samples)", ArgDefault::Required, Vary::Shared, BOTH),
+    arg("k_ref", REF, ArgDefault::None, Vary::List, BOTH),
+    arg("x_ref", REF, ArgDefault::None, Vary::List, BOTH),
+    arg("f_ref", REF, ArgDefault::None, Vary::List, BOTH),
+    arg("force_law", "a ContactForceLaw or an ImpedanceLaw", ArgDefault::None, Vary::List, BOTH),
+    arg("position", "a PositionController", ArgDefault::None, Vary::Shared, BOTH),
+    arg("dt_control", "the controller period, s", ArgDefault::Real(1e-3), Vary::Shared, BOTH),
+    arg("substeps", "RK4 steps per controller period", ArgDefault::Int(10), Vary::Shared, BOTH),
+    arg("state", "an initial state (x, v, p_a, p_b)", ArgDefault::None, Vary::Shared, ONE),
+    arg("states", "(N, 4) initial states", ArgDefault::None, Vary::Rows, BATCH),
+    arg("plant", "{parameter keyword: (N,) values} overriding params", ArgDefault::None, Vary::Dict, BATCH),
     arg(
         "model",
         "{parameter keyword: (N,) values} overriding the controller's model",
-        Default::None,
+        ArgDefault::None,
         Vary::Dict,
         BATCH,
     ),
-    arg("k", "(N, 2) robustness gains", Default::None, Vary::Rows, BATCH),
-    arg("phi", "(N, 2) boundary layers", Default::None, Vary::Rows, BATCH),
-    arg("f_ext", REF, Default::None, Vary::List, BOTH),
-    arg("wall", "(x_wall, k_env, b_env[, amplitude, freq])", Default::None, Vary::Shared, BOTH),
-    arg("walls", "(N, 3) or (N, 5) walls", Default::None, Vary::Rows, BATCH),
-    arg("sensors", "a Sensors or None", Default::None, Vary::List, BOTH),
-    arg("seeds", "(N,) integer noise seeds", Default::None, Vary::Rows, BATCH),
-    arg("valve_time_constant", "the valve spool lag, s", Default::None, Vary::Values, BOTH),
-    arg("fidelity", "a Fidelity or None", Default::None, Vary::List, BOTH),
-    arg("record_every", "keep every k-th controller sample", Default::Int(1), Vary::Shared, BOTH),
-    arg("n", "the number of runs", Default::None, Vary::Batch, BATCH),
-    arg("threads", "worker threads", Default::None, Vary::Batch, BATCH),
-    arg("simd", "the SIMD path", Default::None, Vary::Batch, BATCH),
+    arg("k", "(N, 2) robustness gains", ArgDefault::None, Vary::Rows, BATCH),
+    arg("phi", "(N, 2) boundary layers", ArgDefault::None, Vary::Rows, BATCH),
+    arg("f_ext", REF, ArgDefault::None, Vary::List, BOTH),
+    arg("wall", "(x_wall, k_env, b_env[, amplitude, freq])", ArgDefault::None, Vary::Shared, BOTH),
+    arg("walls", "(N, 3) or (N, 5) walls", ArgDefault::None, Vary::Rows, BATCH),
+    arg("sensors", "a Sensors or None", ArgDefault::None, Vary::List, BOTH),
+    arg("seeds", "(N,) integer noise seeds", ArgDefault::None, Vary::Rows, BATCH),
+    arg("valve_time_constant", "the valve spool lag, s", ArgDefault::None, Vary::Values, BOTH),
+    arg("fidelity", "a Fidelity or None", ArgDefault::None, Vary::List, BOTH),
+    arg("record_every", "keep every k-th controller sample", ArgDefault::Int(1), Vary::Shared, BOTH),
+    arg("n", "the number of runs", ArgDefault::None, Vary::Batch, BATCH),
+    arg("threads", "worker threads", ArgDefault::None, Vary::Batch, BATCH),
+    arg("simd", "the SIMD path", ArgDefault::None, Vary::Batch, BATCH),
 ];
 
 /// What the run argument `name` takes, as its errors say.
@@ -150,11 +150,11 @@ pub fn table(py: Python<'_>) -> PyResult<Bound<'_, PyTuple>> {
         d.set_item("name", a.name)?;
         d.set_item("what", a.what)?;
         match a.default {
-            Default::Required | Default::None => d.set_item("default", py.None())?,
-            Default::Real(v) => d.set_item("default", v)?,
-            Default::Int(v) => d.set_item("default", v)?,
+            ArgDefault::Required | ArgDefault::None => d.set_item("default", py.None())?,
+            ArgDefault::Real(v) => d.set_item("default", v)?,
+            ArgDefault::Int(v) => d.set_item("default", v)?,
         }
-        d.set_item("required", a.default == Default::Required)?;
+        d.set_item("required", a.default == ArgDefault::Required)?;
         d.set_item("vary", a.vary.name())?;
         d.set_item("simulate", a.simulate)?;
         d.set_item("simulate_batch", a.simulate_batch)?;

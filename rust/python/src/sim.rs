@@ -1,5 +1,7 @@
 //! `pneuctl._core.simulate` and `simulate_batch`: closed loops run in Rust
-//! with the GIL released, stoppable with Ctrl-C.
+//! with the GIL released, stoppable with Ctrl-C. Their arguments are parsed
+//! by [`crate::run_args`] (one table, one parser for both calls), the
+//! Ctrl-C slicing is [`crate::interrupt`]'s.
 //!
 //! A single run polls Python for signals every few milliseconds of work
 //! (reattaching briefly); a batch runs on its worker threads while the
