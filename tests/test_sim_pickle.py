@@ -22,7 +22,8 @@ def objects() -> dict[str, object]:
         "PositionController": pc.PositionController(P, 20.0), "Reference": pc.Reference.sine(0.01, 1.0),
         "FourWayForceController": pc.FourWayForceController(P), "ContactForceLaw": pc.ContactForceLaw(30.0, 0.01),
         "ImpedanceLaw": pc.ImpedanceLaw(P, 0.01, 5e3, 400.0, 1.0, 50.0), "Sensors": pc.Sensors(),
-        "Fidelity": pc.Fidelity(heat_transfer=30.0), "FidelityPlant": pc.FidelityPlant(P, fidelity=pc.Fidelity(heat_transfer=30.0)),
+        "Fidelity": pc.Fidelity(heat_transfer=30.0),
+        "FidelityPlant": pc.FidelityPlant(P, fidelity=pc.Fidelity(heat_transfer=30.0)),
         "EnvBatch": _config.make_batch("valves", 2, "next_step"),
     }
 
