@@ -75,6 +75,16 @@ def test_plot_refuses_what_is_no_result() -> None:
         plot_result({"t": np.zeros(3)})  # type: ignore[arg-type]
 
 
+def test_plot_refuses_a_whole_batch(batch: pc.BatchResult) -> None:
+    # A BatchResult has every attribute of a run, as (N, T) arrays: refused by
+    # shape, naming the way to one run.
+    pytest.importorskip("matplotlib")
+    from pneuctl.plotting import plot_result
+
+    with pytest.raises(pc.PneuctlTypeError, match=r"argument 'r': expected a SimResult \(one run\).*batch\[i\]"):
+        plot_result(batch)  # type: ignore[arg-type]
+
+
 def test_plot_takes_a_path_like(batch: pc.BatchResult, tmp_path: Path) -> None:
     pytest.importorskip("matplotlib")
     batch[0].plot(path=tmp_path / "run.png", notes=("a note",), k_model=batch[0].k)

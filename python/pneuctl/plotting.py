@@ -57,15 +57,31 @@ def _limits(sel: np.ndarray, *ys: np.ndarray, pad: float = 0.08) -> tuple[float,
     return lo - pad * span, hi + pad * span
 
 
+# What plot_result reads of its run: one SimResult's trajectory. Checked by
+# shape, not by class, so that this module (a layer above the results) does
+# not import pneuctl.sim, whose SimResult.plot calls it.
+_TRAJECTORY = ("t", "x", "x_d", "x_meas", "f", "f_d", "f_env", "k", "k_d", "k_min", "k_max")
+
+
+def _check_trajectory(r: Any) -> None:
+    missing = [name for name in _TRAJECTORY if not hasattr(r, name)]
+    if missing:
+        raise PneuctlTypeError(f"argument 'r': expected a SimResult, got {type(r).__name__} "
+                               f"(it has no {', '.join(missing)})")
+    n = np.shape(r.t)
+    for name in _TRAJECTORY:
+        shape = np.shape(getattr(r, name))
+        if len(shape) != 1 or shape != n:
+            raise PneuctlTypeError(f"argument 'r': expected a SimResult (one run), got {type(r).__name__} whose "
+                                   f"'{name}' has shape {shape}, not {n} like 't'; a batch's run i is batch[i]")
+
+
 def _check_arguments(r: Any, title: Any, path: Any, stiffness_demand: Any, band_edge: Any, k_model: Any,
                      measured: Any, notes: Any, steady_from: Any) -> tuple[np.ndarray | None, float]:
     """The arguments of :func:`plot_result` checked at its entry, as the
     binding checks its own (PneuctlTypeError / InputError naming the
     argument); returns k_model as a float64 array (or None) and steady_from."""
-    from .sim import SimResult
-
-    if not isinstance(r, SimResult):
-        raise PneuctlTypeError(f"argument 'r': expected a SimResult, got {type(r).__name__}")
+    _check_trajectory(r)
     if not isinstance(title, str):
         raise PneuctlTypeError(f"argument 'title': expected a str, got {type(title).__name__}")
     if path is not None and not isinstance(path, (str, os.PathLike)):

@@ -362,7 +362,7 @@ def _true_stiffness_everywhere(dst: dict[str, np.ndarray] | None, src: Mapping[s
 
 # ------------------------------------------------------------------------------------------------ seeds, chunks
 
-def _integer(v: Any, name: str, lo: int, hi: int) -> int:
+def integer_argument(v: Any, name: str, lo: int, hi: int) -> int:
     """``v`` as a Python int within [lo, hi], else the project's error naming ``name`` and the bound."""
     if isinstance(v, (bool, np.bool_)):
         raise _core.PneuctlTypeError(f"argument '{name}': expected an integer, got bool")
@@ -377,7 +377,7 @@ def _integer(v: Any, name: str, lo: int, hi: int) -> int:
 
 def _seed(seed: Any, name: str = "seed") -> int:
     """A base noise seed: an integer in [0, 2**64) (what numpy's SeedSequence and the sensors take)."""
-    return _integer(seed, name, 0, 2**64 - 1)
+    return integer_argument(seed, name, 0, 2**64 - 1)
 
 
 def run_seeds(seed: int, start: int, stop: int) -> list[int]:
@@ -393,8 +393,8 @@ def run_seeds(seed: int, start: int, stop: int) -> list[int]:
             seeds asked for at once (about 10 us each).
     """
     seed = _seed(seed)
-    start = _integer(start, "start", 0, MAX_SWEEP_RUNS)
-    stop = _integer(stop, "stop", start, MAX_SWEEP_RUNS)
+    start = integer_argument(start, "start", 0, MAX_SWEEP_RUNS)
+    stop = integer_argument(stop, "stop", start, MAX_SWEEP_RUNS)
     if stop - start > _core.MAX_RUNS:
         raise _core.InputError(f"arguments start = {start}, stop = {stop} ask for {stop - start} seeds: at most "
                                f"{_core.MAX_RUNS} at once (one chunk's runs)")
@@ -410,8 +410,8 @@ def chunk_bounds(n_runs: int, chunk_size: int) -> list[tuple[int, int]]:
             MAX_SWEEP_RUNS], ``chunk_size`` not one in [1, MAX_RUNS], or
             more than MAX_CHUNKS chunks.
     """
-    n_runs = _integer(n_runs, "n_runs", 0, MAX_SWEEP_RUNS)
-    chunk_size = _integer(chunk_size, "chunk_size", 1, _core.MAX_RUNS)
+    n_runs = integer_argument(n_runs, "n_runs", 0, MAX_SWEEP_RUNS)
+    chunk_size = integer_argument(chunk_size, "chunk_size", 1, _core.MAX_RUNS)
     if math.ceil(n_runs / chunk_size) > MAX_CHUNKS:
         raise _core.InputError(f"argument chunk_size = {chunk_size} cuts {n_runs} runs into more than "
                                f"{MAX_CHUNKS:.0e} chunks: give a larger chunk_size")
@@ -1109,7 +1109,7 @@ def sweep(
         keeps = 0 if reduce == "final" else recorded
         size = auto_chunk_size(plan.n, steps, keeps, workers)
     else:
-        size = _integer(chunk_size, "chunk_size", 1, _core.MAX_RUNS)
+        size = integer_argument(chunk_size, "chunk_size", 1, _core.MAX_RUNS)
     bounds = chunk_bounds(plan.n, size)
     threads = kwargs.get("threads")
     if threads is None:

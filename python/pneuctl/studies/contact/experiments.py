@@ -16,7 +16,7 @@ import numpy as np
 
 from ..._core import ActuatorParams, Sensors
 from ...sim import simulate_batch
-from ...sweep import _integer
+from ...sweep import integer_argument
 from ..bench import (
     CONTROLLERS,
     K_GRID,
@@ -379,7 +379,7 @@ def run_study(quick: bool = False, quiet: bool = False, seeds: int | None = None
     """Every part of the study (see its method, report.METHOD); ``quick`` runs a reduced
     grid (2 walls, 2 seeds, fewer sweep values and frequencies)."""
     if seeds is not None:
-        seeds = _integer(seeds, "seeds", 1, SEEDS_MAX)
+        seeds = integer_argument(seeds, "seeds", 1, SEEDS_MAX)
     prog = Progress(quiet)
     cpu0, mach = time.process_time(), machine()
     k_envs = tuple(k_envs) if k_envs is not None else (QUICK_GRID if quick else K_GRID)
