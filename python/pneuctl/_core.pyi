@@ -44,6 +44,7 @@ __all__ = [
     "Reference",
     "Sensors",
     "SlidingModeController",
+    "_Pacer",
     "__version__",
     "_real",
     "_real_array",
@@ -1702,3 +1703,70 @@ def simd_paths() -> _SimdPaths:
         ``PNEUCTL_SIMD`` environment variable, else the widest);
         ``"runs"``, for each path, how many runs it steps side by side.
     """
+
+@type_check_only
+class _PacerRecords(TypedDict):
+    """``_Pacer.records()``: the ring's ticks in order and the run's counters."""
+
+    index: NDArray[np.uint64]
+    latency: NDArray[np.float64]
+    compute: NDArray[np.float64]
+    overrun: NDArray[np.bool_]
+    ticks: int
+    overruns: int
+    missed: int
+    longest_streak: int
+
+@final
+class _Pacer:
+    """The pacing of `pneuctl.rt.Loop` (private: use the Python class).
+
+    Tick k is due at ``epoch + k / rate_hz`` on ``CLOCK_MONOTONIC``. Each
+    ``wait`` records the previous tick's body time (from its wake-up to
+    this call) and whether it overran (this call came after the next
+    deadline), sleeps and spins to the next deadline with the GIL released,
+    records the wake-up latency (wake-up minus deadline), and returns
+    ``(k, k / rate_hz)``; ``None`` once ``ticks`` ticks have run. The
+    records go into a ring of ``capacity`` entries allocated here, once.
+    """
+
+    MAX_RATE_HZ: Final[float]
+    """Highest rate a loop takes, Hz."""
+    MAX_SPIN_US: Final[float]
+    """Longest spin, us."""
+    MAX_RECORDS: Final[int]
+    """Most records a ring holds."""
+
+    def __new__(cls, rate_hz: float, spin_us: float, ticks: int | None, on_overrun: str, capacity: int) -> Self:
+        """A pacer at rate_hz (Hz) spinning spin_us (us) before each deadline, for ticks ticks (None: endless)."""
+    def start(self) -> None:
+        """Start (or restart) the run: tick 0 is due one period from now;
+        the counters and the ring start empty.
+        """
+    def wait(self) -> tuple[int, float] | None:
+        """Wait for the next tick (see the class); ``None`` once the run's
+        ticks are done. Raises KeyboardInterrupt on Ctrl-C (the run ends).
+        """
+    def finish(self) -> None:
+        """End the run (the last body, if still running, keeps a NaN body
+        time) and restore the thread's timer slack.
+        """
+    def records(self) -> _PacerRecords:
+        """The records in tick order (the ring's last ``capacity`` ticks):
+        ``index``, ``latency`` (s), ``compute`` (s, NaN while a body runs),
+        ``overrun`` (bool), and the run's counters.
+        """
+    @property
+    def epoch(self) -> float:
+        """Deadline of tick 0, s on ``CLOCK_MONOTONIC`` (``time.monotonic()``'s clock)."""
+    @property
+    def ticks(self) -> int:
+        """Ticks run so far."""
+    @property
+    def overruns(self) -> int:
+        """Bodies that overran their period so far."""
+    @property
+    def running(self) -> bool:
+        """Whether a run is under way."""
+    def __reduce__(self) -> Any:
+        """Refused: a pacer cannot be pickled or copied."""

@@ -18,6 +18,7 @@ mod functions;
 mod params;
 mod persist;
 mod plant;
+mod rt;
 mod sim;
 mod vecenv;
 
@@ -61,6 +62,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(plant::_request_stop, m)?)?;
     m.add_function(wrap_pyfunction!(sim::simulate_batch, m)?)?;
     m.add_class::<vecenv::PyEnvBatch>()?;
+    m.add_class::<rt::PyPacer>()?;
     m.add_function(wrap_pyfunction!(vecenv::_restore_env_batch, m)?)?;
     m.add_function(wrap_pyfunction!(sim::simd_paths, m)?)?;
     m.add("DEFAULT_K", control::DEFAULT_K)?;
