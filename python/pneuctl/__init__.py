@@ -42,6 +42,7 @@ from ._core import (
     valve_flow,
     wall_force,
 )
+from .log import Log
 from .physics import force, mass_flow, stiffness
 from .sim import BatchResult, SimResult, simulate, simulate_batch
 from .sweep import SweepResult, sweep
@@ -68,6 +69,7 @@ __all__ = [
     "InUseError",
     "InfeasibleError",
     "InputError",
+    "Log",
     "ParameterError",
     "Plant",
     "PneuctlError",
