@@ -11,6 +11,7 @@ Every object copies and pickles with its whole state; every long call stops
 on Ctrl-C; bad input raises a subclass of :class:`PneuctlError`.
 """
 
+from . import rt
 from ._core import (
     ActuatorParams,
     ContactForceLaw,
@@ -88,6 +89,7 @@ __all__ = [
     "force",
     "force_range",
     "mass_flow",
+    "rt",
     "simd_paths",
     "simulate",
     "simulate_batch",
