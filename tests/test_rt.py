@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 import os
 import pickle
+import re
 import subprocess
 import sys
 import textwrap
@@ -331,3 +332,36 @@ def test_fig4_through_simbench_at_1khz_reproduces_simulate_within_the_jitters_ef
     print(f"late steps: max {late.max()}, {np.count_nonzero(late)} of 2000 samples; |x - x_sim| max {err:.3g} m, "
           f"bound {bound:.3g} m; {loop.stats()}")
     assert err <= bound
+
+
+# --- pneuctl bench-loop ---------------------------------------------------------------------------------------------
+
+def test_bench_loop_writes_the_table_the_numbers_and_the_histograms(tmp_path, capsys) -> None:
+    from pneuctl.cli import main
+
+    assert main(["bench-loop", "--rate", "500", "--seconds", "0.05", "--body", "controller", "--out",
+                 str(tmp_path)]) == 0
+    md = (tmp_path / "bench-loop.md").read_text()
+    assert md.count("| pneuctl.rt.Loop |") == 2 and md.count("| time.sleep |") == 2 and "load average" in md
+    import json
+
+    result = json.loads((tmp_path / "bench-loop.json").read_text())
+    assert [(r["pacer"], r["body"]) for r in result["rows"]] == [
+        ("pneuctl.rt.Loop", "none"), ("time.sleep", "none"), ("pneuctl.rt.Loop", "controller"),
+        ("time.sleep", "controller")]
+    assert all(r["ticks"] >= 1 for r in result["rows"]) and result["machine_before"]["cores"] >= 1
+    assert (tmp_path / "bench-loop.png").stat().st_size > 10_000
+    assert "time.sleep's p99 wake-up latency is" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(("argv", "match"), [
+    (["--rate", "0"], r"argument --rate: '0' is out of range: must be a finite number within \(0, 100000\] Hz"),
+    (["--rate", "2e5"], r"argument --rate: '2e5' is out of range"),
+    (["--seconds", "-1"], r"argument --seconds"),
+    (["--body", "plant"], r"argument --body: invalid choice"),
+])
+def test_bench_loop_refuses_bad_options(argv: list[str], match: str, capsys) -> None:
+    from pneuctl.cli import main
+
+    assert main(["bench-loop", *argv]) == 2
+    assert re.search(match, capsys.readouterr().err)

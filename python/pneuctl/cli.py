@@ -4,6 +4,7 @@
     pneuctl reproduce [--out DIR]     the paper's experiments and the contact study: plots + summary
     pneuctl contact [--quick]         the contact study alone: which mechanism gives stability
     pneuctl robustness [--runs N]     Monte Carlo over a bench's uncertainty, on any executor
+    pneuctl bench-loop [--rate HZ]    a kHz loop's timing here: pneuctl.rt.Loop against time.sleep
 
 Every option is checked by its argparse type, with its bound, before any
 work starts or anything is written: a bad value ends in one
@@ -227,6 +228,14 @@ def _robustness(a: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_loop(a: argparse.Namespace) -> int:
+    from .rt_bench import bench_loop
+
+    bench_loop(a.rate, a.seconds, a.body, a.out, spin_us=a.spin_us, priority=a.priority, plots=not a.no_plots,
+               say=(lambda _: None) if a.quiet else print)
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     """The ``pneuctl`` argument parser (every option typed, with its bound)."""
     from .scenarios import SCENARIOS
@@ -290,6 +299,29 @@ def parser() -> argparse.ArgumentParser:
     rb.add_argument("--quiet", action="store_true", help="no progress display")
     rb.set_defaults(func=_robustness, parser=rb)
     # ---- end robustness
+
+    # ---- bench-loop: a kHz loop's timing on this machine (pneuctl.rt, pneuctl.rt_bench)
+    from .rt import MAX_RATE_HZ
+    from .rt_bench import BODIES
+
+    bl = sub.add_parser("bench-loop", help="a real-time loop's wake-up latency and overruns here: pneuctl.rt.Loop "
+                                           "and the same loop paced with time.sleep, bare and with a body")
+    bl.add_argument("--rate", type=real(0.0, MAX_RATE_HZ, lo_open=True, unit=" Hz"), default=1000.0,
+                    help=f"loop rate, Hz, within (0, {MAX_RATE_HZ:g}] (default 1000)")
+    bl.add_argument("--seconds", type=real(0.0, 3600.0, lo_open=True, unit=" s"), default=10.0,
+                    help="duration of each of the (up to 4) runs, s, within (0, 3600] (default 10)")
+    bl.add_argument("--body", choices=BODIES, default="controller+plant",
+                    help="the loop body beside the bare loop: none, controller (Fig. 4's on a fixed measurement) "
+                         "or controller+plant (closing the loop on a SimBench; default)")
+    bl.add_argument("--spin-us", type=real(0.0, 1e6, unit=" us"), default=50.0,
+                    help="the runner's spin before each deadline, us, within [0, 1e6] (default 50)")
+    bl.add_argument("--priority", type=integer(1, 99), default=None,
+                    help="run the runner's loops under SCHED_FIFO at this priority, 1 to 99 (needs rtprio)")
+    out_option(bl)
+    bl.add_argument("--no-plots", action="store_true", help="skip the latency histograms (no matplotlib needed)")
+    bl.add_argument("--quiet", action="store_true", help="print nothing (the files are written)")
+    bl.set_defaults(func=_bench_loop, parser=bl)
+    # ---- end bench-loop
     return ap
 
 
@@ -305,7 +337,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         sub: argparse.ArgumentParser = args.parser
         if args.cmd == "demo":
             _check_demo(sub, args)
-        if args.cmd in ("reproduce", "contact") and not args.no_plots:
+        if args.cmd in ("reproduce", "contact", "bench-loop") and not args.no_plots:
             _need_matplotlib(sub, f"pneuctl {args.cmd}")
         out = getattr(args, "out", None)
         if out is not None:
