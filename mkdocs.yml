@@ -22,6 +22,7 @@ nav:
   - The model: model.md
   - Controllers: controllers.md
   - "Tutorial: your own kHz loop": tutorial.md
+  - "Running on a bench": bench.md
   - Experiments: experiments.md
   - Contact study: contact.md
   - "Objects are data": data.md

@@ -287,6 +287,32 @@ def test_one_closed_loop_runs_unchanged_against_simbench_and_a_hardware_double()
         assert len(log) == 500 and np.max(np.abs(err[100:])) < 2e-3, (name, np.max(np.abs(err)))
 
 
+def test_the_recorder_makes_a_log_and_saves_it(tmp_path) -> None:
+    loop = rt.Loop(200.0, duration=0.05, on_overrun="catch_up")
+    bench = rt.SimBench(P, 1e-4, loop=loop)
+    rec = rt.Recorder(loop)
+    a = 0.2 * P.valve_area_max
+    for _, t in loop:
+        m = bench.read()
+        bench.write(a, -a)
+        rec.record(t, m, a, -a)
+    log = rec.log()
+    assert len(log) == 10 and log.uniform and log.dt == pytest.approx(5e-3)
+    assert np.all(np.diff(log.x) > 0.0)  # chamber a filling, b venting: the piston moves on in real time
+    assert pc.Log.load(rec.save(tmp_path / "rec.csv")) == log
+    stamped = rec.log(clock="timestamp")
+    np.testing.assert_array_equal(stamped.t, rec.arrays()["timestamp"])
+    with pytest.raises(pc.InputError, match="Recorder full: it was made for 10 rows"):
+        rec.record(1.0, m, 0.0, 0.0)
+    twice = rt.Recorder(2)
+    twice.record(0.0, m, 0.0, 0.0)
+    twice.record(1e-3, m, 0.0, 0.0)  # two ticks caught up within one stamp
+    with pytest.raises(pc.InputError, match="column 't': row 1"):
+        twice.log(clock="timestamp")
+    with pytest.raises(pc.InputError, match="argument 'area_a'"):
+        bench.write(1.0, 0.0)
+
+
 def delayed_fig4(d: int, n: int) -> np.ndarray:
     """Fig. 4's loop stepped by hand (no wall clock) with every sample and
     command `d` RK4 steps (10 per period) late: the worst the jitter of the

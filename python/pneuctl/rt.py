@@ -614,14 +614,17 @@ class Recorder:
         """The recorded rows, per column (copies)."""
         return {k: self._data[j, : self._n].copy() for j, k in enumerate(_REC)}
 
-    def log(self, clock: Literal["timestamp", "scheduled"] = "timestamp", **extra: Any) -> Log:
+    def log(self, clock: Literal["scheduled", "timestamp"] = "scheduled", **extra: Any) -> Log:
         """The recording as a :class:`pneuctl.Log`.
 
         Args:
-            clock: the time column: "timestamp" (default: when each sample
-                was taken, as the bench stamped it; uneven by the loop's
-                jitter, so ``Log.resample`` it before a tool that needs even
-                sampling) or "scheduled" (the ticks' grid times k / rate).
+            clock: the time column: "scheduled" (default: the ticks' grid
+                times k / rate, evenly spaced; when each sample was really
+                taken stays in ``arrays()["timestamp"]``) or "timestamp" (the
+                bench's stamps: uneven by the loop's jitter, so
+                ``Log.resample`` it before a tool that needs even sampling;
+                refused with InputError where two ticks caught up within one
+                stamp, as ``on_overrun="catch_up"`` can).
             **extra: more Log columns (p_supply, temperature).
         """
         if clock not in ("timestamp", "scheduled"):
@@ -631,6 +634,6 @@ class Recorder:
         return Log(t=t, area_a=a["area_a"], area_b=a["area_b"], x=a["x"], p_a=a["p_a"], p_b=a["p_b"], v=a["v"],
                    f_env=a["f_env"] if self._has_f_env else None, **extra)
 
-    def save(self, path: str | os.PathLike[str], clock: Literal["timestamp", "scheduled"] = "timestamp") -> Path:
+    def save(self, path: str | os.PathLike[str], clock: Literal["scheduled", "timestamp"] = "scheduled") -> Path:
         """Write :meth:`log` to ``path``: Parquet for a ``.parquet`` suffix, else CSV."""
         return self.log(clock).save(path)
