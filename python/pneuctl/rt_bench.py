@@ -7,7 +7,9 @@ The ``time.sleep`` peer is written as a careful user would write it:
 absolute deadlines (``next += period``, sleep for what is left), records
 into arrays allocated before the run, late ticks skipped as the runner's
 default does. Both measure the wake-up latency the same way: the wake-up
-instant (``time.monotonic``) minus the deadline.
+instant (``time.monotonic``) minus the deadline. The loops run in
+interleaved slices of at most 1 s (each slice a fresh body), so that all of
+them see the same load on a shared machine.
 """
 
 from __future__ import annotations
@@ -27,6 +29,8 @@ from . import rt
 from ._core import PositionController, SlidingModeController
 
 Body = Literal["none", "controller", "controller+plant"]
+#: The longest slice a loop runs before the next pacer's, s.
+SLICE_S = 1.0
 BODIES: tuple[Body, ...] = ("none", "controller", "controller+plant")
 
 
@@ -65,17 +69,16 @@ def _body(kind: Body, rate_hz: float) -> tuple[Callable[[float], None], rt.SimBe
     return closed, bench
 
 
-def run_runner(rate_hz: float, seconds: float, body: Body, **options: Any) -> tuple[rt.LoopStats, np.ndarray]:
-    """The body paced by :class:`pneuctl.rt.Loop`: its stats and latencies (s)."""
+def run_runner(rate_hz: float, seconds: float, body: Body, **options: Any) -> dict[str, Any]:
+    """The body paced by :class:`pneuctl.rt.Loop`: its records and counters."""
     f, _ = _body(body, rate_hz)
     loop = rt.Loop(rate_hz, duration=seconds, **options)
     for _, t in loop:
         f(t)
-    return loop.stats(), loop.records()["latency"]
+    return dict(loop._pacer.records())
 
 
-def run_sleep(rate_hz: float, seconds: float, body: Body, priority: int | None = None) -> tuple[rt.LoopStats,
-                                                                                              np.ndarray]:
+def run_sleep(rate_hz: float, seconds: float, body: Body, priority: int | None = None) -> dict[str, Any]:
     """The body paced with ``time.sleep`` at absolute deadlines (the peer),
     under the same scheduling as the runner's (``priority``)."""
     restore = rt._schedule(rt._check_priority(priority), None)
@@ -85,7 +88,7 @@ def run_sleep(rate_hz: float, seconds: float, body: Body, priority: int | None =
         restore()
 
 
-def _sleep_paced(rate_hz: float, seconds: float, body: Body) -> tuple[rt.LoopStats, np.ndarray]:
+def _sleep_paced(rate_hz: float, seconds: float, body: Body) -> dict[str, Any]:
     f, _ = _body(body, rate_hz)
     period = 1.0 / rate_hz
     n = max(1, round(seconds * rate_hz))
@@ -116,9 +119,16 @@ def _sleep_paced(rate_hz: float, seconds: float, body: Body) -> tuple[rt.LoopSta
         else:
             streak = 0
         i += 1
-    rec = {"latency": lat[:i], "compute": comp[:i], "ticks": i, "overruns": int(over[:i].sum()), "missed": missed,
-           "longest_streak": longest}
-    return rt._stats_of(rate_hz, rec), lat[:i]
+    return {"latency": lat[:i], "compute": comp[:i], "ticks": i, "overruns": int(over[:i].sum()), "missed": missed,
+            "longest_streak": longest}
+
+
+def _merge(parts: list[dict[str, Any]]) -> dict[str, Any]:
+    """The records of a pacer's slices as one run's."""
+    return {"latency": np.concatenate([p["latency"] for p in parts]),
+            "compute": np.concatenate([p["compute"] for p in parts]),
+            **{k: sum(int(p[k]) for p in parts) for k in ("ticks", "overruns", "missed")},
+            "longest_streak": max(int(p["longest_streak"]) for p in parts)}
 
 
 def machine() -> dict[str, Any]:
@@ -143,18 +153,26 @@ def bench_loop(rate_hz: float, seconds: float, body: Body, out: Path | None = No
     ``bench-loop.png`` (the latency histograms) into ``out`` if given.
     Returns the rows and the machine."""
     bodies: list[Body] = ["none"] if body == "none" else ["none", body]
+    configs = [(b, pacer) for b in bodies for pacer in ("pneuctl.rt.Loop", "time.sleep")]
+    # Interleaved slices of at most SLICE_S: the pacers see the same load (a shared machine's changes by the second).
+    n_slices = max(1, math.ceil(seconds / SLICE_S))
+    say(f"{len(configs)} loops ({', '.join(f'{p}, body {b}' for b, p in configs)}) at {rate_hz:g} Hz for "
+        f"{seconds:g} s each, in {n_slices} interleaved slices ...")
     before = machine()
+    parts: dict[tuple[str, str], list[dict[str, Any]]] = {c: [] for c in configs}
+    for _ in range(n_slices):
+        for b, pacer in configs:
+            if pacer == "time.sleep":
+                parts[b, pacer].append(run_sleep(rate_hz, seconds / n_slices, b, priority))
+            else:
+                parts[b, pacer].append(run_runner(rate_hz, seconds / n_slices, b, spin_us=spin_us, priority=priority))
     rows: list[dict[str, Any]] = []
     lats: dict[str, np.ndarray] = {}
-    for b in bodies:
-        for pacer in ("pneuctl.rt.Loop", "time.sleep"):
-            say(f"{pacer:<16} body {b:<17} {rate_hz:g} Hz for {seconds:g} s ...")
-            if pacer == "time.sleep":
-                s, lat = run_sleep(rate_hz, seconds, b, priority)
-            else:
-                s, lat = run_runner(rate_hz, seconds, b, spin_us=spin_us, priority=priority)
-            rows.append({"pacer": pacer, "body": b, **{k: getattr(s, k) for k in s.__dataclass_fields__}})
-            lats[f"{pacer}, body {b}"] = lat
+    for b, pacer in configs:
+        rec = _merge(parts[b, pacer])
+        s = rt._stats_of(rate_hz, rec)
+        rows.append({"pacer": pacer, "body": b, **{k: getattr(s, k) for k in s.__dataclass_fields__}})
+        lats[f"{pacer}, body {b}"] = rec["latency"]
     after = machine()
     ratio = {b: _row(rows, "time.sleep", b)["latency_p99"] / _row(rows, "pneuctl.rt.Loop", b)["latency_p99"]
              for b in bodies}
@@ -179,7 +197,8 @@ def table(result: dict[str, Any]) -> str:
     """The markdown table of a :func:`bench_loop` result (latencies in us)."""
     m0, m1 = result["machine_before"], result["machine_after"]
     lines = [
-        f"# pneuctl bench-loop: {result['rate_hz']:g} Hz for {result['seconds']:g} s per row",
+        f"# pneuctl bench-loop: {result['rate_hz']:g} Hz for {result['seconds']:g} s per row (interleaved slices "
+        f"of at most {SLICE_S:g} s)",
         "",
         f"{m0['cpu']}, {m0['cores']} cores, kernel {m0['kernel']}, Python {m0['python']}; load average "
         f"{m0['load_average'][0]:g} before, {m1['load_average'][0]:g} after; spin {result['spin_us']:g} us, "
