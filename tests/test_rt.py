@@ -202,10 +202,13 @@ def test_a_loop_copies_its_configuration_and_a_running_one_refuses() -> None:
     for _ in loop:
         with pytest.raises(pc.PneuctlTypeError, match="running Loop cannot be pickled"):
             pickle.dumps(loop)
-        with pytest.raises(pc.InUseError):
-            iter(loop)
+        with pytest.raises(pc.InUseError, match="running already"):
+            next(iter(loop))
         break
+    unstarted = iter(loop)  # made and dropped without a tick: the loop is not left marked as running
+    del unstarted
     assert pickle.loads(pickle.dumps(loop)).ticks == 5
+    assert sum(1 for _ in loop) == 5
 
 
 def test_plot_writes_a_histogram_and_a_time_series(tmp_path) -> None:

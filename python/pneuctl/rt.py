@@ -243,13 +243,15 @@ class Loop:
         return self._ticks
 
     def __iter__(self) -> Iterator[tuple[int, float]]:
+        return self._run()
+
+    def _run(self) -> Iterator[tuple[int, float]]:
+        # Checked and marked when the run starts (the first next()), not at iter(): an iterator made and
+        # dropped unstarted never runs its finally, and would leave the loop marked as running.
         if self._live:
             raise InUseError("this Loop is running already (another for statement over it): make one Loop per "
                              "loop, or break out of the first")
         self._live = True
-        return self._run()
-
-    def _run(self) -> Iterator[tuple[int, float]]:
         pacer = self._pacer
         wait = pacer.wait
         try:
