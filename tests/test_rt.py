@@ -166,6 +166,15 @@ def test_cpu_affinity_applies_while_the_loop_runs_and_is_restored() -> None:
     inside = [os.sched_getaffinity(0) for _ in rt.Loop(1000.0, duration=0.003, cpus=cpu, on_overrun="catch_up")]
     assert inside == [{cpu}] * 3
     assert os.sched_getaffinity(0) == before
+    # left with break: restored when the with block closes the run, whatever still holds the iterator
+    loop = rt.Loop(1000.0, cpus=cpu)
+    with loop:
+        it = iter(loop)
+        for _ in it:
+            break
+        assert os.sched_getaffinity(0) == {cpu} or len(before) == 1
+    assert os.sched_getaffinity(0) == before and not loop._pacer.running
+    del it
 
 
 def test_sched_fifo_applies_while_the_loop_runs_where_permitted() -> None:
@@ -199,12 +208,13 @@ def test_a_loop_copies_its_configuration_and_a_running_one_refuses() -> None:
     loop = rt.Loop(250.0, duration=0.02, spin_us=20.0, on_overrun="catch_up")
     for other in (copy.copy(loop), copy.deepcopy(loop), pickle.loads(pickle.dumps(loop))):
         assert repr(other) == repr(loop) and other.ticks == 5
-    for _ in loop:
-        with pytest.raises(pc.PneuctlTypeError, match="running Loop cannot be pickled"):
-            pickle.dumps(loop)
-        with pytest.raises(pc.InUseError, match="running already"):
-            next(iter(loop))
-        break
+    with loop:
+        for _ in loop:
+            with pytest.raises(pc.PneuctlTypeError, match="running Loop cannot be pickled"):
+                pickle.dumps(loop)
+            with pytest.raises(pc.InUseError, match="running already"):
+                next(iter(loop))
+            break
     unstarted = iter(loop)  # made and dropped without a tick: the loop is not left marked as running
     del unstarted
     assert pickle.loads(pickle.dumps(loop)).ticks == 5

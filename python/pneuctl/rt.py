@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections.abc import Callable, Generator, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, NamedTuple, Protocol, runtime_checkable
@@ -159,7 +159,9 @@ class Loop:
     Per tick the loop records, in a ring allocated here (no allocation per
     tick), the wake-up latency, the body's time and whether it overran
     (ran past the next deadline): :meth:`stats`, :meth:`records`, :meth:`plot`.
-    Iterating again starts a new run (the ring starts empty).
+    Iterating again starts a new run (the ring starts empty). Breaking out
+    of the ``for`` ends the run when Python drops the iterator; ``with
+    loop:`` (or ``loop.close()``) ends it for sure, scheduling restored.
 
     Args:
         rate_hz (float): ticks per second, within (0, MAX_RATE_HZ = 1e5].
@@ -226,6 +228,7 @@ class Loop:
         self._pacer = _core._Pacer(rate, spin, ticks, "skip" if on_overrun == "raise" else on_overrun,
                                    self.capacity)
         self._live = False
+        self._gen: Generator[tuple[int, float], None, None] | None = None
 
     @property
     def period(self) -> float:
@@ -242,10 +245,28 @@ class Loop:
         """Ticks a run takes (None: until stopped)."""
         return self._ticks
 
-    def __iter__(self) -> Iterator[tuple[int, float]]:
-        return self._run()
+    def __iter__(self) -> Generator[tuple[int, float], None, None]:
+        gen = self._run()
+        self._gen = gen
+        return gen
 
-    def _run(self) -> Iterator[tuple[int, float]]:
+    def close(self) -> None:
+        """End the current run, if any: restore the thread's scheduling and
+        timer slack, and let the loop run again. Leaving the ``for`` with
+        ``break`` does this as soon as Python drops the iterator (at once in
+        CPython, unless something, such as a traceback kept, still holds
+        it); ``with loop:`` does it for sure."""
+        gen, self._gen = self._gen, None
+        if gen is not None:
+            gen.close()
+
+    def __enter__(self) -> Loop:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _run(self) -> Generator[tuple[int, float], None, None]:
         # Checked and marked when the run starts (the first next()), not at iter(): an iterator made and
         # dropped unstarted never runs its finally, and would leave the loop marked as running.
         if self._live:
