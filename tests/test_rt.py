@@ -311,7 +311,9 @@ def test_the_recorder_makes_a_log_and_saves_it(tmp_path) -> None:
         rec.record(t, m, a, -a)
     log = rec.log()
     assert len(log) == 10 and log.uniform and log.dt == pytest.approx(5e-3)
-    assert np.all(np.diff(log.x) > 0.0)  # chamber a filling, b venting: the piston moves on in real time
+    # chamber a filling, b venting: the piston moves on in real time (two catch-up ticks within one plant
+    # step see the same x)
+    assert np.all(np.diff(log.x) >= -1e-12) and log.x[-1] - log.x[0] > 1e-3
     assert pc.Log.load(rec.save(tmp_path / "rec.csv")) == log
     stamped = rec.log(clock="timestamp")
     np.testing.assert_array_equal(stamped.t, rec.arrays()["timestamp"])
