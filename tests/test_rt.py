@@ -2,7 +2,9 @@
 exactly, stops on Ctrl-C, refuses bad rates; one closed loop runs unchanged
 against SimBench and a test double of a hardware bench; and the Fig. 4 run
 through SimBench at 1 kHz reproduces simulate()'s trajectory within the
-sampling jitter's effect. Wall time: about 5 s in all."""
+sampling jitter's effect. Wall time: 14-18 s on the shared 2-core machine
+(load average 6-13), of which 4 s are the two 2 s runs the issue asks for,
+2 s the benches' 0.5 s runs and about 5 s the two Ctrl-C subprocesses."""
 
 from __future__ import annotations
 
@@ -119,8 +121,8 @@ def test_ctrl_c_stops_the_loop_within_one_period(rate: float) -> None:
     assert line.startswith("INTERRUPTED"), (out.stdout, out.stderr)
     _, lag, ticks, again = line.split()
     # within one period (500 ms, 100 ms), and, whatever the period, within the 5 ms sleep slice plus the
-    # time a loaded machine takes to schedule the process (50 ms allowed)
-    assert float(lag) < 0.05, f"{float(lag) * 1e3:.1f} ms"
+    # time a loaded machine takes to schedule the process (100 ms allowed, as the house's Ctrl-C tests do)
+    assert float(lag) < 0.1, f"{float(lag) * 1e3:.1f} ms"
     assert int(ticks) >= 1 and int(again) == 10
 
 
