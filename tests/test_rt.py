@@ -4,7 +4,7 @@ against SimBench and a test double of a hardware bench; and the Fig. 4 run
 through SimBench at 1 kHz reproduces simulate()'s trajectory within the
 sampling jitter's effect. Wall time: 14-18 s on the shared 2-core machine
 (load average 6-13), of which 4 s are the two 2 s runs the issue asks for,
-2 s the benches' 0.5 s runs and about 5 s the two Ctrl-C subprocesses."""
+1 s the two benches' 0.5 s runs and about 5 s the two Ctrl-C subprocesses."""
 
 from __future__ import annotations
 

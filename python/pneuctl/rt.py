@@ -153,8 +153,10 @@ class Loop:
     shift the later ones (no drift). The wait is Rust's, the GIL released:
     ``clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)`` until ``spin_us``
     before the deadline, then a spin on the clock (see ``rust/python/src/rt.rs``
-    for why). Ctrl-C stops the loop within 5 ms, whatever the period
-    (KeyboardInterrupt out of the ``for``).
+    for why). Ctrl-C stops the loop within one period and within 5 ms
+    whatever the period (the sleep polls for signals every 5 ms; plus the
+    time a loaded machine takes to schedule the process): KeyboardInterrupt
+    out of the ``for``.
 
     Per tick the loop records, in a ring allocated here (no allocation per
     tick), the wake-up latency, the body's time and whether it overran
