@@ -313,8 +313,9 @@ def parser() -> argparse.ArgumentParser:
     bl.add_argument("--body", choices=BODIES, default="controller+plant",
                     help="the loop body beside the bare loop: none, controller (Fig. 4's on a fixed measurement) "
                          "or controller+plant (closing the loop on a SimBench; default)")
-    bl.add_argument("--spin-us", type=real(0.0, 1e6, unit=" us"), default=50.0,
-                    help="the runner's spin before each deadline, us, within [0, 1e6] (default 50)")
+    bl.add_argument("--spin-us", type=real(0.0, 1e6, unit=" us"), default=None,
+                    help="the runner's spin before each deadline, us, within [0, 1e6] (default: the Loop's, 50, "
+                         "or 200 with --priority)")
     bl.add_argument("--priority", type=integer(1, 99), default=None,
                     help="run the runner's loops under SCHED_FIFO at this priority, 1 to 99 (needs rtprio)")
     out_option(bl)

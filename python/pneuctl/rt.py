@@ -60,6 +60,10 @@ MAX_DURATION = 1e7
 DEFAULT_CAPACITY = 1 << 18
 #: Default spin before each deadline, us: covers a stock kernel's wake-up latency on an idle core.
 DEFAULT_SPIN_US = 50.0
+#: Default spin under a real-time priority, us (a quarter period at most): a SCHED_FIFO thread is not
+#: preempted while it spins, and on the shared VM measured (BENCHMARKS.md) 1 % of wake-ups came more than
+#: 50 us late: with 50 us its 1 kHz p99 was 2.6-68 us, with 200 us 0.1-26 us.
+DEFAULT_SPIN_US_RT = 200.0
 
 OnOverrun = Literal["skip", "catch_up", "raise"]
 
@@ -170,9 +174,13 @@ class Loop:
         duration (float | None): run for round(duration * rate_hz) ticks
             (duration in s, within (0, 1e7]; at least one tick); None: until
             the caller breaks out or Ctrl-C.
-        spin_us (float): spin before each deadline, us, within [0, 1e6]
-            (default 50). 0: sleep only (the wake-up latency is then the
-            kernel's, ~50-100 us on a stock kernel).
+        spin_us (float | None): spin before each deadline, us, within
+            [0, 1e6]. Default (None): 50, or with a ``priority`` (or in a
+            thread already under SCHED_FIFO/SCHED_RR) 200 capped at a quarter
+            period. 0: sleep only (the wake-up latency is then the kernel's);
+            on a loaded machine without a priority, spinning costs the loop
+            its scheduler credit (measured: p99 0.5-0.9x time.sleep's with
+            50 us, parity with 0).
         on_overrun (str): when a body runs past the next deadline: "skip"
             (default: the deadlines already past are skipped, counted in
             ``missed``; the next tick is the next one on the grid, so ``k``
@@ -196,7 +204,7 @@ class Loop:
     with PneuctlTypeError.
     """
 
-    def __init__(self, rate_hz: float, *, duration: float | None = None, spin_us: float = DEFAULT_SPIN_US,
+    def __init__(self, rate_hz: float, *, duration: float | None = None, spin_us: float | None = None,
                  on_overrun: OnOverrun = "skip", priority: int | None = None,
                  cpus: int | Iterable[int] | None = None, capacity: int | None = None) -> None:
         rate = _real("rate_hz", rate_hz)
@@ -208,7 +216,8 @@ class Loop:
             if not 0.0 < d <= MAX_DURATION:
                 raise InputError(f"argument 'duration': {d:g} s, must lie within (0, {MAX_DURATION:g}] s")
             ticks = max(1, round(d * rate))
-        spin = _real("spin_us", spin_us)
+        self._priority = _check_priority(priority)
+        spin = _default_spin(rate, self._priority) if spin_us is None else _real("spin_us", spin_us)
         if not 0.0 <= spin <= _core._Pacer.MAX_SPIN_US:
             raise InputError(f"argument 'spin_us': {spin:g} us, must lie within [0, {_core._Pacer.MAX_SPIN_US:g}] us")
         if on_overrun not in ("skip", "catch_up", "raise"):
@@ -219,7 +228,6 @@ class Loop:
             raise PneuctlTypeError(f"argument 'capacity': an int, not {type(capacity).__name__}")
         if not 1 <= capacity <= _core._Pacer.MAX_RECORDS:
             raise InputError(f"argument 'capacity': {capacity}, must lie within [1, {_core._Pacer.MAX_RECORDS}]")
-        self._priority = _check_priority(priority)
         self._cpus = _check_cpus(cpus)
         self.rate_hz = rate
         self.duration = None if ticks is None else ticks / rate
@@ -367,6 +375,13 @@ class Loop:
 
 def _restore_loop(rate_hz: float, config: dict[str, Any]) -> Loop:
     return Loop(rate_hz, **config)
+
+
+def _default_spin(rate_hz: float, priority: int | None) -> float:
+    """The spin a loop takes by default, us (see ``Loop``'s ``spin_us``)."""
+    rt_policy = priority is not None or (
+        hasattr(os, "sched_getscheduler") and os.sched_getscheduler(0) in (os.SCHED_FIFO, os.SCHED_RR))
+    return min(DEFAULT_SPIN_US_RT, 0.25e6 / rate_hz) if rt_policy else DEFAULT_SPIN_US
 
 
 def _check_priority(priority: object) -> int | None:

@@ -146,7 +146,7 @@ def machine() -> dict[str, Any]:
             "kernel": platform.release(), "python": platform.python_version()}
 
 
-def bench_loop(rate_hz: float, seconds: float, body: Body, out: Path | None = None, *, spin_us: float = 50.0,
+def bench_loop(rate_hz: float, seconds: float, body: Body, out: Path | None = None, *, spin_us: float | None = None,
                priority: int | None = None, plots: bool = True,
                say: Callable[[str], None] = print) -> dict[str, Any]:
     """Run the comparison; write ``bench-loop.md``, ``bench-loop.json`` and
@@ -176,6 +176,8 @@ def bench_loop(rate_hz: float, seconds: float, body: Body, out: Path | None = No
     after = machine()
     ratio = {b: _row(rows, "time.sleep", b)["latency_p99"] / _row(rows, "pneuctl.rt.Loop", b)["latency_p99"]
              for b in bodies}
+    if spin_us is None:
+        spin_us = rt._default_spin(rate_hz, priority)
     result = {"rate_hz": rate_hz, "seconds": seconds, "spin_us": spin_us, "priority": priority,
               "machine_before": before, "machine_after": after, "rows": rows, "p99_ratio_sleep_over_loop": ratio}
     md = table(result)
