@@ -19,6 +19,7 @@ mod interrupt;
 mod params;
 mod persist;
 mod plant;
+mod rt;
 mod run_args;
 mod sensors;
 mod sim;
@@ -64,6 +65,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(interrupt::_request_stop, m)?)?;
     m.add_function(wrap_pyfunction!(sim::simulate_batch, m)?)?;
     m.add_class::<vecenv::PyEnvBatch>()?;
+    m.add_class::<rt::PyPacer>()?;
     m.add_function(wrap_pyfunction!(vecenv::_restore_env_batch, m)?)?;
     m.add_function(wrap_pyfunction!(sim::simd_paths, m)?)?;
     m.add("RUN_ARGUMENTS", run_args::table(m.py())?)?;
