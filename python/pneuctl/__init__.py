@@ -36,7 +36,6 @@ from ._core import (
     valve_flow,
     wall_force,
 )
-<<<<<<< HEAD
 from .errors import (
     InfeasibleError,
     InputError,
@@ -46,9 +45,7 @@ from .errors import (
     PneuctlTypeError,
     PneuctlWarning,
 )
-=======
 from .log import Log
->>>>>>> rt
 from .physics import force, mass_flow, stiffness
 from .sim import BatchResult, SimResult, simulate, simulate_batch
 from .sweep import SweepResult, sweep
