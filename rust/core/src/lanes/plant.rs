@@ -353,8 +353,11 @@ fn psi<const W: usize, I: Isa<W>>(g: &Group<W, I>, z: F<W, I>, inverse: M<W, I>)
     let inv_h = inverse.select(c.inv_h_i, c.inv_h_r);
     let t = (z - lo) * inv_h + z.with(MAGIC);
     let isa = z.isa();
-    let [c0, b0, b1, b2, b3, b4, b5] =
-        isa.gather_rows(&g.tables, 0, t.raw(), inverse.raw()).map(|v| F::from_raw(isa, v));
+    // Destructured, not `<[_; 7]>::map`: a call the optimiser may leave
+    // out of line (it did without LTO), moving every vector through memory.
+    let [c0, b0, b1, b2, b3, b4, b5] = isa.gather_rows(&g.tables, 0, t.raw(), inverse.raw());
+    let f = |v| F::from_raw(isa, v);
+    let (c0, b0, b1, b2, b3, b4, b5) = (f(c0), f(b0), f(b1), f(b2), f(b3), f(b4), f(b5));
     let d = z - c0;
     let d2 = d * d;
     let d4 = d2 * d2;

@@ -505,9 +505,9 @@ macro_rules! pair {
             }
             #[inline(always)]
             fn gather_rows(self, tables: &Tables, first: usize, t: Self::V, inverse: Self::K) -> [Self::V; 7] {
-                let lo = self.0.gather_rows(tables, first, t[0], inverse[0]);
-                let hi = self.0.gather_rows(tables, first + $w, t[1], inverse[1]);
-                core::array::from_fn(|k| [lo[k], hi[k]])
+                let [a0, a1, a2, a3, a4, a5, a6] = self.0.gather_rows(tables, first, t[0], inverse[0]);
+                let [b0, b1, b2, b3, b4, b5, b6] = self.0.gather_rows(tables, first + $w, t[1], inverse[1]);
+                [[a0, b0], [a1, b1], [a2, b2], [a3, b3], [a4, b4], [a5, b5], [a6, b6]]
             }
         }
     };
