@@ -140,7 +140,8 @@ def main(argv: list[str] | None = None) -> int:
     raw: dict[str, list[float]] = {name: [] for name, _ in specs}
     for _ in range(repeats):
         for name, stmt in specs:
-            raw[name] += [t / calls * 1e9 for t in timeit.repeat(stmt, timer=time.process_time, globals=g, number=calls, repeat=1)]
+            ts = timeit.repeat(stmt, timer=time.process_time, globals=g, number=calls, repeat=1)
+            raw[name] += [t / calls * 1e9 for t in ts]
     med = {k: statistics.median(v) for k, v in raw.items()}
     print(f"\nper-call latency (process CPU time), median of {repeats} x {calls:,} calls:")
     for k, v in med.items():
