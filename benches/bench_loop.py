@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from pneuctl import rt
-from pneuctl.rt_bench import bench_loop, machine
+from pneuctl.studies.bench_loop import bench_loop, machine
 
 OUT = Path(__file__).resolve().parent / "results" / "bench_loop"
 

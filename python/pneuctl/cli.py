@@ -227,7 +227,7 @@ def _robustness(a: argparse.Namespace) -> int:
 
 
 def _bench_loop(a: argparse.Namespace) -> int:
-    from .rt_bench import bench_loop
+    from .studies.bench_loop import bench_loop
 
     bench_loop(a.rate, a.seconds, a.body, a.out, spin_us=a.spin_us, priority=a.priority, plots=not a.no_plots,
                say=(lambda _: None) if a.quiet else print)
@@ -300,9 +300,9 @@ def parser() -> argparse.ArgumentParser:
     rb.set_defaults(func=_robustness, parser=rb)
     # ---- end robustness
 
-    # ---- bench-loop: a kHz loop's timing on this machine (pneuctl.rt, pneuctl.rt_bench)
+    # ---- bench-loop: a kHz loop's timing on this machine (pneuctl.rt, pneuctl.studies.bench_loop)
     from .rt import MAX_RATE_HZ
-    from .rt_bench import BODIES
+    from .studies.bench_loop import BODIES
 
     bl = sub.add_parser("bench-loop", help="a real-time loop's wake-up latency and overruns here: pneuctl.rt.Loop "
                                            "and the same loop paced with time.sleep, bare and with a body")

@@ -323,10 +323,10 @@ class Loop:
         """A histogram of the wake-up latency (us, log counts) and the time
         series of latency and body time over the run, overruns marked.
         Written to ``path`` (and closed) if given, else returned."""
-        from .plotting import _pyplot
+        from .plotting import pyplot
 
         rec = self._pacer.records()
-        plt = _pyplot()
+        plt = pyplot()
         fig, (ax_h, ax_t) = plt.subplots(1, 2, figsize=(11, 3.8))
         lat_us = rec["latency"] * 1e6
         ax_h.hist(lat_us, bins=100, log=True, color="C0")

@@ -25,8 +25,8 @@ from typing import Any, Literal
 
 import numpy as np
 
-from . import rt
-from ._core import PositionController, SlidingModeController
+from .. import rt
+from .._core import PositionController, SlidingModeController
 
 Body = Literal["none", "controller", "controller+plant"]
 #: The longest slice a loop runs before the next pacer's, s.
@@ -224,9 +224,9 @@ def table(result: dict[str, Any]) -> str:
 
 
 def _histograms(lats: dict[str, np.ndarray], rate_hz: float, path: Path) -> None:
-    from .plotting import _pyplot
+    from ..plotting import pyplot
 
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 4))
     hi = max(float(np.nanmax(a)) for a in lats.values()) * 1e6
     bins = np.logspace(-1, math.log10(max(hi, 1.0)) + 0.05, 120)
