@@ -1,0 +1,169 @@
+//! Status codes, the thread-local error text, and the guard every entry
+//! runs under (`catch_unwind`: no panic reaches C).
+
+use std::cell::RefCell;
+use std::ffi::{c_char, CString};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+use pneuctl_core::CoreError;
+
+/// What a call did. Every function of the C API returns one; on anything
+/// but `PNEUCTL_STATUS_OK`, `pneuctl_last_error_message()` says what and
+/// which bound, in the words Python's exception uses.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PneuctlStatus {
+    /// Success.
+    Ok = 0,
+    /// A pointer argument was NULL (or misaligned) where a value is required.
+    NullPointer = 1,
+    /// A handle argument is not a live handle of the type the function takes
+    /// (another type's, destroyed, or not a pneuctl handle at all).
+    WrongHandle = 2,
+    /// A physical parameter broke its bound, or no parameter has that name
+    /// (Python: `ParameterError`).
+    InvalidParameter = 3,
+    /// A call argument broke its bound (Python: `InputError`).
+    InvalidArgument = 4,
+    /// A demand no pair of chamber pressures in [p_atm, p_supply] meets
+    /// (Python: `InfeasibleError`).
+    Infeasible = 5,
+    /// Snapshot bytes of another type or version, or corrupted (Python:
+    /// `InputError` from `pickle.loads`).
+    BadSnapshot = 6,
+    /// The caller's buffer or storage is too small (or misaligned); the
+    /// size needed is reported where the function has a length output.
+    BufferTooSmall = 7,
+    /// A bug in pneuctl: a panic was caught at the boundary. The handle it
+    /// happened on should be destroyed; the process is unharmed.
+    Panic = 8,
+}
+
+/// A failed call: its status and the text for `pneuctl_last_error_message`.
+#[derive(Debug)]
+pub(crate) struct Failure {
+    pub(crate) status: PneuctlStatus,
+    pub(crate) message: String,
+}
+
+impl Failure {
+    pub(crate) fn new(status: PneuctlStatus, message: impl Into<String>) -> Self {
+        Self { status, message: message.into() }
+    }
+
+    /// A required pointer `name` was NULL or misaligned.
+    pub(crate) fn null(name: &str) -> Self {
+        Self::new(
+            PneuctlStatus::NullPointer,
+            format!("argument {name} is NULL (or misaligned): it must point to a value"),
+        )
+    }
+}
+
+impl From<CoreError> for Failure {
+    fn from(e: CoreError) -> Self {
+        let status = match &e {
+            CoreError::InvalidParameter { .. } | CoreError::UnknownParameter { .. } => PneuctlStatus::InvalidParameter,
+            CoreError::Infeasible(_) => PneuctlStatus::Infeasible,
+            CoreError::BadSnapshot { .. } => PneuctlStatus::BadSnapshot,
+            _ => PneuctlStatus::InvalidArgument,
+        };
+        Self { status, message: e.to_string() }
+    }
+}
+
+/// The result of a body of an entry.
+pub(crate) type Outcome = Result<(), Failure>;
+
+thread_local! {
+    /// The text of this thread's last failure (empty before any).
+    static LAST_ERROR: RefCell<CString> = RefCell::new(CString::default());
+}
+
+fn set_last_error(message: &str) {
+    // An interior NUL would cut the C string short: it becomes a space.
+    let text = CString::new(message.replace('\0', " ")).unwrap_or_default();
+    LAST_ERROR.with(|e| *e.borrow_mut() = text);
+}
+
+/// Run the body of an entry: its `Err` and any panic become a status and
+/// the thread's error text; success leaves the text as it was (no
+/// allocation on the success path).
+pub(crate) fn guard(body: impl FnOnce() -> Outcome) -> PneuctlStatus {
+    match catch_unwind(AssertUnwindSafe(body)) {
+        Ok(Ok(())) => PneuctlStatus::Ok,
+        Ok(Err(f)) => {
+            set_last_error(&f.message);
+            f.status
+        }
+        Err(payload) => {
+            let what = payload
+                .downcast_ref::<&str>()
+                .map(ToString::to_string)
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "no message".to_string());
+            set_last_error(&format!("internal error in pneuctl (a bug: please report it): {what}"));
+            PneuctlStatus::Panic
+        }
+    }
+}
+
+/// The text of the calling thread's last failure, as Python's exception
+/// shows it (e.g. "argument lam = -1 is invalid: must be finite and within
+/// (0, 1e+06] 1/s"); "" before any. The pointer stays valid until the next
+/// failing call on the same thread; copy the text to keep it. Never NULL.
+#[no_mangle]
+pub extern "C" fn pneuctl_last_error_message() -> *const c_char {
+    // The CString lives in this thread's slot until the next failure
+    // replaces it: the pointer is valid until then, as documented.
+    LAST_ERROR.with(|e| e.borrow().as_ptr())
+}
+
+#[cfg(test)]
+mod tests {
+    use std::ffi::CStr;
+
+    use super::*;
+
+    fn last() -> String {
+        // SAFETY: pneuctl_last_error_message returns a valid NUL-terminated
+        // string owned by this thread, read before any other call.
+        unsafe { CStr::from_ptr(pneuctl_last_error_message()) }.to_string_lossy().into_owned()
+    }
+
+    #[test]
+    fn core_errors_map_to_statuses_and_keep_their_text() {
+        let e = CoreError::arg("lam", -1.0, "finite and within (0, 1e+06] 1/s");
+        let text = e.to_string();
+        assert_eq!(guard(|| Err(e.into())), PneuctlStatus::InvalidArgument);
+        assert_eq!(last(), text);
+        let p = CoreError::InvalidParameter { name: "mass", value: -1.0, bound: "> 0".into() };
+        assert_eq!(guard(|| Err(p.into())), PneuctlStatus::InvalidParameter);
+        assert_eq!(guard(|| Err(CoreError::Infeasible("no".into()).into())), PneuctlStatus::Infeasible);
+        assert_eq!(last(), "no");
+        // success leaves the text of the last failure
+        assert_eq!(guard(|| Ok(())), PneuctlStatus::Ok);
+        assert_eq!(last(), "no");
+    }
+
+    #[test]
+    fn a_panic_is_a_status_not_an_abort() {
+        let st = guard(|| panic!("boom {}", 7));
+        assert_eq!(st, PneuctlStatus::Panic);
+        assert!(last().contains("boom 7"), "{}", last());
+    }
+
+    #[test]
+    fn the_error_text_is_per_thread() {
+        let _ = guard(|| Err(Failure::new(PneuctlStatus::InvalidArgument, "here")));
+        let there = std::thread::spawn(last).join().unwrap();
+        assert_eq!(there, "");
+        assert_eq!(last(), "here");
+    }
+
+    #[test]
+    fn interior_nul_does_not_cut_the_text() {
+        let _ = guard(|| Err(Failure::new(PneuctlStatus::InvalidArgument, "a\0b")));
+        assert_eq!(last(), "a b");
+    }
+}
