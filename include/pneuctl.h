@@ -319,8 +319,9 @@ uint32_t pneuctl_snapshot_version(void);
 /**
  * The text of the calling thread's last failure, as Python's exception
  * shows it (e.g. "argument lam = -1 is invalid: must be finite and within
- * (0, 1e+06] 1/s"); "" before any. The pointer stays valid until the next
- * failing call on the same thread; copy the text to keep it. Never NULL.
+ * (0, 1e+06] 1/s"); "" before any. Never NULL; the pointer is the
+ * thread's own buffer, valid for the thread's life: the next failing call
+ * on the thread overwrites the text (copy it to keep it).
  */
 const char *pneuctl_last_error_message(void);
 

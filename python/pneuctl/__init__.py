@@ -42,6 +42,7 @@ from ._core import (
     valve_flow,
     wall_force,
 )
+from .native import get_cmake_dir, get_include, get_library_dir, get_pkgconfig_dir
 from .physics import force, mass_flow, stiffness
 from .sim import BatchResult, SimResult, simulate, simulate_batch
 from .sweep import SweepResult, sweep
@@ -85,6 +86,10 @@ __all__ = [
     "flow_bounds",
     "force",
     "force_range",
+    "get_cmake_dir",
+    "get_include",
+    "get_library_dir",
+    "get_pkgconfig_dir",
     "mass_flow",
     "simd_paths",
     "simulate",

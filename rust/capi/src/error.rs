@@ -2,7 +2,7 @@
 //! runs under (`catch_unwind`: no panic reaches C).
 
 use std::cell::RefCell;
-use std::ffi::{c_char, CString};
+use std::ffi::c_char;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
 use pneuctl_core::CoreError;
@@ -75,15 +75,35 @@ impl From<CoreError> for Failure {
 /// The result of a body of an entry.
 pub(crate) type Outcome = Result<(), Failure>;
 
+/// Bytes of the thread's error text buffer (a longer text is cut at a
+/// character boundary; the longest message of the core, the list of known
+/// parameter names, is under 600 bytes).
+const ERROR_CAPACITY: usize = 4096;
+
 thread_local! {
-    /// The text of this thread's last failure (empty before any).
-    static LAST_ERROR: RefCell<CString> = RefCell::new(CString::default());
+    /// The text of this thread's last failure, NUL-terminated (empty
+    /// before any). A fixed buffer: the pointer `pneuctl_last_error_message`
+    /// returns stays valid for the thread's life, whatever the order in
+    /// which a C caller evaluates it and the failing call.
+    static LAST_ERROR: RefCell<[u8; ERROR_CAPACITY]> = const { RefCell::new([0; ERROR_CAPACITY]) };
 }
 
 fn set_last_error(message: &str) {
-    // An interior NUL would cut the C string short: it becomes a space.
-    let text = CString::new(message.replace('\0', " ")).unwrap_or_default();
-    LAST_ERROR.with(|e| *e.borrow_mut() = text);
+    let mut n = message.len().min(ERROR_CAPACITY - 1);
+    while !message.is_char_boundary(n) {
+        n -= 1;
+    }
+    LAST_ERROR.with(|e| {
+        let mut buf = e.borrow_mut();
+        buf[..n].copy_from_slice(&message.as_bytes()[..n]);
+        // An interior NUL would cut the C string short: it becomes a space.
+        for b in &mut buf[..n] {
+            if *b == 0 {
+                *b = b' ';
+            }
+        }
+        buf[n] = 0;
+    });
 }
 
 /// Run the body of an entry: its `Err` and any panic become a status and
@@ -110,13 +130,13 @@ pub(crate) fn guard(body: impl FnOnce() -> Outcome) -> PneuctlStatus {
 
 /// The text of the calling thread's last failure, as Python's exception
 /// shows it (e.g. "argument lam = -1 is invalid: must be finite and within
-/// (0, 1e+06] 1/s"); "" before any. The pointer stays valid until the next
-/// failing call on the same thread; copy the text to keep it. Never NULL.
+/// (0, 1e+06] 1/s"); "" before any. Never NULL; the pointer is the
+/// thread's own buffer, valid for the thread's life: the next failing call
+/// on the thread overwrites the text (copy it to keep it).
 #[no_mangle]
 pub extern "C" fn pneuctl_last_error_message() -> *const c_char {
-    // The CString lives in this thread's slot until the next failure
-    // replaces it: the pointer is valid until then, as documented.
-    LAST_ERROR.with(|e| e.borrow().as_ptr())
+    // The buffer lives in this thread's slot for the thread's life.
+    LAST_ERROR.with(|e| e.borrow().as_ptr().cast::<c_char>())
 }
 
 #[cfg(test)]
@@ -159,6 +179,16 @@ mod tests {
         let there = std::thread::spawn(last).join().unwrap();
         assert_eq!(there, "");
         assert_eq!(last(), "here");
+    }
+
+    #[test]
+    fn the_pointer_stays_valid_and_long_texts_are_cut_at_a_character() {
+        let before = pneuctl_last_error_message();
+        let long = "é".repeat(ERROR_CAPACITY);
+        let _ = guard(|| Err(Failure::new(PneuctlStatus::InvalidArgument, long.clone())));
+        assert_eq!(pneuctl_last_error_message(), before);
+        let text = last();
+        assert!(text.len() < ERROR_CAPACITY && long.starts_with(&text) && text.len() > ERROR_CAPACITY - 3);
     }
 
     #[test]
