@@ -188,3 +188,19 @@ def test_the_package_dirs_hold_what_they_say() -> None:
     assert (lib / "libpneuctl.so").is_file() and (lib / "libpneuctl.a").is_file()
     assert (Path(pneuctl.get_cmake_dir()) / "pneuctlConfig.cmake").is_file()
     assert (Path(pneuctl.get_pkgconfig_dir()) / "pneuctl.pc").is_file()
+
+
+def test_the_cpp_ros2_control_shaped_example_builds_with_cmake_and_matches(loop: Path, tmp_path: Path) -> None:
+    """examples/cpp (the RAII wrapper, an update() in ros2_control's shape), configured with
+    find_package(pneuctl CONFIG) from pneuctl.get_cmake_dir(): its trace is loop.c's, shared and static."""
+    cmake = shutil.which("cmake")
+    if cmake is None or shutil.which("c++") is None:
+        pytest.skip("no cmake or no C++ compiler on PATH (pip install cmake)")
+    build = tmp_path / "build"
+    prefix = f"-DCMAKE_PREFIX_PATH={pneuctl.get_cmake_dir()}"
+    subprocess.run([cmake, "-S", str(EXAMPLES / "cpp"), "-B", str(build), prefix], check=True, capture_output=True,
+                   text=True)
+    subprocess.run([cmake, "--build", str(build)], check=True, capture_output=True, text=True)
+    want = c_trace(loop, tmp_path, 0.5)
+    for exe in ("update_loop", "update_loop_static"):
+        assert_bitwise(c_trace(build / exe, tmp_path, 0.5), want)
