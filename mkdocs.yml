@@ -27,6 +27,7 @@ nav:
   - "Objects are data": data.md
   - "Interoperability: gymnasium, python-control": interop.md
   - Sweeps on any executor: sweep.md
+  - Deploying the controller: deploy.md
   - Benchmarks: benchmarks.md
   - API reference: api.md
 
