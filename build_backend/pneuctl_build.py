@@ -30,15 +30,25 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover (the build-system requires tomli there)
     import tomli as tomllib
 
-import maturin
-from maturin import (  # noqa: F401  (the hooks this backend passes through unchanged)
-    build_sdist,
-    get_requires_for_build_editable,
-    get_requires_for_build_sdist,
-    get_requires_for_build_wheel,
-    prepare_metadata_for_build_editable,
-    prepare_metadata_for_build_wheel,
-)
+# maturin's hooks that this backend passes through unchanged (PEP 562: looked
+# up when a frontend asks, so that the script mode needs no maturin).
+_PASSED = frozenset({
+    "build_sdist",
+    "get_requires_for_build_editable",
+    "get_requires_for_build_sdist",
+    "get_requires_for_build_wheel",
+    "prepare_metadata_for_build_editable",
+    "prepare_metadata_for_build_wheel",
+})
+
+
+def __getattr__(name: str) -> Any:
+    if name in _PASSED:
+        import maturin
+
+        return getattr(maturin, name)
+    raise AttributeError(name)
+
 
 ROOT = Path(__file__).resolve().parent.parent
 STAGE = ROOT / "python" / "pneuctl" / "_capi"
@@ -158,6 +168,8 @@ def stage(lib_dir: Path, dest: Path = STAGE) -> Path:
 
 
 def _prepare(config_settings: Mapping[str, Any] | None) -> None:
+    import maturin
+
     profile, target_dir = _profile_and_target_dir(maturin.get_maturin_pep517_args(config_settings))
     stage(build(profile, target_dir))
 
@@ -165,6 +177,8 @@ def _prepare(config_settings: Mapping[str, Any] | None) -> None:
 def build_wheel(wheel_directory: str, config_settings: Mapping[str, Any] | None = None,
                 metadata_directory: str | None = None) -> str:
     """PEP 517: the C library staged, then maturin's wheel."""
+    import maturin
+
     _prepare(config_settings)
     return str(maturin.build_wheel(wheel_directory, config_settings, metadata_directory))
 
@@ -172,6 +186,8 @@ def build_wheel(wheel_directory: str, config_settings: Mapping[str, Any] | None 
 def build_editable(wheel_directory: str, config_settings: Mapping[str, Any] | None = None,
                    metadata_directory: str | None = None) -> str:
     """PEP 660: the C library staged in the source tree, then maturin's editable wheel."""
+    import maturin
+
     _prepare(config_settings)
     return str(maturin.build_editable(wheel_directory, config_settings, metadata_directory))
 
