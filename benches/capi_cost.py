@@ -6,7 +6,7 @@ programs alternate ``--rounds`` times and each one's best round counts.
 Both print a check of their results; the run fails unless the checks are
 equal (the same work, bit for bit). Goal: the C ABI within 1.1x.
 
-    python benches/capi_cost.py [--rounds 5] [--smc-rounds 50] [--plant-steps 200000]
+    python benches/capi_cost.py [--rounds 25] [--smc-rounds 10] [--plant-steps 40000]
 """
 
 from __future__ import annotations
@@ -35,16 +35,18 @@ def cpu() -> str:
     return f"{info.get('model name', '?')} (family {info.get('cpu family', '?')}, model {info.get('model', '?')})"
 
 
-def parse(line: str) -> tuple[float, float, str]:
+def parse(line: str) -> tuple[float, float, str, float]:
+    """(controller ns, plant ns, check, the Rust program's ns through the extern "C" entry or nan)."""
     f = line.split()
-    return float(f[1]), float(f[3]), " ".join(f[5:7])
+    return float(f[1]), float(f[3]), " ".join(f[5:7]), float(f[8]) if len(f) > 8 else float("nan")
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--rounds", type=int, default=5)
-    ap.add_argument("--smc-rounds", type=int, default=50)
-    ap.add_argument("--plant-steps", type=int, default=200_000)
+    # Many short rounds, the best of each: on a shared machine the quiet moments decide.
+    ap.add_argument("--rounds", type=int, default=25)
+    ap.add_argument("--smc-rounds", type=int, default=10)
+    ap.add_argument("--plant-steps", type=int, default=40_000)
     ap.add_argument("--out", type=Path, default=ROOT / "target" / "capi-bench")
     a = ap.parse_args(argv)
     a.out.mkdir(parents=True, exist_ok=True)
@@ -60,12 +62,14 @@ def main(argv: list[str] | None = None) -> int:
     rust_exe = ROOT / "target" / "release" / "examples" / "direct_step"
     args = [str(a.smc_rounds), str(a.plant_steps)]
     best = {"C ABI": [float("inf")] * 2, "Rust direct": [float("inf")] * 2}
+    abi_from_rust = float("inf")
     checks = set()
     for _ in range(a.rounds):
         for name, exe in (("C ABI", c_exe), ("Rust direct", rust_exe)):
-            smc, plant, check = parse(subprocess.run([str(exe), *args], check=True, capture_output=True,
-                                                     text=True).stdout)
+            smc, plant, check, abi = parse(subprocess.run([str(exe), *args], check=True, capture_output=True,
+                                                          text=True).stdout)
             best[name] = [min(best[name][0], smc), min(best[name][1], plant)]
+            abi_from_rust = min(abi_from_rust, abi) if abi == abi else abi_from_rust
             checks.add(check)
     if len(checks) != 1:
         sys.exit(f"capi_cost: the two programs' results differ: {sorted(checks)}")
@@ -77,6 +81,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"| controller step (pneuctl_smc_step) | {c_smc:.1f} ns | {r_smc:.1f} ns | {c_smc / r_smc:.3f} |")
     print(f"| plant step, 1 RK4 step (pneuctl_plant_step) | {c_plant:.1f} ns | {r_plant:.1f} ns | "
           f"{c_plant / r_plant:.3f} |")
+    print(f"pneuctl_smc_step called from Rust in the direct program's process: {abi_from_rust:.1f} ns "
+          f"(the entry's own cost against {r_smc:.1f} ns direct: {abi_from_rust / r_smc:.3f})")
     print(f"results equal bit for bit (check {checks.pop()})")
     return 0
 

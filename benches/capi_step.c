@@ -8,6 +8,7 @@
  * RK4 step a call, valves alternating every 500 steps. Prints
  * "smc_ns <ns per call> plant_ns <ns per call> check <sum of areas> <x>"
  * (the checks equal the Rust program's: the same work, bit for bit). */
+#define _POSIX_C_SOURCE 199309L /* clock_gettime under -std=c11 */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>

@@ -47,13 +47,42 @@ fn main() {
         }
     }
     let smc_ns = t0.elapsed().as_secs_f64() / (rounds * N) as f64 * 1e9;
+    // The same calls through the extern "C" entry, from Rust: the wrapper's own cost, in this process.
+    let abi_ns = abi_smc(&m, &dem, rounds);
     let t1 = Instant::now();
     for i in 0..plant_steps {
         let a = if (i / 500) % 2 == 0 { 2e-7 } else { -2e-7 };
         plant.step(&Input { area_a: a, area_b: -a, f_ext: 0.0 }, 1).expect("a bounded run");
     }
     let plant_ns = t1.elapsed().as_secs_f64() / plant_steps as f64 * 1e9;
-    println!("smc_ns {smc_ns:.2} plant_ns {plant_ns:.2} check {} {}", hex(check), hex(plant.state().x));
+    println!(
+        "smc_ns {smc_ns:.2} plant_ns {plant_ns:.2} check {} {} abi_smc_ns {abi_ns:.2}",
+        hex(check),
+        hex(plant.state().x)
+    );
+}
+
+/// ns per `pneuctl_smc_step` called from Rust on the inputs `m`, `dem`.
+fn abi_smc(m: &[State], dem: &[[f64; 4]], rounds: usize) -> f64 {
+    use std::ptr::{null, null_mut};
+    let (mut p, mut h) = (null_mut(), null_mut());
+    let mut area = [0.0; 2];
+    // SAFETY: valid pointers, as a C caller passes them; the handles are destroyed once.
+    unsafe {
+        pneuctl::pneuctl_params_new(null(), null(), 0, null_mut(), 0, &raw mut p);
+        pneuctl::pneuctl_smc_new(p, null(), null(), 0, null_mut(), 0, &raw mut h);
+        let t = Instant::now();
+        for _ in 0..rounds {
+            for (s, d) in m.iter().zip(dem) {
+                let st = pneuctl::PneuctlState { x: s.x, v: s.v, p_a: s.p_a, p_b: s.p_b };
+                pneuctl::pneuctl_smc_step(h, &raw const st, d[0], d[1], d[2], d[3], area.as_mut_ptr());
+            }
+        }
+        let ns = t.elapsed().as_secs_f64() / (rounds * m.len()) as f64 * 1e9;
+        pneuctl::pneuctl_smc_destroy(h);
+        pneuctl::pneuctl_params_destroy(p);
+        ns
+    }
 }
 
 /// `v` as C's `%a` prints it (normal numbers; 0 as "0x0p+0").
