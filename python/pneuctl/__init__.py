@@ -46,6 +46,7 @@ from .errors import (
     PneuctlWarning,
 )
 from .log import Log
+from .native import get_cmake_dir, get_include, get_library_dir, get_pkgconfig_dir
 from .physics import force, mass_flow, stiffness
 from .sim import BatchResult, SimResult, simulate, simulate_batch
 from .sweep import SweepResult, sweep
@@ -90,6 +91,10 @@ __all__ = [
     "flow_bounds",
     "force",
     "force_range",
+    "get_cmake_dir",
+    "get_include",
+    "get_library_dir",
+    "get_pkgconfig_dir",
     "mass_flow",
     "rt",
     "simd_paths",
