@@ -24,7 +24,7 @@ fn check_pressure(name: &str, v: f64) -> Result<f64, Failure> {
             PneuctlStatus::InvalidArgument,
             format!(
                 "argument {name} = {} is invalid: must be finite and within (0, 1e+10] Pa (absolute)",
-                pneuctl_core::error::g(v)
+                pneuctl_core::error::fmt_g(v)
             ),
         ))
     }
