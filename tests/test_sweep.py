@@ -646,6 +646,23 @@ def test_per_run_fidelity_through_chunks() -> None:
     np.testing.assert_array_equal(s.final_state, b.final_state)
 
 
+@pytest.mark.parametrize("fidelity_first", [False, True])
+def test_chunks_with_and_without_fidelity_runs_keep_every_trace_column(fidelity_first: bool) -> None:
+    # A chunk of the paper's plant alone records no T_a, T_b, z, k_true; one batch over every run records them
+    # for each run (its plant's T, z = 0, k_true = k): the sweep's trace is that batch's, whichever chunk comes
+    # first (a KeyError 't_a' once), with a per-run plant temperature too.
+    c = pc.SlidingModeController(P)
+    full = pc.Fidelity.full_plant(P)
+    fid = [full, full, None, None] if fidelity_first else [None, None, full, full]
+    kw = {"duration": 0.05, "x_ref": pc.Reference.sine(0.02, 1.0), "k_ref": 6000.0, "fidelity": fid,
+          "plant": {"temperature": np.array([300.0, 310.0, 280.0, 293.15])}}
+    b = pc.simulate_batch(P, c, **kw)
+    s = pc.sweep(P, c, chunk_size=2, progress=False, **kw)
+    assert set(s.arrays) == set(b.arrays)
+    for k, v in b.arrays.items():
+        np.testing.assert_array_equal(s.arrays[k], v, err_msg=k)
+
+
 def test_to_xarray_names_and_units_everything() -> None:
     """Every variable and coordinate has units and a long_name (plots label their axes with them);
     override coordinates have plain names (attribute access, keyword sel), the column in 'path'."""

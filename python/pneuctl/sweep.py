@@ -360,6 +360,41 @@ def _true_stiffness_everywhere(dst: dict[str, np.ndarray] | None, src: Mapping[s
     return dst, src
 
 
+#: A fidelity run's extra trace columns. A batch has them for every run when any run has a fidelity; a run of
+#: the paper's plant there records its plant's temperature T as T_a and T_b, no bristle state (z = 0) and the
+#: Eq. (18) stiffness as the true one (k_true = k, bitwise).
+_EXTENDED_TRACE = ("t_a", "t_b", "z", "k_true")
+
+
+def _paper_plant_columns(arrays: Mapping[str, np.ndarray], temperature: np.ndarray) -> dict[str, np.ndarray]:
+    """The extended columns of runs of the paper's plant, as one batch over every run would record them."""
+    k = np.asarray(arrays["k"])
+    t = np.broadcast_to(np.asarray(temperature, dtype=np.float64)[:, None], k.shape).copy()
+    return {"t_a": t, "t_b": t.copy(), "z": np.zeros_like(k), "k_true": k.copy()}
+
+
+def _extended_everywhere(dst: dict[str, np.ndarray] | None, src: Mapping[str, np.ndarray],
+                         temperature: np.ndarray, a: int, b: int,
+                         ) -> tuple[dict[str, np.ndarray] | None, Mapping[str, np.ndarray]]:
+    """The kept traces and a chunk's with the same columns when only some chunks have fidelity runs
+    (``temperature``: every run's plant T, K, filled up to run ``b``; the chunk is runs a..b-1)."""
+    if dst is None:
+        return dst, src
+    has_src, has_dst = set(_EXTENDED_TRACE) <= set(src), set(_EXTENDED_TRACE) <= set(dst)
+    if has_src and not has_dst:
+        dst = dst | _paper_plant_columns(dst, temperature)
+    elif has_dst and not has_src:
+        src = {**src, **_paper_plant_columns(src, temperature[a:b])}
+    return dst, src
+
+
+def _run_temperatures(params: ActuatorParams, kwargs: Mapping[str, Any], n: int) -> np.ndarray:
+    """Each run's plant temperature T, K: a per-run ``plant`` override's, else the sweep's parameters'."""
+    plant = kwargs.get("plant")
+    t = plant.get("temperature", params.temperature) if isinstance(plant, Mapping) else params.temperature
+    return np.broadcast_to(np.asarray(t, dtype=np.float64), (n,)).copy()
+
+
 # ------------------------------------------------------------------------------------------------ seeds, chunks
 
 def integer_argument(v: Any, name: str, lo: int, hi: int) -> int:
@@ -707,6 +742,7 @@ def _run_chunk_now(task: _Task) -> dict[str, Any]:
         out["seeds"] = kw["seeds"]
     if task.reduce == "trace":
         out["arrays"] = b.arrays
+        out["temperature"] = _run_temperatures(task.params, kw, len(b))
     elif task.reduce == "metrics":
         out["metrics"] = batch_metrics(b)
     elif callable(task.reduce):
@@ -727,6 +763,7 @@ class _Collector:
         self.metrics: dict[str, np.ndarray] | None = None
         self.value: Any = None
         self.seeds: np.ndarray | None = None
+        self.temperature = np.zeros(n)
         self.dt = float("nan")
         self.seconds: dict[int, float] = {}
 
@@ -742,7 +779,9 @@ class _Collector:
                 self.seeds = np.zeros(self.n, dtype=np.uint64)
             self.seeds[a:b] = np.asarray(part["seeds"], dtype=np.uint64)
         if "arrays" in part:
-            self.arrays = _fill(self.arrays, part["arrays"], a, b, self.n)
+            self.temperature[a:b] = part["temperature"]
+            self.arrays = _fill(*_extended_everywhere(self.arrays, part["arrays"], self.temperature, a, b),
+                                a, b, self.n)
         if "metrics" in part:
             self.metrics = _fill(*_true_stiffness_everywhere(self.metrics, part["metrics"]), a, b, self.n)
         if "value" in part:
