@@ -11,6 +11,7 @@ Every object copies and pickles with its whole state; every long call stops
 on Ctrl-C; bad input raises a subclass of :class:`PneuctlError`.
 """
 
+from . import rt
 from ._core import (
     ActuatorParams,
     ContactForceLaw,
@@ -44,6 +45,7 @@ from .errors import (
     PneuctlTypeError,
     PneuctlWarning,
 )
+from .log import Log
 from .physics import force, mass_flow, stiffness
 from .sim import BatchResult, SimResult, simulate, simulate_batch
 from .sweep import SweepResult, sweep
@@ -70,6 +72,7 @@ __all__ = [
     "InUseError",
     "InfeasibleError",
     "InputError",
+    "Log",
     "ParameterError",
     "Plant",
     "PneuctlError",
@@ -88,6 +91,7 @@ __all__ = [
     "force",
     "force_range",
     "mass_flow",
+    "rt",
     "simd_paths",
     "simulate",
     "simulate_batch",
