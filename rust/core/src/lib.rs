@@ -17,6 +17,7 @@
 #![warn(missing_docs)]
 
 pub mod batch;
+pub mod chambers;
 pub mod control;
 pub mod error;
 pub mod fidelity;
@@ -27,6 +28,7 @@ pub mod params;
 pub mod plant;
 pub mod pool;
 pub mod reference;
+pub mod replay;
 pub mod sensors;
 pub mod sim;
 pub mod snapshot;
