@@ -9,11 +9,13 @@
 
 use pyo3::prelude::*;
 
+mod chambers;
 mod contact;
 mod control;
 mod convert;
 mod errors;
 mod fidelity;
+mod fit;
 mod functions;
 mod params;
 mod persist;
@@ -65,6 +67,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<rt::PyPacer>()?;
     m.add_function(wrap_pyfunction!(vecenv::_restore_env_batch, m)?)?;
     m.add_function(wrap_pyfunction!(sim::simd_paths, m)?)?;
+    m.add_class::<chambers::PyChambers>()?;
+    m.add_function(wrap_pyfunction!(fit::_replay, m)?)?;
     m.add("DEFAULT_K", control::DEFAULT_K)?;
     m.add("DEFAULT_PHI", control::DEFAULT_PHI)?;
     m.add("MAX_STEPS", pneuctl_core::plant::MAX_STEPS)?;

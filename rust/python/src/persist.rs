@@ -142,6 +142,7 @@ pub fn _restore(py: Python<'_>, name: &str, data: &Bound<'_, PyAny>) -> PyResult
         "Sensors" => restore_as::<PySensors>(py, bytes),
         "Fidelity" => restore_as::<crate::fidelity::PyFidelity>(py, bytes),
         "FidelityPlant" => restore_as::<crate::fidelity::PyFidelityPlant>(py, bytes),
+        "Chambers" => restore_as::<crate::chambers::PyChambers>(py, bytes),
         other => Err(input_error(format!("cannot restore {other:?}: not a pneuctl class this version knows"))),
     }
 }
