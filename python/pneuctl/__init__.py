@@ -11,9 +11,10 @@ Every object copies and pickles with its whole state; every long call stops
 on Ctrl-C; bad input raises a subclass of :class:`PneuctlError`.
 """
 
-from . import rt
+from . import experiments, rt
 from ._core import (
     ActuatorParams,
+    Chambers,
     ContactForceLaw,
     EnvBatch,
     Fidelity,
@@ -45,6 +46,7 @@ from .errors import (
     PneuctlTypeError,
     PneuctlWarning,
 )
+from .fit import FitResult, fit
 from .log import Log
 from .physics import force, mass_flow, stiffness
 from .sim import BatchResult, SimResult, simulate, simulate_batch
@@ -63,10 +65,12 @@ del _name
 __all__ = [
     "ActuatorParams",
     "BatchResult",
+    "Chambers",
     "ContactForceLaw",
     "EnvBatch",
     "Fidelity",
     "FidelityPlant",
+    "FitResult",
     "FourWayForceController",
     "ImpedanceLaw",
     "InUseError",
@@ -87,6 +91,8 @@ __all__ = [
     "__version__",
     "control_matrices",
     "derivative",
+    "experiments",
+    "fit",
     "flow_bounds",
     "force",
     "force_range",

@@ -1770,3 +1770,80 @@ class _Pacer:
         """Whether a run is under way."""
     def __reduce__(self) -> Any:
         """Refused: a pacer cannot be pickled or copied."""
+
+# ---- Chambers and the fit's replays (rust/python/src/chambers.rs, fit.rs)
+@final
+class Chambers:
+    """The two chambers of the cylinder with their valves."""
+    def __new__(
+        cls,
+        params: ActuatorParams,
+        p_a: float,
+        p_b: float,
+        dt: float = 1e-4,
+        valve_time_constant: float | None = None,
+    ) -> Self: ...
+    def step(
+        self,
+        x: float,
+        v: float,
+        area_a: float,
+        area_b: float,
+        n: int = 1,
+        x_end: float | None = None,
+        v_end: float | None = None,
+    ) -> float:
+        """Advance ``n`` RK4 steps."""
+    def derivative(self, x: float, v: float, area_a: float, area_b: float) -> tuple[float, float]:
+        """The pressure rates."""
+    @property
+    def pressures(self) -> tuple[float, float]:
+        """Chamber pressures."""
+    @pressures.setter
+    def pressures(self, value: tuple[float, float]) -> None: ...
+    @property
+    def force(self) -> float:
+        """Piston force."""
+    @property
+    def valve_area(self) -> tuple[float, float]:
+        """Actual valve areas."""
+    @valve_area.setter
+    def valve_area(self, value: tuple[float, float]) -> None: ...
+    @property
+    def valve_time_constant(self) -> float | None:
+        """Valve spool time constant."""
+    @valve_time_constant.setter
+    def valve_time_constant(self, value: float | None) -> None: ...
+    @property
+    def t(self) -> float:
+        """The clock, s."""
+    @property
+    def dt(self) -> float:
+        """RK4 step, s."""
+    @property
+    def params(self) -> ActuatorParams:
+        """The parameters."""
+    def __reduce__(self) -> _Reduce:
+        """Pickle support: the object's whole state, versioned."""
+    def __copy__(self) -> Chambers:
+        """A copy with the same whole state."""
+    def __deepcopy__(self, memo: object, /) -> Chambers:
+        """A copy with the same whole state (nothing mutable is shared)."""
+
+def _replay(
+    params: list[ActuatorParams],
+    taus: list[float | None],
+    dt: float,
+    area_a: NDArray[np.float64],
+    area_b: NDArray[np.float64],
+    x: NDArray[np.float64],
+    v: NDArray[np.float64],
+    p_a: NDArray[np.float64],
+    p_b: NDArray[np.float64],
+    f_ext: NDArray[np.float64] | None,
+    method: str,
+    substeps: int,
+    window: int,
+    threads: int,
+) -> tuple[NDArray[np.float64], list[bool]]:
+    """Replay a uniformly sampled log under each parameter set of a batch."""
