@@ -36,7 +36,7 @@ def test_driven_by_a_plants_motion_it_follows_its_pressures():
         c.step(a[0], a[1], u, -u, x_end=b[0], v_end=b[1])
         assert abs(b[0]) < p.stroke / 2
         assert c.valve_area == plant.valve_area  # the same lag, bitwise
-        worst = max(worst, max(abs(q - r) / r for q, r in zip(c.pressures, b[2:])))
+        worst = max(worst, max(abs(q - r) / r for q, r in zip(c.pressures, b[2:], strict=True)))
     # RK4 with x, v linear over the step vs the coupled RK4: the order of the step, not bitwise
     assert 0.0 < worst < 1e-6
 
@@ -49,7 +49,7 @@ def test_past_the_stroke_is_clamped_beyond_the_cylinder_refused():
     assert c.derivative(-h - 1e-4, -0.3, 0.0, 0.0) == c.derivative(-h, 0.0, 0.0, 0.0)
     # moving back in from past the stop keeps its speed
     assert c.derivative(h + 1e-4, -0.3, 0.0, 0.0) == c.derivative(h, -0.3, 0.0, 0.0)
-    with pytest.raises(InputError, match="x.*stroke/2 \\+ dead_length"):
+    with pytest.raises(InputError, match=r"x.*stroke/2 \+ dead_length"):
         c.derivative(h + p.dead_length, 0.0, 0.0, 0.0)
     with pytest.raises(InputError, match="area_a"):
         c.step(0.0, 0.0, 1.0, 0.0)

@@ -2,6 +2,7 @@
 the unidentifiable warning, bad logs, the result's round trip."""
 
 import json
+import re
 import warnings
 
 import numpy as np
@@ -73,17 +74,17 @@ def test_bad_logs_are_refused_naming_column_and_row():
     lg = bench_log(0, duration=1.0)
     cols = lg.arrays()
     short = Log(**{k: v[:5] for k, v in cols.items()})
-    with pytest.raises(InputError, match="column 't': row 4.*slowest time constant"):
+    with pytest.raises(InputError, match=r"column 't': row 4.*slowest time constant"):
         pneuctl.fit(short, ActuatorParams(**TRUTH))
     t = cols["t"].copy()
     t[10:] += 1e-4
-    with pytest.raises(InputError, match="column 't'.*unevenly sampled"):
+    with pytest.raises(InputError, match=r"column 't'.*unevenly sampled"):
         pneuctl.fit(Log(**{**cols, "t": t}), ActuatorParams(**TRUTH))
     bad = cols["p_a"].copy()
     bad[17] = np.nan
     with pytest.raises(InputError, match="column 'p_a': row 17"):
         Log(**{**cols, "p_a": bad})
-    with pytest.raises(InputError, match="free.*'mass_flow'"):
+    with pytest.raises(InputError, match=r"free.*'mass_flow'"):
         pneuctl.fit(lg, free=("mass_flow",))
     with pytest.raises(InputError, match="method"):
         pneuctl.fit(lg, method="magic")
@@ -115,3 +116,19 @@ def test_experiments_stay_inside_the_stroke():
     st = experiments.stop_steps(p)
     assert st.coverage["x"][0] > h - 1e-4  # against the stop throughout
     assert st.coverage["p_b"][1] - st.coverage["p_b"][0] > 3e5
+
+
+def test_the_fit_command_writes_findings_first(tmp_path):
+    from pneuctl.cli import main
+
+    path = tmp_path / "log.csv"
+    bench_log(1, duration=1.5).to_csv(path)
+    out = tmp_path / "out"
+    assert main(["fit", str(path), "--free", "discharge_coeff", "valve_time_constant", "--out", str(out)]) == 0
+    md = (out / "fit.md").read_text()
+    assert md.index("## Findings") < md.index("## Details")
+    assert re.search(r"- discharge_coeff = [0-9.e-]+ ± [0-9.e-]+ \(95 %: \[", md), md
+    d = json.loads((out / "fit.json").read_text())
+    assert d["free"] == ["discharge_coeff", "valve_time_constant"]
+    assert (out / "fit.png").stat().st_size > 0
+    assert main(["fit", str(tmp_path / "missing.csv"), "--out", str(out)]) != 0

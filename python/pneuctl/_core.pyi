@@ -26,6 +26,7 @@ __all__ = [
     "MAX_SUBSTEPS",
     "MAX_THREADS",
     "ActuatorParams",
+    "Chambers",
     "ContactForceLaw",
     "EnvBatch",
     "Fidelity",
@@ -48,6 +49,7 @@ __all__ = [
     "__version__",
     "_real",
     "_real_array",
+    "_replay",
     "_request_stop",
     "_restore",
     "_restore_env_batch",
@@ -1774,7 +1776,38 @@ class _Pacer:
 # ---- Chambers and the fit's replays (rust/python/src/chambers.rs, fit.rs)
 @final
 class Chambers:
-    """The two chambers of the cylinder with their valves."""
+    """The two chambers of the cylinder with their valves, without the piston:
+    state (p_a Pa, p_b Pa, the actual valve areas of the spool lag, a clock),
+    stepped with classical RK4 with the piston's position x (m) and velocity
+    v (m/s) given from outside, returning the piston force F of Eq. (1).
+
+    The pressure rates are Eq. (3) (polytropic, V_a = A_a (x_mid,a + x),
+    V_b = A_b (x_mid,b - x), Eqs. (9), (14)) with the valve flow (4): bitwise
+    the ``Plant``'s at the same (x, v, p_a, p_b) inside the stroke. Over one
+    ``step`` the motion is held (x, v constant) or, given ``x_end`` and
+    ``v_end``, linear in time from (x, v) to (x_end, v_end); each RK4 stage
+    takes the motion at its own time. So a step is not bitwise a coupled
+    plant step (whose stages move x with their own slopes): driven by a
+    plant's x, v samples the pressures agree to the order of the step.
+
+    Soft stops: a position past the stroke (|x| > stroke/2, an end stop
+    pressed) is clamped to it, x_c = clamp(x, -L/2, L/2), each chamber
+    keeping its dead volume; the velocity that would shrink a clamped
+    chamber further is taken as 0. A position outside the cylinder
+    (|x| >= stroke/2 + dead_length) is refused.
+
+    Args:
+        params (ActuatorParams): the physics.
+        dt (float): RK4 step, s, within [1e-9, 1] (default 1e-4).
+        p_a (float): initial chamber a pressure, Pa absolute.
+        p_b (float): initial chamber b pressure, Pa absolute.
+        valve_time_constant (float | None): valve spool lag τ, s (None: ideal).
+
+    ``copy.copy``, ``copy.deepcopy`` and pickle keep the whole state.
+
+    Raises:
+        InputError: dt, a pressure or the time constant out of range.
+    """
     def __new__(
         cls,
         params: ActuatorParams,
@@ -1793,25 +1826,53 @@ class Chambers:
         x_end: float | None = None,
         v_end: float | None = None,
     ) -> float:
-        """Advance ``n`` RK4 steps."""
+        """Advance ``n`` RK4 steps with the valve commands held and the piston
+        moving as given.
+
+        Args:
+            x (float): piston position at the start, m, inside the cylinder.
+            v (float): piston velocity at the start, m/s, |v| <= 100.
+            area_a (float): signed valve area commanded for chamber a, m^2,
+                in [-valve_area_max, valve_area_max].
+            area_b (float): the same for chamber b.
+            n (int): number of steps, 1 to 1e10 (default 1).
+            x_end (float | None): position at the end of the n steps, m
+                (None: x held).
+            v_end (float | None): velocity at the end, m/s (None: v held).
+
+        Returns:
+            float: the piston force F of Eq. (1) at the end, N.
+
+        Raises:
+            InputError: an argument out of range (named), or the
+                integration diverged (dt too long; the state kept).
+        """
     def derivative(self, x: float, v: float, area_a: float, area_b: float) -> tuple[float, float]:
-        """The pressure rates."""
+        """The pressure rates (dp_a/dt, dp_b/dt), Pa/s, Eq. (3), at the present
+        pressures with the piston at (x, v) (soft-stop rule applied) and the
+        valve areas taken as the actual areas.
+
+        Raises:
+            InputError: an argument out of range (named).
+        """
     @property
     def pressures(self) -> tuple[float, float]:
-        """Chamber pressures."""
+        """Chamber pressures (p_a, p_b), Pa absolute; settable."""
     @pressures.setter
     def pressures(self, value: tuple[float, float]) -> None: ...
     @property
     def force(self) -> float:
-        """Piston force."""
+        """Piston force F = p_a A_a - p_b A_b - p_atm A_r of Eq. (1), N."""
     @property
     def valve_area(self) -> tuple[float, float]:
-        """Actual valve areas."""
+        """Actual signed valve areas (a, b) after the last step, m^2; settable
+        (within ±valve_area_max).
+        """
     @valve_area.setter
     def valve_area(self, value: tuple[float, float]) -> None: ...
     @property
     def valve_time_constant(self) -> float | None:
-        """Valve spool time constant."""
+        """Valve spool time constant τ, s (None: ideal valves)."""
     @valve_time_constant.setter
     def valve_time_constant(self, value: float | None) -> None: ...
     @property
@@ -1846,4 +1907,26 @@ def _replay(
     window: int,
     threads: int,
 ) -> tuple[NDArray[np.float64], list[bool]]:
-    """Replay a uniformly sampled log under each parameter set of a batch."""
+    """Replay a uniformly sampled log under each parameter set of a batch.
+
+    The logged valve commands are held (zero-order hold) from each sample
+    to the next; ``method="plant"`` drives the whole plant from the commands,
+    ``method="chambers"`` the chambers with the logged x and v (linear between
+    samples) as input. Every ``window`` samples the replay restarts from the
+    logged state (multiple shooting), the actual valve areas carried on.
+
+    Args:
+        params (list[ActuatorParams]): the parameter sets.
+        taus (list[float | None]): valve time constant per set, s (None: ideal).
+        dt (float): the log's sample period, s.
+        area_a, area_b, x, v, p_a, p_b (array): the log's columns (SI units).
+        f_ext (array | None): external load opposing +x, N.
+        method (str): "plant" or "chambers".
+        substeps (int): RK4 steps per sample.
+        window (int): samples per shooting window, >= 2.
+        threads (int): threads to use, >= 1.
+
+    Returns:
+        tuple[numpy.ndarray, list[bool]]: (x, v, p_a, p_b) per set and sample,
+        shape (sets, samples, 4), and per set whether a window diverged.
+    """

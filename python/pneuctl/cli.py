@@ -234,6 +234,18 @@ def _bench_loop(a: argparse.Namespace) -> int:
     return 0
 
 
+def _fit(a: argparse.Namespace) -> int:
+    from .fit import fit, write_report
+    from .log import Log
+
+    if not Path(a.log).is_file():
+        raise _core.InputError(f"argument log: {a.log!r} is not a file")
+    res = fit(Log.load(a.log), free=tuple(a.free), method=a.method, window=a.window, multistart=a.multistart)
+    for path in write_report(res, a.out, plots=not a.no_plots):
+        print(path)
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     """The ``pneuctl`` argument parser (every option typed, with its bound)."""
     # The studies' own names and bounds, read when the parser is built (importing pneuctl.cli imports no study).
@@ -322,6 +334,26 @@ def parser() -> argparse.ArgumentParser:
     bl.add_argument("--quiet", action="store_true", help="print nothing (the files are written)")
     bl.set_defaults(func=_bench_loop, parser=bl)
     # ---- end bench-loop
+
+    # ---- fit: identification from a log (pneuctl.fit)
+    from .fit import FREE_BOUNDS
+
+    ft = sub.add_parser("fit", help="fit the model's parameters to a log (CSV or Parquet); write fit.md, fit.json "
+                                    "and the plots")
+    ft.add_argument("log", help="the log: a CSV or Parquet file as pneuctl.Log.load reads it")
+    ft.add_argument("--free", nargs="+", choices=sorted(FREE_BOUNDS),
+                    default=["discharge_coeff", "dead_length", "polytropic_n", "valve_time_constant"],
+                    help="the parameters to fit (default: discharge_coeff dead_length polytropic_n "
+                         "valve_time_constant)")
+    ft.add_argument("--method", choices=("chambers", "replay"), default="chambers",
+                    help="chambers: pressures from the logged motion (default); replay: the whole plant")
+    ft.add_argument("--window", type=real(0.0, 3600.0, lo_open=True, unit=" s"), default=None,
+                    help="shooting window of --method replay, s (default: the whole log)")
+    ft.add_argument("--multistart", type=integer(0, 100), default=0, help="extra random starts, 0 to 100")
+    out_option(ft)
+    ft.add_argument("--no-plots", action="store_true", help="skip the plots (no matplotlib needed)")
+    ft.set_defaults(func=_fit, parser=ft)
+    # ---- end fit
     return ap
 
 
@@ -337,7 +369,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         sub: argparse.ArgumentParser = args.parser
         if args.cmd == "demo":
             _check_demo(sub, args)
-        if args.cmd in ("reproduce", "contact", "bench-loop") and not args.no_plots:
+        if args.cmd in ("reproduce", "contact", "bench-loop", "fit") and not args.no_plots:
             _need_matplotlib(sub, f"pneuctl {args.cmd}")
         out = getattr(args, "out", None)
         if out is not None:

@@ -80,14 +80,14 @@ def _run(name: str, params: ActuatorParams, duration: float, rate: float, subste
     return Experiment(name, t, aa, ab, log, cov)
 
 
-def _pd(params: ActuatorParams, kp: float, kd: float) -> Callable[[float, float, float], tuple[float, float]]:
+def _pd(params: ActuatorParams, kp: float, kd: float) -> Callable[..., tuple[float, float]]:
     amax = params.valve_area_max
 
     def law(x_ref: float, x: float, v: float, extra: float = 0.0) -> tuple[float, float]:
         u = float(np.clip(kp * (x_ref - x) - kd * v + extra, -1.0, 1.0))
         return u * amax, -u * amax
 
-    return law  # type: ignore[return-value]
+    return law
 
 
 def chirp(params: ActuatorParams | None = None, *, duration: float = 10.0, rate: float = 1000.0,

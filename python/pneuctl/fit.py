@@ -111,7 +111,8 @@ class FitResult:
         from scipy.stats import norm
 
         z = float(norm.ppf(0.5 + level / 2.0))
-        return {n: (float(v - z * s), float(v + z * s)) for n, v, s in zip(self.free, self.values, self.stderr)}
+        return {n: (float(v - z * s), float(v + z * s))
+                for n, v, s in zip(self.free, self.values, self.stderr, strict=True)}
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-able data (``from_dict`` rebuilds the result)."""
@@ -172,7 +173,7 @@ class FitResult:
         fig, axes = plt.subplots(len(self.channels), 1, sharex=True, figsize=(8, 2.2 * len(self.channels)))
         axes = np.atleast_1d(axes)
         units = {"x": "m", "v": "m/s", "p_a": "Pa", "p_b": "Pa"}
-        for ax, c in zip(axes, self.channels):
+        for ax, c in zip(axes, self.channels, strict=True):
             ax.plot(self.t, self.measured[c], lw=0.8, label="measured")
             ax.plot(self.t, self.simulated[c], lw=0.8, label="simulated")
             ax.set_ylabel(f"{c} [{units[c]}]")
@@ -243,8 +244,9 @@ class _Problem:
         self.cols = {"x": 0, "v": 1, "p_a": 2, "p_b": 3}
         self.dts = [_check_log(lg, params0, tau0, method, i) for i, lg in enumerate(logs)]
         self.v = [_velocity(lg) for lg in logs]
-        self.windows = [len(lg) if window is None else max(2, round(window / dt)) for lg, dt in zip(logs, self.dts)]
-        meas = {c: np.concatenate([getattr(lg, c) if c != "v" else v for lg, v in zip(logs, self.v)])
+        self.windows = [len(lg) if window is None else max(2, round(window / dt))
+                        for lg, dt in zip(logs, self.dts, strict=True)]
+        meas = {c: np.concatenate([getattr(lg, c) if c != "v" else v for lg, v in zip(logs, self.v, strict=True)])
                 for c in self.channels}
         self.measured = meas
         if weights is None:
@@ -269,7 +271,7 @@ class _Problem:
 
     def model(self, z: F64) -> tuple[ActuatorParams, float | None]:
         theta = z * self.scale
-        ch = {n: float(v) for n, v in zip(self.free, theta) if n != "valve_time_constant"}
+        ch = {n: float(v) for n, v in zip(self.free, theta, strict=True) if n != "valve_time_constant"}
         tau = float(theta[self.free.index("valve_time_constant")]) if "valve_time_constant" in self.free \
             else self.tau0
         if "polytropic_n" in ch:
@@ -283,8 +285,8 @@ class _Problem:
         models = [self.model(z) for z in zs]
         ps = [m[0] for m in models]
         taus = [m[1] for m in models]
-        parts: list[list[F64]] = []
-        for lg, dt, v, win in zip(self.logs, self.dts, self.v, self.windows):
+        parts: list[F64] = []
+        for lg, dt, v, win in zip(self.logs, self.dts, self.v, self.windows, strict=True):
             out, _ = _core._replay(ps, taus, dt, lg.area_a, lg.area_b, lg.x, v, lg.p_a, lg.p_b, lg.f_env,
                                    self.method, self.substeps, win, self.threads)
             parts.append(out)
@@ -378,7 +380,7 @@ def fit(log: Log | Sequence[Log], params0: ActuatorParams | None = None, *,
     lo = np.array([bnd[n][0] for n in free_t]) / prob.scale
     hi = np.array([bnd[n][1] for n in free_t]) / prob.scale
     z0 = np.array([prob._get(p0, tau0, n) for n in free_t]) / prob.scale
-    for n, z, a, b in zip(free_t, z0, lo, hi):
+    for n, z, a, b in zip(free_t, z0, lo, hi, strict=True):
         if not a <= z <= b:
             raise InputError(f"argument 'params0': {n} = {z * prob.scale[free_t.index(n)]:g} is outside its "
                              f"bounds [{a * prob.scale[free_t.index(n)]:g}, {b * prob.scale[free_t.index(n)]:g}]")
@@ -409,7 +411,7 @@ def _result(prob: _Problem, sol: Any, lo: F64, hi: F64) -> FitResult:
     rw = np.concatenate([resid[c] * scale_c[c] for c in prob.channels])
     jw = jac * rows[:, None]
     n = len(z)
-    u, s, vt = np.linalg.svd(jw, full_matrices=False)
+    _, s, vt = np.linalg.svd(jw, full_matrices=False)
     unident: list[tuple[str, str, float]] = []
     tol = s[0] * 1e-8 if len(s) and s[0] > 0 else 1.0
     sinv = np.where(s > tol, 1.0 / np.where(s > 0, s, 1.0), 0.0)
@@ -424,7 +426,8 @@ def _result(prob: _Problem, sol: Any, lo: F64, hi: F64) -> FitResult:
     corr = cov_z / np.outer(d, d)
     for j in range(n):
         if s[j] <= tol:
-            weak = [prob.free[k] for k in np.flatnonzero(np.abs(vt[j]) > 0.3)] or [prob.free[int(np.argmax(abs(vt[j])))]]
+            weak = [prob.free[k] for k in np.flatnonzero(np.abs(vt[j]) > 0.3)] or [
+                prob.free[int(np.argmax(abs(vt[j])))]]
             unident.append((", ".join(weak), "the log does not depend on it" if len(weak) == 1
                             else "only a combination of them is seen", float("nan")))
     for i in range(n):
@@ -458,10 +461,10 @@ def write_report(res: FitResult, out: str | os.PathLike[str], *, plots: bool = T
     ci = res.interval(0.95)
     worst = min(res.fit_percent, key=lambda c: res.fit_percent[c])
     lines = ["# Fit", "", "## Findings", ""]
-    lines.append(f"- Fit (100 (1 - NRMSE)) per channel: "
+    lines.append("- Fit (100 (1 - NRMSE)) per channel: "
                  + ", ".join(f"{c} {res.fit_percent[c]:.1f} %" for c in res.channels)
                  + f"; the worst is {worst}.")
-    for n, v, s in zip(res.free, res.values, res.stderr):
+    for n, v, s in zip(res.free, res.values, res.stderr, strict=True):
         lo, hi = ci[n]
         lines.append(f"- {n} = {v:.6g} ± {s:.3g} (95 %: [{lo:.6g}, {hi:.6g}])")
     if res.unidentifiable:
@@ -472,7 +475,7 @@ def write_report(res: FitResult, out: str | os.PathLike[str], *, plots: bool = T
     lines += ["", "## Details", "", f"- method: {res.method}; least_squares (trf): {res.message} "
               f"({res.nfev} evaluations, cost {res.cost:.6g})", "", "Correlation matrix:", "",
               "| | " + " | ".join(res.free) + " |", "|---" * (len(res.free) + 1) + "|"]
-    for n, row in zip(res.free, res.corr):
+    for n, row in zip(res.free, res.corr, strict=True):
         lines.append(f"| {n} | " + " | ".join(f"{c:+.3f}" for c in row) + " |")
     written = []
     md = d / "fit.md"

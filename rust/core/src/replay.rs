@@ -59,7 +59,8 @@ impl LogView<'_> {
     /// Check the columns are of equal length (at least 2) and the commands within ±A_v,max of `p`.
     pub fn check(&self, p: &Params) -> Result<usize> {
         let n = self.x.len();
-        let cols = [("area_a", self.area_a), ("area_b", self.area_b), ("v", self.v), ("p_a", self.p_a), ("p_b", self.p_b)];
+        let cols =
+            [("area_a", self.area_a), ("area_b", self.area_b), ("v", self.v), ("p_a", self.p_a), ("p_b", self.p_b)];
         for (name, c) in cols {
             if c.len() != n {
                 return Err(CoreError::arg(name, c.len() as f64, format!("as many samples as x ({n})")));
@@ -106,7 +107,13 @@ fn at_row(e: CoreError, i: usize) -> CoreError {
 /// `(x, v, P_a, P_b)` per sample and whether the run diverged somewhere (a
 /// diverged window holds its last good state to the window's end, so the
 /// residual stays finite and large).
-pub fn replay(model: &Model, log: &LogView<'_>, method: Method, substeps: usize, window: usize) -> Result<(Vec<[f64; 4]>, bool)> {
+pub fn replay(
+    model: &Model,
+    log: &LogView<'_>,
+    method: Method,
+    substeps: usize,
+    window: usize,
+) -> Result<(Vec<[f64; 4]>, bool)> {
     let p = &model.params;
     let n = log.check(p)?;
     crate::Plant::check_steps(substeps as u64)?;
@@ -130,7 +137,9 @@ pub fn replay(model: &Model, log: &LogView<'_>, method: Method, substeps: usize,
                 let logged = State::new(log.x[start], log.v[start], s0.p_a, s0.p_b);
                 let s0 = if crate::model::check_state(p, &logged).is_ok() { logged } else { s0 };
                 plant.set_full_state(&FullState { state: s0, valve_area: area, mass_in: [0.0; 2], t: 0.0 })?;
-                *out.last_mut().expect("pushed above") = s0.to_array();
+                if let Some(first) = out.last_mut() {
+                    *first = s0.to_array();
+                }
                 let (mut last, mut ok) = (s0, true);
                 // Through the step into the next window's first sample (its
                 // output the logged state), so the valve lag sees every command.
@@ -240,7 +249,15 @@ mod tests {
         let (c, _) = replay(&m, &log, Method::Chambers, 4, 10_000).unwrap();
         let worst = c.iter().zip(&s).map(|(o, s)| ((o[2] - s.p_a) / s.p_a).abs()).fold(0.0, f64::max);
         assert!(worst < 1e-3, "{worst}");
-        let batch = replay_batch(&[m.clone(), Model { params: Params::with(&[("damping", 50.0)]).unwrap(), tau: None }], &log, Method::Plant, 4, 10_000, 2).unwrap();
+        let batch = replay_batch(
+            &[m.clone(), Model { params: Params::with(&[("damping", 50.0)]).unwrap(), tau: None }],
+            &log,
+            Method::Plant,
+            4,
+            10_000,
+            2,
+        )
+        .unwrap();
         assert_eq!(batch[0].0, out);
         assert_ne!(batch[1].0, out);
     }
