@@ -24,6 +24,7 @@ nav:
   - "Tutorial: your own kHz loop": tutorial.md
   - "Running on a bench": bench.md
   - Experiments: experiments.md
+  - "Fitting to a bench": fit.md
   - Contact study: contact.md
   - Contact analysis: contact-analysis.md
   - "Objects are data": data.md
