@@ -182,6 +182,9 @@ VALID: dict[str, Any] = {
     "x_ref": 0.0, "k_ref": 6000.0, "f_ref": None, "substeps": 10, "dt_control": 1e-3, "valve_input": "area",
     "action": np.zeros(2, dtype=np.float32), "actions": np.zeros((2, 2), dtype=np.float32), "num_envs": 2,
     "index": 0, "options": None, "render_mode": None,
+    # the chamber-only component and the fit (a short synthetic log)
+    "Chambers.p_a": 3e5, "Chambers.p_b": 3e5, "Chambers.dt": 1e-4,
+    "fit.log": pc.experiments.prbs(P, duration=0.3, valve_time_constant=2e-3).log, "fit.free": ("discharge_coeff",),
 }
 
 #: The gym environments' options (keywords of their constructors), each fuzzed in turn.
@@ -243,7 +246,7 @@ class Target:
 
 #: The groups of callables, in the order they are reported ("physics": the
 #: Python wrappers of pneuctl.physics over the binding's functions).
-GROUPS = ("core", "physics", "sweep", "interop", "gym", "results")
+GROUPS = ("core", "physics", "sweep", "interop", "gym", "results", "fit")
 
 
 def _signature(f: Callable[..., Any]) -> list[inspect.Parameter]:
@@ -283,6 +286,7 @@ def _instances() -> dict[str, Callable[[], Any]]:
         "SimResult": lambda: pc.simulate(P, pc.SlidingModeController(P), **SIM),
         "Fidelity": lambda: pc.Fidelity.full_plant(P),
         "FidelityPlant": lambda: pc.FidelityPlant(P, pc.Fidelity.full_plant(P)),
+        "Chambers": lambda: pc.Chambers(P, 3e5, 3e5),
     }
 
 
@@ -358,6 +362,8 @@ def targets() -> list[Target]:
             t.group = "results"
         elif getattr(getattr(pc, t.name, None), "__module__", "") == "pneuctl.physics":
             t.group = "physics"
+        elif t.name == "fit":  # a least-squares fit per call: the long campaign's, in its own group
+            t.group = "fit"
     return out + python_layer_targets()
 
 
