@@ -61,8 +61,9 @@ def test_past_the_stroke_is_clamped_beyond_the_cylinder_refused():
         Chambers(p, 3e5, 3e5, dt=0.0)
     with pytest.raises(InputError, match="valve_time_constant"):
         Chambers(p, 3e5, 3e5, valve_time_constant=0.0)
-    with pytest.raises(InputError, match="n"):
-        c.step(0.0, 0.0, 0.0, 0.0, n=0)
+    for n in (0, -1, 10**7 + 1):
+        with pytest.raises(InputError, match=r"n.*an integer within \[1, "):
+            c.step(0.0, 0.0, 0.0, 0.0, n=n)
 
 
 @pytest.mark.parametrize("how", ["pickle", "copy", "deepcopy"])

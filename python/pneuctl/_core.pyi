@@ -1835,7 +1835,8 @@ class Chambers:
             area_a (float): signed valve area commanded for chamber a, m^2,
                 in [-valve_area_max, valve_area_max].
             area_b (float): the same for chamber b.
-            n (int): number of steps, 1 to 1e10 (default 1).
+            n (int): number of steps, 1 to 1e7 (default 1; a call is at
+                most a fraction of a second: loop for longer runs).
             x_end (float | None): position at the end of the n steps, m
                 (None: x held).
             v_end (float | None): velocity at the end, m/s (None: v held).

@@ -31,7 +31,6 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from scipy.optimize import least_squares
 
 from . import _core
 from ._core import ActuatorParams
@@ -347,6 +346,8 @@ def fit(log: Log | Sequence[Log], params0: ActuatorParams | None = None, *,
         PneuctlWarning: parameters the logs cannot tell apart (|corr| > 0.95
             or a near-singular Jacobian).
     """
+    from scipy.optimize import least_squares  # scipy only when fitting (the library imports without it)
+
     logs = [log] if isinstance(log, Log) else list(log)
     if not logs:
         raise InputError("argument 'log': no logs given")

@@ -33,7 +33,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{bounded, g, CoreError, Result};
 use crate::model::{chamber_lengths, check_state, force, valve_flow, State, V_MAX};
 use crate::params::Params;
-use crate::plant::{check_area, hold, Input, ValveLag, MAX_STEPS, T_MAX};
+use crate::plant::{check_area, hold, Input, ValveLag, T_MAX};
 use crate::snapshot::Snapshot;
 
 /// The piston's motion over one call of [`Chambers::step`], given from
@@ -200,6 +200,10 @@ impl Snapshot for Chambers {
 }
 
 impl Chambers {
+    /// Most RK4 steps one [`Chambers::step`] takes: a fraction of a second of
+    /// work (~40 ns a step), so a call never needs a stop check; loop for more.
+    pub const MAX_STEPS: u64 = 10_000_000;
+
     /// Chambers at pressures `p_a`, `p_b` (Pa absolute, plausible as a
     /// plant state's), stepping with RK4 step `dt` (s, within the plant's
     /// [[`crate::Plant::DT_MIN`], [`crate::Plant::DT_MAX`]]), valves closed, ideal.
@@ -287,7 +291,7 @@ impl Chambers {
         Ok(pressure_rates(&self.params, x, v, self.p_a, self.p_b, u))
     }
 
-    /// Advance `n` RK4 steps (1 ..= MAX_STEPS) with the valve commands `u`
+    /// Advance `n` RK4 steps (1 ..= [`Chambers::MAX_STEPS`]) with the valve commands `u`
     /// held (through the valve lag, if any, as the plant does) and the
     /// piston moving as `motion` over the n steps. Returns the piston force
     /// (1) at the end, N. On divergence (a non-finite or non-positive
@@ -296,8 +300,9 @@ impl Chambers {
         check_area(&self.params, "area_a", u.area_a)?;
         check_area(&self.params, "area_b", u.area_b)?;
         motion.check(&self.params)?;
-        crate::Plant::check_steps(n as u64)?;
-        debug_assert!(n as u64 <= MAX_STEPS);
+        if n == 0 || n as u64 > Self::MAX_STEPS {
+            return Err(CoreError::arg("n", n as f64, format!("an integer within [1, {}]", g(Self::MAX_STEPS as f64))));
+        }
         self.step_unchecked(u, motion, n)
     }
 
@@ -343,7 +348,10 @@ impl Chambers {
             return Err(CoreError::arg(
                 "dt",
                 dt,
-                format!("short enough for the chambers' fastest dynamics: integration diverged at t = {} s", g(self.t())),
+                format!(
+                    "short enough for the chambers' fastest dynamics: integration diverged at t = {} s",
+                    g(self.t())
+                ),
             ));
         }
         Ok(self.force())
@@ -417,6 +425,7 @@ mod tests {
         let mut c2 = c.clone();
         assert!(c2.step(&Input { area_a: 1.0, ..u }, &Motion::held(0.0, 0.0), 1).is_err());
         assert!(c2.step(&u, &Motion::held(0.0, 0.0), 0).is_err());
+        assert!(c2.step(&u, &Motion::held(0.0, 0.0), 10_000_001).is_err());
     }
 
     #[test]

@@ -75,7 +75,8 @@ impl PyChambers {
     ///     area_a (float): signed valve area commanded for chamber a, m^2,
     ///         in [-valve_area_max, valve_area_max].
     ///     area_b (float): the same for chamber b.
-    ///     n (int): number of steps, 1 to 1e10 (default 1).
+    ///     n (int): number of steps, 1 to 1e7 (default 1; a call is at
+    ///         most a fraction of a second: loop for longer runs).
     ///     x_end (float | None): position at the end of the n steps, m
     ///         (None: x held).
     ///     v_end (float | None): velocity at the end, m/s (None: v held).
@@ -98,7 +99,7 @@ impl PyChambers {
         #[pyo3(from_py_with = arg_opt_real)] x_end: Option<f64>,
         #[pyo3(from_py_with = arg_opt_real)] v_end: Option<f64>,
     ) -> PyResult<f64> {
-        let n = pneuctl_core::Plant::check_steps(u64::try_from(n).unwrap_or(0)).py()?;
+        let n = usize::try_from(n).unwrap_or(0);
         let m = Motion::linear(x, v, x_end.unwrap_or(x), v_end.unwrap_or(v));
         self.chambers()?.step(&Input { area_a, area_b, f_ext: 0.0 }, &m, n).py()
     }
