@@ -136,7 +136,7 @@ where
 
 /// Every class that pickles: the one list `_restore` reads (a class added
 /// to the module and given [`persist_methods!`] is added here).
-const REGISTRY: [fn() -> Entry; 12] = [
+const REGISTRY: [fn() -> Entry; 13] = [
     entry::<crate::params::PyParams>,
     entry::<crate::plant::PyPlant>,
     entry::<crate::control::PySmc>,
@@ -149,6 +149,7 @@ const REGISTRY: [fn() -> Entry; 12] = [
     entry::<crate::fidelity::PyFidelity>,
     entry::<crate::fidelity::PyFidelityPlant>,
     entry::<crate::vecenv::PyEnvBatch>,
+    entry::<crate::chambers::PyChambers>,
 ];
 
 /// Rebuild a pickled pneuctl object (what `__reduce__` names); raises InputError for a foreign, newer or
