@@ -30,7 +30,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{bounded, g, CoreError, Result};
+use crate::error::{bounded, fmt_g, CoreError, Result};
 use crate::model::{chamber_lengths, check_state, force, valve_flow, State, V_MAX};
 use crate::params::Params;
 use crate::plant::{check_area, hold, Input, ValveLag, T_MAX};
@@ -93,7 +93,7 @@ pub fn check_x(p: &Params, name: &str, x: f64) -> Result<f64> {
             format!(
                 "inside the cylinder, |x| < stroke/2 + dead_length = {} m (positions past the stroke \
                  are clamped to it, the dead volume kept)",
-                g(p.x_mid_a.min(p.x_mid_b))
+                fmt_g(p.x_mid_a.min(p.x_mid_b))
             ),
         ))
     }
@@ -301,7 +301,11 @@ impl Chambers {
         check_area(&self.params, "area_b", u.area_b)?;
         motion.check(&self.params)?;
         if n == 0 || n as u64 > Self::MAX_STEPS {
-            return Err(CoreError::arg("n", n as f64, format!("an integer within [1, {}]", g(Self::MAX_STEPS as f64))));
+            return Err(CoreError::arg(
+                "n",
+                n as f64,
+                format!("an integer within [1, {}]", fmt_g(Self::MAX_STEPS as f64)),
+            ));
         }
         self.step_unchecked(u, motion, n)
     }
@@ -350,7 +354,7 @@ impl Chambers {
                 dt,
                 format!(
                     "short enough for the chambers' fastest dynamics: integration diverged at t = {} s",
-                    g(self.t())
+                    fmt_g(self.t())
                 ),
             ));
         }
