@@ -140,14 +140,17 @@ impl PySmc {
     ) -> PyResult<(f64, f64)> {
         let s = crate::convert::state(state)?;
         let mut c = self.ctrl()?;
-        pneuctl_core::model::check_state(c.model(), &s).py()?;
+        // The core's `step` checks the state first (Eq. (1)'s domain); it is
+        // checked here only when the call fails before reaching the core, so
+        // that a bad state is reported ahead of a missing k_d, as it always was.
         let k_d = match (k_d, c.mode()) {
             (Some(k), _) => k,
             (None, Mode::Track) => {
+                pneuctl_core::model::check_state(c.model(), &s).py()?;
                 return Err(input_error(
                     "argument k_d is required in mode \"track\" (the stiffness demand, N/m); the min/max modes \
                      ignore it",
-                ))
+                ));
             }
             (None, _) => 0.0,
         };

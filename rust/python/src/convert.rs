@@ -453,11 +453,12 @@ pub fn bools(obj: &Bound<'_, PyAny>, name: &str, n: usize) -> PyResult<Vec<bool>
 pub fn state(obj: &Bound<'_, PyAny>) -> PyResult<State> {
     if let Ok(t) = obj.cast::<PyTuple>() {
         if t.len() == 4 {
+            // Borrowed items: the tuple holds them for the call (no reference count traffic).
             return Ok(State::new(
-                real(&t.get_item(0)?, "state.x")?,
-                real(&t.get_item(1)?, "state.v")?,
-                real(&t.get_item(2)?, "state.p_a")?,
-                real(&t.get_item(3)?, "state.p_b")?,
+                real(&*t.get_borrowed_item(0)?, "state.x")?,
+                real(&*t.get_borrowed_item(1)?, "state.v")?,
+                real(&*t.get_borrowed_item(2)?, "state.p_a")?,
+                real(&*t.get_borrowed_item(3)?, "state.p_b")?,
             ));
         }
     }

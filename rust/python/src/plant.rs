@@ -108,7 +108,9 @@ impl PyPlant {
         let u = Input { area_a, area_b, f_ext };
         let mut plant = self.plant()?;
         if n <= POLL_STEPS {
-            return Ok(state_tuple(&plant.step(&u, n).py()?));
+            // `Plant::step` is these two checks and `step_unchecked`; n is checked above.
+            u.check(plant.params()).py()?;
+            return Ok(state_tuple(&plant.step_unchecked(&u, n).py()?));
         }
         let p: &mut Plant = &mut plant;
         polled(py, |poll| p.step_polled(&u, n, poll)).map(|s| state_tuple(&s))
