@@ -62,7 +62,9 @@ def instructions(stmt: str, n: int, out: Path) -> int:
     """Total instructions (Ir) of a python running `stmt` n times, under callgrind."""
     cmd = ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", sys.executable, __file__,
            "--child", stmt, str(n)]
-    subprocess.run(cmd, check=True, capture_output=True)
+    # One BLAS thread: numpy's OpenBLAS threads spin at start-up and made the count vary by run.
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
+    subprocess.run(cmd, check=True, capture_output=True, env=env)
     m = re.search(r"^summary:\s+(\d+)", out.read_text(), re.M)
     if m is None:
         raise SystemExit(f"no summary line in {out}")
