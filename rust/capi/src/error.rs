@@ -51,7 +51,11 @@ impl Failure {
         Self { status, message: message.into() }
     }
 
-    /// A required pointer `name` was NULL or misaligned.
+    /// A required pointer `name` was NULL or misaligned. Cold and out of
+    /// line, as every failure's construction: the entries' success path
+    /// then holds no formatting code (fewer spills around the core call).
+    #[cold]
+    #[inline(never)]
     pub(crate) fn null(name: &str) -> Self {
         Self::new(
             PneuctlStatus::NullPointer,
@@ -61,6 +65,8 @@ impl Failure {
 }
 
 impl From<CoreError> for Failure {
+    #[cold]
+    #[inline(never)]
     fn from(e: CoreError) -> Self {
         let status = match &e {
             CoreError::InvalidParameter { .. } | CoreError::UnknownParameter { .. } => PneuctlStatus::InvalidParameter,
@@ -112,20 +118,30 @@ fn set_last_error(message: &str) {
 pub(crate) fn guard(body: impl FnOnce() -> Outcome) -> PneuctlStatus {
     match catch_unwind(AssertUnwindSafe(body)) {
         Ok(Ok(())) => PneuctlStatus::Ok,
-        Ok(Err(f)) => {
-            set_last_error(&f.message);
-            f.status
-        }
-        Err(payload) => {
-            let what = payload
-                .downcast_ref::<&str>()
-                .map(ToString::to_string)
-                .or_else(|| payload.downcast_ref::<String>().cloned())
-                .unwrap_or_else(|| "no message".to_string());
-            set_last_error(&format!("internal error in pneuctl (a bug: please report it): {what}"));
-            PneuctlStatus::Panic
-        }
+        Ok(Err(f)) => failed(&f),
+        Err(payload) => panicked(&*payload),
     }
+}
+
+/// [`guard`]'s failure path, out of line (cold): the text, then the status.
+#[cold]
+#[inline(never)]
+fn failed(f: &Failure) -> PneuctlStatus {
+    set_last_error(&f.message);
+    f.status
+}
+
+/// [`guard`]'s panic path, out of line (cold).
+#[cold]
+#[inline(never)]
+fn panicked(payload: &(dyn std::any::Any + Send)) -> PneuctlStatus {
+    let what = payload
+        .downcast_ref::<&str>()
+        .map(ToString::to_string)
+        .or_else(|| payload.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "no message".to_string());
+    set_last_error(&format!("internal error in pneuctl (a bug: please report it): {what}"));
+    PneuctlStatus::Panic
 }
 
 /// The text of the calling thread's last failure, as Python's exception

@@ -76,11 +76,19 @@ fn check<H: Tagged>(h: *const H, name: &str) -> Outcome {
     if tag == H::TAG {
         Ok(())
     } else {
-        Err(Failure::new(
-            PneuctlStatus::WrongHandle,
-            format!("argument {name} is not a live {} (another type's handle, destroyed, or not a handle)", H::NAME),
-        ))
+        Err(wrong_handle(name, H::NAME))
     }
+}
+
+/// The failure of a handle argument `name` that is not a live `what`
+/// (cold, out of line: see [`Failure::null`]).
+#[cold]
+#[inline(never)]
+fn wrong_handle(name: &str, what: &str) -> Failure {
+    Failure::new(
+        PneuctlStatus::WrongHandle,
+        format!("argument {name} is not a live {what} (another type's handle, destroyed, or not a handle)"),
+    )
 }
 
 /// The value of a live handle.
