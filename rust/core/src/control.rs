@@ -7,6 +7,9 @@
 //! Its command is held (zero-order hold) over the plant steps until the next
 //! controller sample.
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 

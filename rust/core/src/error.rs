@@ -5,6 +5,9 @@
 //! Numbers in messages are printed like C's `%.6g` ([`g`]), so a message
 //! stays short whatever the value.
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
 use thiserror::Error;
 
 /// Everything that can go wrong in the core is bad input (or a stop the

@@ -37,7 +37,14 @@
 //! Tables are shared: one per distinct k is built and cached (a few are kept),
 //! so sweeping other parameters builds no table.
 
-use std::sync::{Arc, Mutex, PoisonError};
+#[allow(unused_imports)]
+use crate::prelude::*;
+
+use crate::math;
+
+use alloc::sync::Arc;
+#[cfg(feature = "std")]
+use std::sync::{Mutex, PoisonError};
 
 /// Number of equal steps h of each interval; there are `SEGMENTS + 1`
 /// polynomials, centred on the grid points lo + j h (j = 0..=SEGMENTS), each
@@ -146,7 +153,7 @@ impl core::fmt::Debug for FlowTable {
 /// accurately: `1 - r^((k-1)/k) = -exp_m1(((k-1)/k) ln r)`.
 /// (Also for r a little above 1, where both factors change sign.)
 fn g_squared(k: f64, ln_r: f64, one_minus_r: f64) -> f64 {
-    (2.0 / k * ln_r).exp() * -((k - 1.0) / k * ln_r).exp_m1() / one_minus_r
+    math::exp(2.0 / k * ln_r) * -math::exp_m1((k - 1.0) / k * ln_r) / one_minus_r
 }
 
 /// `g(r) = sqrt((r^(2/k) - r^((k+1)/k)) / (1 - r))` for r in [C_r, 1]
@@ -155,9 +162,9 @@ fn g_squared(k: f64, ln_r: f64, one_minus_r: f64) -> f64 {
 fn g_accurate(k: f64, r: f64) -> f64 {
     let one_minus_r = 1.0 - r;
     if one_minus_r == 0.0 {
-        return ((k - 1.0) / k).sqrt();
+        return math::sqrt((k - 1.0) / k);
     }
-    g_squared(k, (-one_minus_r).ln_1p(), one_minus_r).sqrt()
+    math::sqrt(g_squared(k, math::ln_1p(-one_minus_r), one_minus_r))
 }
 
 /// `G(w) = g(1/w) / sqrt(w)` for w = 1/r in [1, 1/C_r] and a little
@@ -167,9 +174,9 @@ fn g_accurate(k: f64, r: f64) -> f64 {
 fn big_g_accurate(k: f64, w: f64) -> f64 {
     let w_minus_1 = w - 1.0;
     if w_minus_1 == 0.0 {
-        return ((k - 1.0) / k).sqrt();
+        return math::sqrt((k - 1.0) / k);
     }
-    (g_squared(k, -w_minus_1.ln_1p(), w_minus_1 / w) / w).sqrt()
+    math::sqrt(g_squared(k, -math::ln_1p(w_minus_1), w_minus_1 / w) / w)
 }
 
 /// The critical pressure ratio C_r = (2/(k+1))^(k/(k-1)) of Eq. (4),
@@ -178,25 +185,34 @@ fn big_g_accurate(k: f64, w: f64) -> f64 {
 /// 1 and the power as written drifts (to C_r = 1 at k = 1 + 1 ulp, instead of
 /// the limit e^(-1/2)).
 pub fn critical_ratio(k: f64) -> f64 {
-    (-(k / (k - 1.0)) * ((k - 1.0) * 0.5).ln_1p()).exp()
+    math::exp(-(k / (k - 1.0)) * math::ln_1p((k - 1.0) * 0.5))
 }
 
 /// `(2/(k+1))^((k+1)/(k-1))` of the choked flow of Eq. (4), computed as
 /// [`critical_ratio`] is.
 pub fn choked_power(k: f64) -> f64 {
-    (-((k + 1.0) / (k - 1.0)) * ((k - 1.0) * 0.5).ln_1p()).exp()
+    math::exp(-((k + 1.0) / (k - 1.0)) * math::ln_1p((k - 1.0) * 0.5))
 }
 
 /// The factor as written, with one power: sqrt(q^2 - r q), q = r^(1/k).
 #[inline]
 fn psi_direct(inv_k: f64, r: f64) -> f64 {
-    let q = (r.ln() * inv_k).exp();
-    (q * q - r * q).max(0.0).sqrt()
+    let q = math::exp(math::ln(r) * inv_k);
+    math::sqrt((q * q - r * q).max(0.0))
 }
 
 impl FlowTable {
     /// The table for ratio of specific heats `k` (> 1), from the cache or
+    /// built (and verified) now. Without `std` there is no cache (no lock):
+    /// each call builds the table (the same bits).
+    #[cfg(not(feature = "std"))]
+    pub fn for_kappa(k: f64) -> Arc<Self> {
+        Arc::new(Self::build(k))
+    }
+
+    /// The table for ratio of specific heats `k` (> 1), from the cache or
     /// built (and verified) now.
+    #[cfg(feature = "std")]
     pub fn for_kappa(k: f64) -> Arc<Self> {
         /// Tables kept: enough for a sweep that alternates a few k values.
         const KEEP: usize = 8;
@@ -236,7 +252,7 @@ impl FlowTable {
     #[inline(always)]
     pub fn psi(&self, r: f64) -> f64 {
         if self.tabulated {
-            (1.0 - r).max(0.0).sqrt() * self.ratio.eval(r)
+            math::sqrt((1.0 - r).max(0.0)) * self.ratio.eval(r)
         } else {
             psi_direct(self.inv_k, r)
         }
@@ -250,7 +266,7 @@ impl FlowTable {
     #[inline(always)]
     pub fn psi_inverse(&self, w: f64) -> f64 {
         if self.tabulated {
-            (w - 1.0).max(0.0).sqrt() * self.inverse.eval(w)
+            math::sqrt((w - 1.0).max(0.0)) * self.inverse.eval(w)
         } else {
             psi_direct(self.inv_k, 1.0 / w)
         }
@@ -299,10 +315,10 @@ fn fit_segment(f: impl Fn(f64) -> f64, centre: f64, half: f64) -> Row {
     const M: usize = DEGREE + 1;
     // Chebyshev coefficients a_n of f(centre + half u), u in [-1, 1].
     let theta: [f64; M] = core::array::from_fn(|i| (i as f64 + 0.5) * core::f64::consts::PI / M as f64);
-    let values: [f64; M] = core::array::from_fn(|i| f(centre + half * theta[i].cos()));
+    let values: [f64; M] = core::array::from_fn(|i| f(centre + half * math::cos(theta[i])));
     let mut cheb = [0.0; M];
     for (n, a) in cheb.iter_mut().enumerate() {
-        let sum: f64 = values.iter().zip(&theta).map(|(v, t)| v * (n as f64 * t).cos()).sum();
+        let sum: f64 = values.iter().zip(&theta).map(|(v, t)| v * math::cos(n as f64 * t)).sum();
         *a = sum * 2.0 / M as f64;
     }
     cheb[0] *= 0.5;

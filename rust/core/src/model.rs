@@ -4,6 +4,9 @@
 //!
 //! All functions are pure: `f(params, state, ...)`. SI units, pressures absolute.
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
 use nalgebra::{Matrix2, Vector2, Vector4};
 use serde::{Deserialize, Serialize};
 

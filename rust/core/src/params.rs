@@ -5,7 +5,12 @@
 //! bound and the cross-field conditions, then folds the constants the flow
 //! law (4) needs so that a step does no redundant arithmetic.
 
-use std::sync::Arc;
+#[allow(unused_imports)]
+use crate::prelude::*;
+
+use crate::math;
+
+use alloc::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
@@ -334,8 +339,8 @@ impl Params {
         let k = v.k;
         let rt = v.r * v.t;
         let c_r = critical_ratio(k);
-        let choked_coef = v.c_f * (k / rt * choked_power(k)).sqrt();
-        let unchoked_coef = v.c_f * (2.0 * k / (rt * (k - 1.0))).sqrt();
+        let choked_coef = v.c_f * math::sqrt(k / rt * choked_power(k));
+        let unchoked_coef = v.c_f * math::sqrt(2.0 * k / (rt * (k - 1.0)));
         let x_mid = 0.5 * v.l + v.l_dead;
         let nrt = v.n * rt;
         Self {

@@ -2,6 +2,11 @@
 //! held (zero-order hold) over each step, end stops, an environment wall
 //! (fixed or moving), valve spool lag, and a clock.
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
+use crate::math;
+
 use nalgebra::{Vector2, Vector4};
 use serde::{Deserialize, Serialize};
 
@@ -139,7 +144,7 @@ impl Wall {
         if self.amplitude == 0.0 {
             (self.x_w, 0.0)
         } else {
-            let (s, c) = (self.omega * t).sin_cos();
+            let (s, c) = math::sin_cos(self.omega * t);
             (self.x_w + self.amplitude * s, self.amplitude * self.omega * c)
         }
     }
@@ -190,7 +195,7 @@ pub(crate) fn resisting_force(p: &Params, x: f64, v: f64, t: f64, f_ext: f64, wa
         Some(w) => w.force(x, v, t),
         None => 0.0,
     };
-    let f_coul = if p.f_coulomb > 0.0 { p.f_coulomb * (v / p.v_coulomb).tanh() } else { 0.0 };
+    let f_coul = if p.f_coulomb > 0.0 { p.f_coulomb * math::tanh(v / p.v_coulomb) } else { 0.0 };
     p.b * v + f_coul + f_ext + f_wall + stop_force(p, x, v)
 }
 
@@ -346,6 +351,7 @@ pub struct FullState {
 }
 
 /// A [`Plant`]'s changing state as the lane kernel reads it.
+#[cfg_attr(not(feature = "std"), allow(dead_code))] // for the lanes (std)
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct LaneView {
     pub state: State,
@@ -455,11 +461,12 @@ impl ValveLag {
 
     pub(crate) fn new(tau: f64, dt: f64) -> Result<Self> {
         Self::check_tau(tau)?;
-        let decay = (-dt / tau).exp();
+        let decay = math::exp(-dt / tau);
         Ok(Self { tau, decay, mean: tau / dt * (1.0 - decay) })
     }
 
     /// `(e^(-dt/τ), (τ/dt)(1 - e^(-dt/τ)))`, as a step uses them.
+    #[cfg_attr(not(feature = "std"), allow(dead_code))] // for the lanes (std)
     pub(crate) fn factors(&self) -> (f64, f64) {
         (self.decay, self.mean)
     }
@@ -626,6 +633,7 @@ impl Plant {
     }
 
     /// What the lane kernel (`lanes::plant`) starts a period from.
+    #[cfg_attr(not(feature = "std"), allow(dead_code))] // for the lanes (std)
     pub(crate) fn lane_view(&self) -> LaneView {
         LaneView {
             state: self.state,
@@ -637,12 +645,14 @@ impl Plant {
     }
 
     /// The valve lag, if any.
+    #[cfg_attr(not(feature = "std"), allow(dead_code))] // for the lanes (std)
     pub(crate) fn lag(&self) -> Option<&ValveLag> {
         self.lag.as_ref()
     }
 
     /// Where `n` RK4 steps from [`Plant::lane_view`] took the plant, as the
     /// lane kernel computed them (bitwise [`Plant::step_unchecked`]'s).
+    #[cfg_attr(not(feature = "std"), allow(dead_code))] // for the lanes (std)
     pub(crate) fn set_stepped(&mut self, state: State, area: [f64; 2], mass_in: [f64; 2], n: u64) {
         self.state = state;
         self.area = area;

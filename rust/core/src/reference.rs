@@ -7,7 +7,12 @@
 //! them. Every constructor bounds its arguments so that no evaluation at
 //! |t| <= [`T_MAX`](crate::plant::T_MAX) overflows.
 
-use std::sync::Arc;
+#[allow(unused_imports)]
+use crate::prelude::*;
+
+use crate::math;
+
+use alloc::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
@@ -250,7 +255,7 @@ impl SinCosMemo {
         if let Some((_, v)) = self.entries[..self.len].iter().find(|(k, _)| *k == key) {
             return *v;
         }
-        let v = x.sin_cos();
+        let v = math::sin_cos(x);
         self.entries[self.next] = (key, v);
         self.next = (self.next + 1) % self.entries.len();
         self.len = (self.len + 1).min(self.entries.len());
@@ -352,7 +357,7 @@ impl Reference {
             Self::Constant(c) => [*c, 0.0, 0.0, 0.0],
             Self::Sine { amplitude, freq, offset, phase } => {
                 let w = 2.0 * core::f64::consts::PI * freq;
-                sine_sample(*amplitude, w, *offset, (w * t + phase).sin_cos())
+                sine_sample(*amplitude, w, *offset, math::sin_cos(w * t + phase))
             }
             Self::Steps { initial, times, values, rise } if *rise == 0.0 => {
                 // True steps: the last level whose time has come, no derivatives.

@@ -12,6 +12,9 @@
 //! done (its results are bitwise those of the hand-written steps it
 //! replaced, and the SIMD lanes of [`crate::lanes`] equal it bitwise).
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
 /// A state RK4 can step with derivatives `D`.
 pub trait Stage<D> {
     /// The stage's state `self + d h` (`h` a time, s), component-wise.
@@ -40,7 +43,7 @@ pub fn weigh(k1: f64, k2: f64, k3: f64, k4: f64, w: f64) -> f64 {
 impl<const N: usize> Weigh for [f64; N] {
     #[inline(always)]
     fn weigh(k: [&Self; 4], w: f64) -> Self {
-        std::array::from_fn(|j| weigh(k[0][j], k[1][j], k[2][j], k[3][j], w))
+        core::array::from_fn(|j| weigh(k[0][j], k[1][j], k[2][j], k[3][j], w))
     }
 }
 
@@ -48,12 +51,12 @@ impl<const N: usize> Weigh for [f64; N] {
 impl<const N: usize> Stage<[f64; N]> for [f64; N] {
     #[inline(always)]
     fn stage(&self, d: &Self, h: f64) -> Self {
-        std::array::from_fn(|j| self[j] + d[j] * h)
+        core::array::from_fn(|j| self[j] + d[j] * h)
     }
 
     #[inline(always)]
     fn step(&self, k: [&Self; 4], w: f64) -> Self {
-        std::array::from_fn(|j| self[j] + weigh(k[0][j], k[1][j], k[2][j], k[3][j], w))
+        core::array::from_fn(|j| self[j] + weigh(k[0][j], k[1][j], k[2][j], k[3][j], w))
     }
 }
 

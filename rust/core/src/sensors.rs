@@ -19,6 +19,15 @@
 //! (the computation delay of a real controller): [`Sensors::delay_command`]
 //! holds the pending one.
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
+use crate::math;
+
+/// Shortest controller sample period, s (1 MHz): the sensors' velocity
+/// estimate divides by it.
+pub const DT_CONTROL_MIN: f64 = 1.0e-6;
+
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -110,7 +119,7 @@ fn resolution(name: &str, v: f64, unit: &str) -> Result<f64> {
 #[inline]
 fn quantize(y: f64, step: f64) -> f64 {
     if step > 0.0 {
-        (y / step).round() * step
+        math::round(y / step) * step
     } else {
         y
     }
@@ -118,8 +127,10 @@ fn quantize(y: f64, step: f64) -> f64 {
 
 /// Running sensors: the spec, the noise generator, the velocity filter's
 /// memory and the command waiting out the computation delay.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(try_from = "SensorsData", into = "SensorsData")]
+/// Saved (serde) with `std` only: the generator's serde support comes with std.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "std", derive(Serialize, Deserialize))]
+#[cfg_attr(feature = "std", serde(try_from = "SensorsData", into = "SensorsData"))]
 pub struct Sensors {
     spec: SensorSpec,
     rng: Xoshiro256PlusPlus,
@@ -133,6 +144,7 @@ pub struct Sensors {
 
 /// [`Sensors`] as saved: the spec, the period and the running state
 /// (validated again when loaded; alpha is recomputed, bitwise the same).
+#[cfg(feature = "std")]
 #[derive(Serialize, Deserialize)]
 struct SensorsData {
     spec: SensorSpec,
@@ -143,6 +155,7 @@ struct SensorsData {
     pending: [f64; 2],
 }
 
+#[cfg(feature = "std")]
 impl TryFrom<SensorsData> for Sensors {
     type Error = CoreError;
     fn try_from(d: SensorsData) -> Result<Self> {
@@ -162,6 +175,7 @@ impl TryFrom<SensorsData> for Sensors {
     }
 }
 
+#[cfg(feature = "std")]
 impl From<Sensors> for SensorsData {
     fn from(s: Sensors) -> Self {
         Self { spec: s.spec, period: s.period, rng: s.rng, x_prev: s.x_prev, v_hat: s.v_hat, pending: s.pending }
@@ -181,12 +195,12 @@ impl Sensors {
     /// Sensors sampled every `period` seconds.
     pub fn new(spec: SensorSpec, period: f64) -> Result<Self> {
         spec.check()?;
-        crate::error::within("dt_control", period, crate::sim::DT_CONTROL_MIN, 1.0e3, "s")?;
+        crate::error::within("dt_control", period, DT_CONTROL_MIN, 1.0e3, "s")?;
         Ok(Self {
             spec,
             rng: Xoshiro256PlusPlus::seed_from_u64(spec.seed),
             period,
-            alpha: (-2.0 * core::f64::consts::PI * spec.velocity_cutoff * period).exp(),
+            alpha: math::exp(-2.0 * core::f64::consts::PI * spec.velocity_cutoff * period),
             x_prev: None,
             v_hat: 0.0,
             pending: [0.0; 2],

@@ -54,6 +54,11 @@
 //! b in [0, 1), m > 0 (ISO 6358-2 reports m near 0.5 for most valves; 0.5 is
 //! the "elliptic" law). Dynamic effects in the restriction are ignored.
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
+use crate::math;
+
 use serde::{Deserialize, Serialize};
 
 use crate::error::{CoreError, Result};
@@ -162,9 +167,9 @@ impl Iso6358 {
         // 1 - s² as (1 - s)(1 + s): accurate next to r = 1.
         let e = (1.0 - s) * (1.0 + s);
         if self.m == 0.5 {
-            e.sqrt()
+            math::sqrt(e)
         } else {
-            e.powf(self.m)
+            math::powf(e, self.m)
         }
     }
 
@@ -172,7 +177,7 @@ impl Iso6358 {
     /// (Pa), kg/s: `C ρ0 p_1 sqrt(T0/T_1) φ(p_2/p_1)`.
     #[inline]
     pub fn flow_forward(&self, p1: f64, t1: f64, p2: f64) -> f64 {
-        self.c * RHO0_ANR * p1 * (T0_ANR / t1).sqrt() * self.ratio_factor(p2 / p1)
+        self.c * RHO0_ANR * p1 * math::sqrt(T0_ANR / t1) * self.ratio_factor(p2 / p1)
     }
 
     /// Signed mass flow from node 1 to node 2, kg/s: the law with the higher
@@ -205,7 +210,7 @@ impl Iso6358 {
     pub fn from_orifice(p: &Params, area: f64) -> Result<Self> {
         crate::error::positive_at_most("area", area, 1.0, "m^2")?;
         // choked_coef is C_f sqrt(k/(R T) (...)) at p's T; rescale to T0.
-        let per_pa_t0 = p.choked_coef * (p.t / T0_ANR).sqrt();
+        let per_pa_t0 = p.choked_coef * math::sqrt(p.t / T0_ANR);
         Self::new(per_pa_t0 * area / RHO0_ANR, p.c_r, Self::M_DEFAULT)
     }
 
@@ -230,7 +235,7 @@ impl Iso6358 {
         if !(b.is_finite() && (0.0..1.0).contains(&b)) {
             return Err(CoreError::arg("iso6358.b", b, "finite and within [0, 1)"));
         }
-        let c = kv / 3600.0 * (RHO_WATER * (1.0 - b) / (2.0e5 * 287.0 * T0_ANR)).sqrt() / RHO0_ANR;
+        let c = kv / 3600.0 * math::sqrt(RHO_WATER * (1.0 - b) / (2.0e5 * 287.0 * T0_ANR)) / RHO0_ANR;
         Self::new(c, b, Self::M_DEFAULT)
     }
 

@@ -36,28 +36,42 @@
 //! tubes), Canudas de Wit, Olsson, Åström, Lischinsky, IEEE TAC 40(3) 1995
 //! (LuGre), Armstrong-Hélouvry (Stribeck).
 
+#[cfg(feature = "std")]
 pub mod dynamics;
+#[cfg(feature = "std")]
 pub mod extended;
+#[cfg(feature = "std")]
 pub mod friction;
 pub mod iso6358;
+#[cfg(feature = "std")]
 pub mod line;
+#[cfg(feature = "std")]
 pub mod thermal;
+#[cfg(feature = "std")]
 pub mod tube;
 pub mod valve;
 
+#[cfg(feature = "std")]
 use serde::{Deserialize, Serialize};
 
+#[cfg(feature = "std")]
 pub use extended::{ExtFull, ExtState, FidelityPlant, Fluxes};
+#[cfg(feature = "std")]
 pub use friction::{Friction, LuGre, Stribeck};
 pub use iso6358::Iso6358;
+#[cfg(feature = "std")]
 pub use thermal::{HeatTransfer, Process};
+#[cfg(feature = "std")]
 pub use tube::Tube;
 pub use valve::{Deadband, FlowLaw, Leakage, Valve, ValveModel};
 
+#[cfg(feature = "std")]
 use crate::error::Result;
+#[cfg(feature = "std")]
 use crate::params::Params;
 
 /// Every fidelity option of the plant. `Default`: all off (the default plant).
+#[cfg(feature = "std")]
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Fidelity {
     /// valve flow law, deadband, leakage (default: Eq. (4), ideal)
@@ -70,6 +84,7 @@ pub struct Fidelity {
     pub tube: Option<Tube>,
 }
 
+#[cfg(feature = "std")]
 impl Fidelity {
     /// Check every option that is on (bounds as documented on each type).
     pub fn validate(&self) -> Result<()> {

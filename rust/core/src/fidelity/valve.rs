@@ -9,6 +9,11 @@
 //! the deadband. Each port's flow is its opening times the port gain
 //! (mass flow into the chamber per m² of opening, [`PortGains`]).
 
+#[allow(unused_imports)]
+use crate::prelude::*;
+
+use crate::math;
+
 use serde::{Deserialize, Serialize};
 
 use super::iso6358::{laminar, Iso6358, LAMINAR_WIDTH};
@@ -216,7 +221,7 @@ pub fn open_port_gains(
 ) -> PortGains {
     match law {
         FlowLaw::Isentropic => {
-            let corr = |t_u: f64| (p.t / t_u).sqrt();
+            let corr = |t_u: f64| math::sqrt(p.t / t_u);
             let g_s = if supply {
                 let g = eq4_laminar(p, p.p_s, p_c).unwrap_or_else(|| crate::model::supply_gain(p, p_c));
                 g * if g >= 0.0 { corr(t_s) } else { corr(t_c) }
@@ -269,8 +274,8 @@ fn eq4_laminar(p: &Params, p_src: f64, p_c: f64) -> Option<f64> {
     }
     let r_l = 1.0 - LAMINAR_WIDTH;
     let inv_k = 1.0 / p.k;
-    let psi_sq = r_l.powf(2.0 * inv_k) - r_l.powf((p.k + 1.0) * inv_k);
-    let d_psi_sq = 2.0 * inv_k * r_l.powf(2.0 * inv_k - 1.0) - (p.k + 1.0) * inv_k * r_l.powf(inv_k);
+    let psi_sq = math::powf(r_l, 2.0 * inv_k) - math::powf(r_l, (p.k + 1.0) * inv_k);
+    let d_psi_sq = 2.0 * inv_k * math::powf(r_l, 2.0 * inv_k - 1.0) - (p.k + 1.0) * inv_k * math::powf(r_l, inv_k);
     let sigma = -LAMINAR_WIDTH * d_psi_sq / (2.0 * psi_sq);
     let q_l = p.unchoked_coef * p_u * p.flow.psi(r_l);
     Some(sign * q_l * laminar((1.0 - r) / LAMINAR_WIDTH, sigma))

@@ -52,9 +52,7 @@ pub struct Setup {
 /// Most RK4 substeps per controller sample (a sample's plant steps run
 /// between two stop checks, so a sample must stay short).
 pub const MAX_SUBSTEPS: usize = 100_000;
-/// Shortest controller sample period, s (1 MHz): the sensors' velocity
-/// estimate divides by it.
-pub const DT_CONTROL_MIN: f64 = 1.0e-6;
+pub use crate::sensors::DT_CONTROL_MIN;
 /// Most controller samples in one run.
 pub const MAX_SAMPLES: f64 = 1e9;
 /// Most worker threads a batch may ask for.
