@@ -40,6 +40,7 @@ mod prelude {
 
 #[cfg(feature = "std")]
 pub mod batch;
+#[cfg(feature = "std")]
 pub mod chambers;
 pub mod control;
 pub mod error;
@@ -54,6 +55,7 @@ pub mod plant;
 #[cfg(feature = "std")]
 pub mod pool;
 pub mod reference;
+#[cfg(feature = "std")]
 pub mod replay;
 pub mod rk4;
 pub mod sensors;
