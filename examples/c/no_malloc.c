@@ -8,8 +8,9 @@
  * C99 hex floats, one sample a line: "t area_a area_b".
  *
  * The library itself still allocates when a handle is created (the
- * parameter set's flow table, in this std build; a no_std build is to
- * come); the step calls never do.
+ * parameter set's flow table and error text; the C library is built with
+ * the core's std feature, and the core's no_std control path needs a
+ * global allocator for the same reason); the step calls never do.
  *
  *   cc -std=c11 -O2 no_malloc.c -I$INC -L$LIB -lpneuctl -Wl,-rpath,$LIB -o no_malloc && ./no_malloc 1000
  */
