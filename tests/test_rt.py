@@ -15,6 +15,7 @@ import re
 import subprocess
 import sys
 import textwrap
+import threading
 import time
 from typing import Any
 
@@ -124,6 +125,40 @@ def test_ctrl_c_stops_the_loop_within_one_period(rate: float) -> None:
     # time a loaded machine takes to schedule the process (100 ms allowed, as the house's Ctrl-C tests do)
     assert float(lag) < 0.1, f"{float(lag) * 1e3:.1f} ms"
     assert int(ticks) >= 1 and int(again) == 10
+
+
+def test_a_loop_on_a_worker_thread_stops_on_a_stop_request() -> None:
+    # Ctrl-C reaches only the main thread; a loop on another thread (a sweep's worker) stops when its
+    # thread is asked to, as every other long call of the binding does (pneuctl.sweep's mechanism)
+    from pneuctl import _core
+
+    out: dict[str, Any] = {}
+    ready = threading.Event()
+
+    def run() -> None:
+        out["token"] = _core._stop_token()
+        ready.set()
+        loop = rt.Loop(0.5, duration=60.0)  # a 2 s period: without the request the first wait alone takes 2 s
+        try:
+            for _ in loop:
+                pass
+            out["end"] = "finished"
+        except KeyboardInterrupt:
+            out["end"] = "stopped"
+            out["at"] = time.perf_counter()
+
+    th = threading.Thread(target=run)
+    th.start()
+    assert ready.wait(10)
+    time.sleep(0.3)
+    asked = time.perf_counter()
+    _core._request_stop(out["token"], True)
+    try:
+        th.join(10)
+    finally:
+        _core._request_stop(out["token"], False)
+    assert out.get("end") == "stopped", out
+    assert out["at"] - asked < 0.1, f"{(out['at'] - asked) * 1e3:.1f} ms"
 
 
 @pytest.mark.parametrize(("rate", "error", "match"), [
@@ -400,7 +435,7 @@ def test_bench_loop_writes_the_table_the_numbers_and_the_histograms(tmp_path, ca
     assert [(r["pacer"], r["body"]) for r in result["rows"]] == [
         ("pneuctl.rt.Loop", "none"), ("time.sleep", "none"), ("pneuctl.rt.Loop", "controller"),
         ("time.sleep", "controller")]
-    assert all(r["ticks"] >= 1 for r in result["rows"]) and result["machine_before"]["cores"] >= 1
+    assert all(r["ticks"] >= 1 for r in result["rows"]) and result["machine_before"]["cpus"] >= 1
     assert (tmp_path / "bench-loop.png").stat().st_size > 10_000
     assert "time.sleep's p99 wake-up latency is" in capsys.readouterr().out
 

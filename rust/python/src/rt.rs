@@ -23,6 +23,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::errors::{input_error, type_error};
+use crate::interrupt::polled;
 
 /// Highest rate a loop takes, Hz: 100 kHz, a 10 us period (a Python loop
 /// body alone takes a few us).
@@ -233,28 +234,36 @@ impl PyPacer {
         }
         let deadline = self.deadline(self.next);
         let spin_from = deadline - self.spin_ns;
-        loop {
-            let t = now_ns();
-            if t >= spin_from {
-                break;
-            }
-            let until = spin_from.min(t + POLL_NS);
-            let slept = py.detach(|| sleep_until(until));
-            if !slept || until < spin_from {
-                if let Err(e) = py.check_signals() {
-                    self.finish();
-                    return Err(e);
+        // One detached section for the whole wait: sleep in slices of at
+        // most POLL_NS, polling for Ctrl-C (and a sweep's stop request)
+        // between them the way every long call of the binding does, then
+        // spin to the deadline.
+        let waited = polled(py, |poll| {
+            loop {
+                let t = now_ns();
+                if t >= spin_from {
+                    break;
+                }
+                let until = spin_from.min(t + POLL_NS);
+                let slept = sleep_until(until);
+                if (!slept || until < spin_from) && !poll() {
+                    return Err(pneuctl_core::CoreError::Interrupted);
                 }
             }
-        }
-        let wake = py.detach(|| {
             let mut t = now_ns();
             while t < deadline {
                 std::hint::spin_loop();
                 t = now_ns();
             }
-            t
+            Ok(t)
         });
+        let wake = match waited {
+            Ok(t) => t,
+            Err(e) => {
+                self.finish();
+                return Err(e);
+            }
+        };
         #[allow(clippy::cast_possible_truncation)]
         let slot = (self.ticks % self.index.len() as u64) as usize;
         self.index[slot] = self.next;
