@@ -23,7 +23,8 @@ from pathlib import Path
 from typing import Any
 
 from pneuctl import rt
-from pneuctl.studies.bench_loop import bench_loop, machine
+from pneuctl.studies.bench_loop import bench_loop
+from pneuctl.studies.harness import machine
 
 OUT = Path(__file__).resolve().parent / "results" / "bench_loop"
 
@@ -48,7 +49,7 @@ def main() -> None:
     a = ap.parse_args()
     quiet = lambda _: None  # noqa: E731
     m = machine()
-    lines = [f"# pneuctl.rt.Loop against time.sleep: {m['cpu']}, {m['cores']} cores, kernel {m['kernel']}", "",
+    lines = [f"# pneuctl.rt.Loop against time.sleep: {m['cpu']}, {m['cpus']} cores, kernel {m['kernel']}", "",
              "Wake-up latency p99 in us (load average: 1-minute, before each run).", "",
              "| rate | scheduler | body | run | load | Loop p99 | time.sleep p99 | ratio | Loop overruns (skipped) "
              "| time.sleep overruns (skipped) |",
@@ -65,7 +66,7 @@ def main() -> None:
                 ratio = sl["latency_p99"] / lo["latency_p99"]
                 if rate == 1000.0:
                     ratios.setdefault((sched, body), []).append(ratio)
-                lines.append(f"| {rate:g} Hz | {sched} | {body} | {i + 1} | {r['machine_before']['load_average'][0]:g} "
+                lines.append(f"| {rate:g} Hz | {sched} | {body} | {i + 1} | {r['machine_before']['load_avg_1min']:g} "
                              f"| {lo['latency_p99'] * 1e6:.1f} | {sl['latency_p99'] * 1e6:.1f} | {ratio:.1f}x "
                              f"| {lo['overruns']} ({lo['missed']}) | {sl['overruns']} ({sl['missed']}) |")
             print(lines[-2], lines[-1], sep="\n", flush=True)

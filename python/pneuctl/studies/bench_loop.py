@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import platform
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -27,6 +25,7 @@ import numpy as np
 
 from .. import rt
 from .._core import PositionController, SlidingModeController
+from .harness import machine
 
 Body = Literal["none", "controller", "controller+plant"]
 #: The longest slice a loop runs before the next pacer's, s.
@@ -131,21 +130,6 @@ def _merge(parts: list[dict[str, Any]]) -> dict[str, Any]:
             "longest_streak": max(int(p["longest_streak"]) for p in parts)}
 
 
-def machine() -> dict[str, Any]:
-    """The CPU, its cores and the load average, as this run saw them."""
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:  # pragma: no cover - not Linux
-        pass
-    load = os.getloadavg() if hasattr(os, "getloadavg") else (math.nan,) * 3
-    return {"cpu": cpu, "cores": os.cpu_count(), "load_average": [round(x, 2) for x in load],
-            "kernel": platform.release(), "python": platform.python_version()}
-
-
 def bench_loop(rate_hz: float, seconds: float, body: Body, out: Path | None = None, *, spin_us: float | None = None,
                priority: int | None = None, plots: bool = True,
                say: Callable[[str], None] = print) -> dict[str, Any]:
@@ -202,8 +186,8 @@ def table(result: dict[str, Any]) -> str:
         f"# pneuctl bench-loop: {result['rate_hz']:g} Hz for {result['seconds']:g} s per row (interleaved slices "
         f"of at most {SLICE_S:g} s)",
         "",
-        f"{m0['cpu']}, {m0['cores']} cores, kernel {m0['kernel']}, Python {m0['python']}; load average "
-        f"{m0['load_average'][0]:g} before, {m1['load_average'][0]:g} after; spin {result['spin_us']:g} us, "
+        f"{m0['cpu']}, {m0['cpus']} cores, kernel {m0['kernel']}, Python {m0['python']}; load average "
+        f"{m0['load_avg_1min']:g} before, {m1['load_avg_1min']:g} after; spin {result['spin_us']:g} us, "
         f""
         f"{'SCHED_FIFO priority ' + str(result['priority']) if result['priority'] else 'SCHED_OTHER'} (both pacers).",
         "",

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import os
+import platform
 import sys
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -88,8 +89,9 @@ def report_written(paths: Sequence[Path], quiet: bool) -> None:
 
 def machine() -> dict[str, Any]:
     """The machine a study ran on: CPU model (``lscpu``'s model name, from
-    /proc/cpuinfo), logical CPUs and the 1-minute load average when it
-    started (other work competes for the CPUs: wall time is not CPU time)."""
+    /proc/cpuinfo), logical CPUs, the 1-minute load average when it
+    started (other work competes for the CPUs: wall time is not CPU time),
+    the kernel release and the Python version."""
     model = "unknown CPU"
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -99,7 +101,8 @@ def machine() -> dict[str, Any]:
     except OSError:
         pass
     try:
-        load = os.getloadavg()[0]
-    except OSError:
+        load = round(os.getloadavg()[0], 2)
+    except (OSError, AttributeError):  # pragma: no cover - no load average on this platform
         load = float("nan")
-    return {"cpu": model, "cpus": os.cpu_count() or 1, "load_avg_1min": load}
+    return {"cpu": model, "cpus": os.cpu_count() or 1, "load_avg_1min": load, "kernel": platform.release(),
+            "python": platform.python_version()}
