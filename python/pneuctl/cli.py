@@ -5,6 +5,7 @@
     pneuctl contact [--quick]         the contact study alone: which mechanism gives stability
     pneuctl robustness [--runs N]     Monte Carlo over a bench's uncertainty, on any executor
     pneuctl bench-loop [--rate HZ]    a kHz loop's timing here: pneuctl.rt.Loop against time.sleep
+    pneuctl identify-study [--quick]  log a bench, fit the model, control with the fit, verify
 
 Every option is checked by its argparse type, with its bound, before any
 work starts or anything is written: a bad value ends in one
@@ -246,6 +247,15 @@ def _fit(a: argparse.Namespace) -> int:
     return 0
 
 
+def _identify_study(a: argparse.Namespace) -> int:
+    from .studies.identify import write_study
+
+    write_study(out=a.out, quick=a.quick, seeds=a.seeds, quiet=a.quiet, plots=not a.no_plots)
+    if not a.quiet:
+        print(Path(a.out, "identify.md").read_text().split("\n## Held-out")[0])
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     """The ``pneuctl`` argument parser (every option typed, with its bound)."""
     # The studies' own names and bounds, read when the parser is built (importing pneuctl.cli imports no study).
@@ -355,6 +365,20 @@ def parser() -> argparse.ArgumentParser:
     ft.add_argument("--no-plots", action="store_true", help="skip the plots (no matplotlib needed)")
     ft.set_defaults(func=_fit, parser=ft)
     # ---- end fit
+
+    # ---- identify-study: log a bench, fit, control, verify (pneuctl.studies.identify)
+    ids = sub.add_parser("identify-study", help="log benches (the full plant, unknown parameters, a bench's "
+                                                "sensors), fit the ideal model, compare it with the Table 1 defaults "
+                                                "on a held-out log and closing Fig. 4's loop (about 2 min; --quick: "
+                                                "2 benches, about 20 s)")
+    out_option(ids)
+    ids.add_argument("--quick", action="store_true", help="2 benches, shorter logs and a shorter Fig. 4")
+    ids.add_argument("--seeds", type=integer(1, 1000), default=None,
+                     help="benches (seeds 0 to N-1), 1 to 1000 (default 10, quick 2)")
+    ids.add_argument("--no-plots", action="store_true", help="skip the PNG plots (no matplotlib needed)")
+    ids.add_argument("--quiet", action="store_true", help="no progress display")
+    ids.set_defaults(func=_identify_study, parser=ids)
+    # ---- end identify-study
     return ap
 
 
