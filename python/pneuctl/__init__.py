@@ -47,6 +47,7 @@ from .errors import (
     PneuctlWarning,
 )
 from .fit import FitResult, fit
+from .friction import FrictionFit, fit_friction
 from .log import Log
 from .native import get_cmake_dir, get_include, get_library_dir, get_pkgconfig_dir
 from .physics import force, mass_flow, stiffness
@@ -73,6 +74,7 @@ __all__ = [
     "FidelityPlant",
     "FitResult",
     "FourWayForceController",
+    "FrictionFit",
     "ImpedanceLaw",
     "InUseError",
     "InfeasibleError",
@@ -94,6 +96,7 @@ __all__ = [
     "derivative",
     "experiments",
     "fit",
+    "fit_friction",
     "flow_bounds",
     "force",
     "force_range",
