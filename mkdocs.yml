@@ -25,6 +25,7 @@ nav:
   - "Running on a bench": bench.md
   - Experiments: experiments.md
   - "Fitting to a bench": fit.md
+  - "Identification, closed loop": identify.md
   - Contact study: contact.md
   - Contact analysis: contact-analysis.md
   - "Objects are data": data.md

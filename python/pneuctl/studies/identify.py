@@ -20,7 +20,7 @@ import numpy.typing as npt
 from .. import experiments
 from .._core import ActuatorParams, Chambers, Fidelity, FidelityPlant, Plant, Sensors, SlidingModeController
 from ..errors import InputError, PneuctlWarning
-from ..fit import fit
+from ..fit import FREE_BOUNDS, fit
 from ..log import Log
 from ..sim import simulate
 from .harness import Progress, method_section, report_written, table, write_results
@@ -71,8 +71,10 @@ it starts from the Table 1 defaults and sees only the logs.
    mm sine at 0.5 Hz, K_d a 3 kN/m sine around 8 kN/m) on the bench (full
    plant, its valve lag, its sensors), from the scenario's consistent
    start; RMS errors after the first second: position, force, the stiffness
-   of Eq. (18) of the measured state (what the controller tracks, on its own
-   model) and the true plant's stiffness -dF/dx against K_d.
+   of Eq. (18) at the true state on the bench's parameters (n = 1: the
+   paper's isothermal stiffness, which the bench's energy equation does not
+   follow) and the true plant's stiffness -dF/dx, each against K_d; and the
+   time K_d lay outside the controller's feasible band.
 
 A cell's result is the fraction of seeds on which the fitted model is
 strictly better (lower error) than the defaults; a tie is no win, so the
@@ -104,8 +106,9 @@ CHANNELS = ("x", "v", "p_a", "p_b")
 TRACKING: tuple[tuple[str, str, str, float], ...] = (
     ("rms_x", "position", "mm", 1e3),
     ("rms_f", "force", "N", 1.0),
-    ("rms_k_rel", "stiffness, Eq. (18) of the measured state", "%", 100.0),
+    ("rms_k_rel", "stiffness, Eq. (18) on the bench's parameters (n = 1)", "%", 100.0),
     ("rms_k_true_rel", "stiffness, the true plant's -dF/dx", "%", 100.0),
+    ("time_infeasible", "time K_d was outside the model's feasible band", "s", 1.0),
 )
 #: The experiments' PD gains (kp, kd), as given to pneuctl.experiments and used again on the bench.
 CHIRP_GAINS = (20.0, 2.0)
@@ -342,10 +345,23 @@ def findings(study: Mapping[str, Any]) -> list[str]:
                f"{np.median(dl - dl_true) * 1e3:.1f} mm (the 0.3 m tubes hold {_tube_dead_length(study) * 1e3:.1f} "
                f"mm of chamber a), and its polytropic n has a median of {np.median(nn):.2f} (the bench runs the "
                "energy equation, not Eq. (3) with n = 1).")
-    warned = sum(1 for r in runs if r["warnings"])
-    if warned:
-        out.append(f"On {warned}/{n} benches the fit warned that the log cannot tell parameters apart (the "
-                   "JSON has the messages): their standard errors are not meaningful there.")
+    at_bound: dict[str, int] = {}
+    for name in (*FREE_CHAMBERS, *FREE_PISTON):
+        lo, hi = FREE_BOUNDS[name]
+        hits = sum(1 for r in runs if min(abs(r["fitted"][name]["value"] - b) for b in (lo, hi)) <= 1e-6 * (hi - lo))
+        if hits:
+            at_bound[name] = hits
+    if at_bound:
+        out.append("Fitted values at a bound of the fit (`pneuctl.fit.FREE_BOUNDS`; the ideal model's optimum lies "
+                   "beyond them): " + ", ".join(f"{k} on {v}/{n} benches" for k, v in at_bound.items()) + ".")
+    pairs: dict[str, int] = {}
+    for r in runs:
+        for w in set(r["warnings"]):
+            said = w.split("apart: ", 1)[-1].split(";", 1)[0]
+            pairs[said.split(" (corr")[0]] = pairs.get(said.split(" (corr")[0], 0) + 1
+    if pairs:
+        out.append("The fit warned that the log cannot tell parameters apart: " + "; ".join(
+            f"{k} on {v}/{n} benches" for k, v in pairs.items()) + " (their standard errors are not meaningful).")
     return out
 
 
