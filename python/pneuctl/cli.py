@@ -369,8 +369,8 @@ def parser() -> argparse.ArgumentParser:
     # ---- identify-study: log a bench, fit, control, verify (pneuctl.studies.identify)
     ids = sub.add_parser("identify-study", help="log benches (the full plant, unknown parameters, a bench's "
                                                 "sensors), fit the ideal model, compare it with the Table 1 defaults "
-                                                "on a held-out log and closing Fig. 4's loop (about 2 min; --quick: "
-                                                "2 benches, about 20 s)")
+                                                "on a held-out log and closing Fig. 4's loop (148 s measured; --quick: "
+                                                "2 benches, 20-36 s)")
     out_option(ids)
     ids.add_argument("--quick", action="store_true", help="2 benches, shorter logs and a shorter Fig. 4")
     ids.add_argument("--seeds", type=integer(1, 1000), default=None,
