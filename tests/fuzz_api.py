@@ -150,6 +150,16 @@ def _ref() -> pc.Reference:
     return pc.Reference.sine(0.01, 1.0)
 
 
+def _pull_test() -> dict[str, Any]:
+    """A pull test's columns, from the Stribeck curve itself (no simulation: fast at import)."""
+    v = np.concatenate([np.full(200, s * d) for s in (0.002, 0.005, 0.01, 0.02, 0.05, 0.1) for d in (1.0, -1.0)])
+    t = np.arange(len(v)) * 1e-3
+    x = np.concatenate([[0.0], np.cumsum(v[:-1]) * 1e-3])
+    friction = (10.0 + 5.0 * np.exp(-((v / 0.01) ** 2))) * np.sign(v) + 20.0 * v
+    return {"x": x, "t": t, "v": v, "force": -friction, "p_a": np.full(len(v), P.p_atm),
+            "p_b": np.full(len(v), P.p_atm)}
+
+
 #: A valid value for each argument name (callable-specific entries first, "Class.method.arg").
 VALID: dict[str, Any] = {
     "params": P, "state": REST, "area_a": 1e-6, "area_b": -1e-6, "f_ext": 0.0, "p_up": 3e5, "p_down": 2e5,
@@ -185,6 +195,8 @@ VALID: dict[str, Any] = {
     # the chamber-only component and the fit (a short synthetic log)
     "Chambers.p_a": 3e5, "Chambers.p_b": 3e5, "Chambers.dt": 1e-4,
     "fit.log": pc.experiments.prbs(P, duration=0.3, valve_time_constant=2e-3).log, "fit.free": ("discharge_coeff",),
+    # fit_friction: a synthetic pull test (6 speeds both ways, chambers at p_atm, the rig's force the friction)
+    **{f"fit_friction.{k}": v for k, v in _pull_test().items()},
 }
 
 #: The gym environments' options (keywords of their constructors), each fuzzed in turn.
@@ -362,7 +374,7 @@ def targets() -> list[Target]:
             t.group = "results"
         elif getattr(getattr(pc, t.name, None), "__module__", "") == "pneuctl.physics":
             t.group = "physics"
-        elif t.name == "fit":  # a least-squares fit per call: the long campaign's, in its own group
+        elif t.name in ("fit", "fit_friction"):  # a least-squares fit per call: the long campaign's, own group
             t.group = "fit"
     return out + python_layer_targets()
 

@@ -52,6 +52,8 @@ UNITS = {"friction_coulomb": "N", "friction_static": "N", "stribeck_velocity": "
          "bristle_stiffness": "N/m", "bristle_damping": "N s/m"}
 #: A segment: a run of one sign of v above min_speed, at least this many samples.
 MIN_SEGMENT_SAMPLES = 20
+#: Samples a pull test may have, at most.
+MAX_SAMPLES = 10**8
 #: The share of each constant-speed stretch left out at either end (the rig settling).
 TRIM = 0.1
 #: A run must hold its speed (within speed_tolerance) over at least this share of its rows.
@@ -119,16 +121,24 @@ def _curve(theta: F64, v: F64) -> F64:
 def _array(name: str, value: ArrayLike, n: int | None) -> F64:
     try:
         a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as e:
+    except (TypeError, ValueError, OverflowError) as e:
         raise InputError(f"argument '{name}': not an array of numbers ({e})") from None
     if a.ndim != 1:
         raise InputError(f"argument '{name}': a 1-D array, got shape {a.shape}")
+    if a.size > MAX_SAMPLES:
+        raise InputError(f"argument '{name}': {a.size} samples, at most {MAX_SAMPLES:.0e}")
     if n is not None and len(a) != n:
         raise InputError(f"argument '{name}': {len(a)} samples, but x has {n}")
     bad = np.flatnonzero(~np.isfinite(a))
     if len(bad):
         raise InputError(f"argument '{name}': row {bad[0]} is {a[bad[0]]} ({len(bad)} non-finite rows)")
     return a
+
+
+def _real(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise InputError(f"argument '{name}': {value!r}, a real number")
+    return float(value)
 
 
 def _segments(v: F64, min_speed: float, tol: float, vname: str) -> list[tuple[int, int]]:
@@ -199,7 +209,7 @@ def fit_friction(*, x: ArrayLike, force: ArrayLike, p_a: ArrayLike, p_b: ArrayLi
     """
     from scipy.optimize import least_squares  # scipy only when fitting
 
-    if model not in ("stribeck", "lugre"):
+    if not isinstance(model, str) or model not in ("stribeck", "lugre"):
         raise InputError(f"argument 'model': {model!r}, expected 'stribeck' or 'lugre'")
     p = ActuatorParams() if params is None else params
     if not isinstance(p, ActuatorParams):
@@ -229,12 +239,12 @@ def fit_friction(*, x: ArrayLike, force: ArrayLike, p_a: ArrayLike, p_b: ArrayLi
         raise InputError("arguments 'v' and 't': give the velocity v, or the times t to differentiate x by")
     if model == "lugre" and ts is None:
         raise InputError("argument 't': model='lugre' integrates the bristles in time: give t")
-    tol = float(speed_tolerance)
+    tol = _real("speed_tolerance", speed_tolerance)
     if not 0.0 < tol < 1.0:
         raise InputError(f"argument 'speed_tolerance': {speed_tolerance!r}, within (0, 1)")
-    vmin = 0.005 * float(np.max(np.abs(vs))) if min_speed is None else float(min_speed)
-    if not vmin > 0.0:
-        raise InputError(f"argument 'min_speed': {min_speed!r}, a speed > 0 m/s")
+    vmin = 0.005 * float(np.max(np.abs(vs))) if min_speed is None else _real("min_speed", min_speed)
+    if not 0.0 < vmin <= 100.0:
+        raise InputError(f"argument 'min_speed': {min_speed!r}, a speed within (0, 100] m/s (the rod moved?)")
     accel = np.zeros(n) if ts is None else np.gradient(vs, ts)
     f_f = pa * p.area_a - pb * p.area_b - p.p_atm * p.area_rod - fr - p.mass * accel
     segs = _segments(vs, vmin, tol, vname)
