@@ -53,6 +53,8 @@ def __getattr__(name: str) -> Any:
 ROOT = Path(__file__).resolve().parent.parent
 STAGE = ROOT / "python" / "pneuctl" / "_capi"
 HEADER = ROOT / "include" / "pneuctl.h"
+MUJOCO_STAGE = ROOT / "python" / "pneuctl" / "_mujoco"
+MUJOCO_PLUGIN = "libpneuctl_mujoco.so"
 
 CMAKE_CONFIG = """\
 # pneuctl's CMake package config: find_package(pneuctl CONFIG) with
@@ -134,7 +136,8 @@ def _profile_and_target_dir(args: list[str]) -> tuple[str, Path]:
 
 def build(profile: str, target_dir: Path, cargo: list[str] | None = None, triple: str | None = None) -> Path:
     """``cargo build -p pneuctl-capi``; returns the directory holding the libraries."""
-    cmd = [*(cargo or ["cargo", "build"]), "-p", "pneuctl-capi", "--profile", profile,
+    # pneuctl-mujoco: the MuJoCo actuator plugin (its MuJoCo headers are vendored in rust/mujoco/vendor).
+    cmd = [*(cargo or ["cargo", "build"]), "-p", "pneuctl-capi", "-p", "pneuctl-mujoco", "--profile", profile,
            "--target-dir", str(target_dir), "--manifest-path", str(ROOT / "Cargo.toml")]
     if triple:
         cmd += ["--target", triple]
@@ -164,6 +167,16 @@ def stage(lib_dir: Path, dest: Path = STAGE) -> Path:
     (lib / "cmake" / "pneuctl" / "pneuctlConfigVersion.cmake").write_text(CMAKE_VERSION.replace("@VERSION@", v))
     (lib / "pkgconfig" / "pneuctl.pc").write_text(
         PKGCONFIG.replace("@VERSION@", v).replace("@STATIC_FLAGS@", " ".join(f"-l{n}" for n in STATIC_LIBS)))
+    stage_mujoco(lib_dir)
+    return dest
+
+
+def stage_mujoco(lib_dir: Path, dest: Path = MUJOCO_STAGE) -> Path:
+    """Copy the MuJoCo plugin library into ``dest`` (``pneuctl/_mujoco/``: ``pneuctl.mujoco.load_plugin`` loads it)."""
+    if dest.exists():
+        shutil.rmtree(dest)
+    dest.mkdir(parents=True)
+    shutil.copy2(lib_dir / MUJOCO_PLUGIN, dest / MUJOCO_PLUGIN)
     return dest
 
 

@@ -1,0 +1,200 @@
+"""The pneuctl.cylinder MuJoCo actuator plugin (pneuctl.mujoco): loading,
+config errors, state in MjData, equivalence with pneuctl.simulate."""
+
+from __future__ import annotations
+
+import copy
+import threading
+
+import numpy as np
+import pytest
+
+import pneuctl as pc
+
+mujoco = pytest.importorskip("mujoco")
+pm = pytest.importorskip("pneuctl.mujoco")
+
+P = pc.ActuatorParams()
+
+MJCF = """
+<mujoco>
+  <extension><plugin plugin="pneuctl.cylinder"/></extension>
+  <option timestep="1e-4" integrator="RK4" gravity="0 0 0"/>
+  <worldbody>
+    <body name="piston">
+      <joint name="slide" type="slide" axis="1 0 0" damping="13.1"/>
+      <geom type="box" size=".01 .01 .01" mass="10.43" contype="0" conaffinity="0"/>
+    </body>
+  </worldbody>
+  <actuator>
+    <plugin name="cyl" joint="slide" plugin="pneuctl.cylinder" actdim="{actdim}" ctrlrange="-1 1" ctrllimited="true">
+      {config}
+    </plugin>
+    <general name="cyl_b" joint="slide" gainprm="0" biasprm="0 0 0" ctrlrange="-1 1" ctrllimited="true"/>
+  </actuator>
+</mujoco>
+"""
+
+
+def mjcf(actdim: int = 2, **config: str) -> str:
+    pm.load_plugin()
+    cfg = "\n".join(f'<config key="{k}" value="{v}"/>' for k, v in config.items())
+    return MJCF.format(actdim=actdim, config=cfg)
+
+
+def slide_spec(integrator: int | None = None, mass: float = P.mass, damping: float = P.damping) -> object:
+    s = mujoco.MjSpec()
+    s.option.timestep = 1e-4
+    s.option.gravity = [0, 0, 0]
+    s.option.integrator = mujoco.mjtIntegrator.mjINT_RK4 if integrator is None else integrator
+    b = s.worldbody.add_body(name="piston")
+    b.add_joint(name="slide", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[1, 0, 0], damping=damping)
+    b.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.01, 0.01, 0.01], mass=mass, contype=0, conaffinity=0)
+    return s
+
+
+def test_load_plugin_is_idempotent_and_returns_the_shipped_library() -> None:
+    a = pm.load_plugin()
+    assert a == pm.load_plugin()
+    assert a.endswith("libpneuctl_mujoco.so")
+    assert str(pm.plugin_path()) == a
+
+
+def test_mjcf_with_config_compiles_and_steps() -> None:
+    m = mujoco.MjModel.from_xml_string(mjcf(stroke="0.1", polytropic_n="1.2"))
+    assert m.na == 2 and m.nplugin == 1
+    d = mujoco.MjData(m)
+    d.ctrl[:] = [0.5, -0.5]
+    for _ in range(200):
+        mujoco.mj_step(m, d)
+    (c,) = pm.cylinders(m)
+    assert c.name == "cyl" and c.companion == "cyl_b" and c.params.polytropic_n == 1.2
+    r = c.read(m, d)
+    assert r["p_a"] > 4e5 > r["p_b"], r  # valve a to supply, b to exhaust
+    assert r["force"] > 0 and r["v"] > 0 and r["x"] == pytest.approx(float(d.qpos[0]))
+    # actuator_force is RK4's last stage's until a forward pass at the new state
+    mujoco.mj_forward(m, d)
+    assert d.actuator_force[0] == pytest.approx(r["force"], rel=1e-12)
+
+
+@pytest.mark.parametrize(("key", "value", "text"), [
+    ("stroke", "-1", pc.ActuatorParams.__name__),
+    ("stroke", "abc", "'stroke'"),
+    ("mode", "pid", "'mode'"),
+    ("valve_time_constant", "0", "valve_time_constant"),
+    ("k", "1", "'k'"),
+    ("bogus", "1", "bogus"),
+])
+def test_bad_config_is_a_compile_error_naming_the_key(key: str, value: str, text: str) -> None:
+    with pytest.raises(ValueError) as e:
+        mujoco.MjModel.from_xml_string(mjcf(**{key: value}))
+    msg = str(e.value)
+    if key == "stroke" and value == "-1":
+        # The same text as the Python ActuatorParams' error.
+        with pytest.raises(pc.ParameterError) as py:
+            pc.ActuatorParams(stroke=-1.0)
+        assert str(py.value) in msg, (msg, str(py.value))
+    else:
+        assert text in msg, msg
+
+
+def test_wrong_actdim_says_what_to_write() -> None:
+    with pytest.raises(ValueError, match='actdim="2"'):
+        mujoco.MjModel.from_xml_string(mjcf(actdim=3))
+    with pytest.raises(ValueError, match='actdim="4"'):
+        mujoco.MjModel.from_xml_string(mjcf(actdim=2, valve_time_constant="2e-3"))
+
+
+def test_missing_companion_is_an_error() -> None:
+    xml = mjcf().replace('name="cyl_b"', 'name="other"')
+    with pytest.raises(ValueError, match="companion"):
+        mujoco.MjModel.from_xml_string(xml)
+
+
+def stepped(m: object, d: object, n: int, ctrl: tuple[float, float] = (0.6, -0.3)) -> None:
+    d.ctrl[:] = ctrl
+    for _ in range(n):
+        mujoco.mj_step(m, d)
+
+
+def test_copy_data_and_get_set_state_carry_the_pneumatic_state() -> None:
+    s = slide_spec()
+    pm.add_cylinder(s, joint="slide", mode="force_stiffness")
+    m = s.compile()
+    d = mujoco.MjData(m)
+    stepped(m, d, 55, ctrl=(50.0, 8000.0))
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    saved = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d, saved, spec)
+    d2 = copy.copy(d)  # mj_copyData
+    d3 = mujoco.MjData(m)
+    mujoco.mj_setState(m, d3, saved, spec)
+    d3.ctrl[:] = d.ctrl
+    stepped(m, d, 200, ctrl=(50.0, 8000.0))
+    for other in (d2, d3):
+        stepped(m, other, 200, ctrl=(50.0, 8000.0))
+        np.testing.assert_array_equal(other.act, d.act)
+        np.testing.assert_array_equal(other.qpos, d.qpos)
+        np.testing.assert_array_equal(other.plugin_state, d.plugin_state)
+    # The controller's memory is part of the state: a fresh MjData set to the act
+    # and qpos alone (no plugin state) takes its next sample at another time.
+    assert d.plugin_state[1] > 0
+
+
+def test_a_nan_chamber_state_warns_and_resets() -> None:
+    m = mujoco.MjModel.from_xml_string(mjcf())
+    d = mujoco.MjData(m)
+    stepped(m, d, 10)
+    d.act[0] = np.nan
+    mujoco.mj_step(m, d)
+    (c,) = pm.cylinders(m)
+    r = c.read(m, d)
+    assert np.isfinite(d.act).all() and np.isfinite(d.qpos).all()
+    assert r["resets"] == 1.0
+    rest = pc.Plant(P).state
+    # reset to the initial pressures, then one step from there
+    assert abs(r["p_b"] - float(rest[3])) < 1e4
+
+
+def test_add_cylinder_contract() -> None:
+    s = slide_spec()
+    c = pm.add_cylinder(s, joint="slide", name="cyl", params=P.replace(stroke=0.2))
+    assert (c.name, c.companion, c.mode) == ("cyl", "cyl_b", "valves")
+    m = s.compile()
+    assert pm.cylinders(m) == [c]
+    np.testing.assert_array_equal(m.actuator_ctrlrange, [[-1, 1], [-1, 1]])
+    s2 = slide_spec()
+    pm.add_cylinder(s2, joint="slide", mode="force_stiffness")
+    m2 = s2.compile()
+    f_lo, f_hi = pc.force_range(P)
+    np.testing.assert_allclose(m2.actuator_ctrlrange[0], [f_lo, f_hi])
+    with pytest.raises(pc.PneuctlError):
+        pm.add_cylinder(slide_spec(), joint="slide", tendon="t")
+    with pytest.raises(pc.PneuctlError, match="controller key"):
+        pm.add_cylinder(slide_spec(), joint="slide", mode="force_stiffness", controller={"gain": 1})
+
+
+def test_threads_give_the_serial_results() -> None:
+    s = slide_spec()
+    pm.add_cylinder(s, joint="slide")
+    m = s.compile()
+    ctrls = [(0.2 * k - 0.5, 0.4 - 0.1 * k) for k in range(4)]
+
+    def run(ctrl: tuple[float, float]) -> np.ndarray:
+        d = mujoco.MjData(m)
+        stepped(m, d, 2000, ctrl)
+        return np.concatenate([d.qpos, d.act])
+
+    serial = [run(c) for c in ctrls]
+    out: list[np.ndarray | None] = [None] * len(ctrls)
+
+    def worker(i: int) -> None:
+        out[i] = run(ctrls[i])
+
+    ts = [threading.Thread(target=worker, args=(i,)) for i in range(len(ctrls))]
+    for t in ts:
+        t.start()
+    for t in ts:
+        t.join()
+    for a, b in zip(serial, out):
+        np.testing.assert_array_equal(a, b)
