@@ -198,3 +198,63 @@ def test_threads_give_the_serial_results() -> None:
         t.join()
     for a, b in zip(serial, out):
         np.testing.assert_array_equal(a, b)
+
+
+def demands(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sample times, F_d (N) and K_d (N/m) per 1 ms controller sample: a
+    force cosine that keeps the piston inside the stroke and Fig. 4's
+    stiffness sine, held over each period (zero rates)."""
+    t = np.arange(n) * 1e-3
+    f_d = 30.0 * np.cos(2 * np.pi * 2.0 * t)
+    k_d = 8000.0 + 2000.0 * np.sin(2 * np.pi * 0.5 * t)
+    return t, f_d, k_d
+
+
+def mujoco_run(integrator: int, n: int) -> dict[str, np.ndarray]:
+    """The slide model with the plugin in force_stiffness mode, stepped at
+    1e-4 s, 10 steps per sample; the state at each sample."""
+    s = slide_spec(integrator)
+    c = pm.add_cylinder(s, joint="slide", mode="force_stiffness", controller={"demand_rates": "zero"})
+    m = s.compile()
+    d = mujoco.MjData(m)
+    _, f_d, k_d = demands(n)
+    out = {k: np.empty(n) for k in ("x", "p_a", "p_b")}
+    for k in range(n):
+        r = c.read(m, d)
+        for key in out:
+            out[key][k] = r[key]
+        d.ctrl[:] = [f_d[k], k_d[k]]
+        for _ in range(10):
+            mujoco.mj_step(m, d)
+    return out
+
+
+def simulate_run(n: int) -> pc.SimResult:
+    t, f_d, k_d = demands(n)
+    ctrl = pc.SlidingModeController(P)
+    return pc.simulate(P, ctrl, duration=n * 1e-3, f_ref=pc.Reference.steps(t[1:], f_d[1:], initial=f_d[0], rise=0),
+                       k_ref=pc.Reference.steps(t[1:], k_d[1:], initial=k_d[0], rise=0), dt_control=1e-3,
+                       substeps=10)
+
+
+def rel_diff(a: dict[str, np.ndarray], r: pc.SimResult, n: int) -> dict[str, float]:
+    """Largest difference over the run, relative to the signal's range (x) or value (pressures)."""
+    x = r.x[:n]
+    return {"x": float(np.max(np.abs(a["x"] - x)) / np.max(np.abs(x))),
+            "p_a": float(np.max(np.abs(a["p_a"] - r.p_a[:n]) / r.p_a[:n])),
+            "p_b": float(np.max(np.abs(a["p_b"] - r.p_b[:n]) / r.p_b[:n]))}
+
+
+def test_rk4_equals_pneuctl_simulate() -> None:
+    """Table 1's mass on a slide joint with joint damping b = Table 1's
+    viscous friction (Coulomb friction off on both sides: its default), RK4
+    at 1e-4 s, the sliding-mode controller in the plugin at 1 kHz: MuJoCo's
+    trajectory is pneuctl.simulate's to 1e-8 relative."""
+    n = 1000
+    r = simulate_run(n)
+    assert len(r.x) >= n and np.max(np.abs(r.x)) < 0.5 * P.stroke
+    a = mujoco_run(mujoco.mjtIntegrator.mjINT_RK4, n)
+    diff = rel_diff(a, r, n)
+    assert max(diff.values()) <= 1e-8, diff
+    # and the run is not trivial: the force followed its demand
+    assert np.ptp(r.x) > 0.01
