@@ -196,7 +196,7 @@ def test_threads_give_the_serial_results() -> None:
         t.start()
     for t in ts:
         t.join()
-    for a, b in zip(serial, out):
+    for a, b in zip(serial, out, strict=True):
         np.testing.assert_array_equal(a, b)
 
 

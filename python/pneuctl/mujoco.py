@@ -27,12 +27,9 @@ import ctypes
 import threading
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from pneuctl._core import ActuatorParams, Plant, PneuctlError, force, force_range, stiffness
-
-if TYPE_CHECKING:  # pragma: no cover
-    import mujoco as _mj
 
 __all__ = [
     "MUJOCO_VERSION",
@@ -173,7 +170,7 @@ class Cylinder:
         return float(data.plugin_state[adr + 2]), float(data.plugin_state[adr + 3])
 
 
-def add_cylinder(spec: _mj.MjSpec, *, joint: str | None = None, tendon: str | None = None, gear: float = 1.0,
+def add_cylinder(spec: Any, *, joint: str | None = None, tendon: str | None = None, gear: float = 1.0,
                  params: ActuatorParams | None = None, mode: str = "valves", name: str = "cylinder",
                  control_period: float = 1e-3, controller: dict[str, Any] | None = None,
                  valve_time_constant: float | None = None) -> Cylinder:
@@ -258,13 +255,13 @@ def _config(model: Any, pid: int) -> dict[str, str] | None:
     raw = bytes(model.plugin_attr[adr:end]).split(b"\0")
     if len(raw) < len(keys):
         return None
-    values = dict(zip(keys, (r.decode() for r in raw)))
+    values = dict(zip(keys, (r.decode() for r in raw), strict=False))
     if values["mode"] not in ("", "valves", "force_stiffness"):
         return None
     return {k: v for k, v in values.items() if v}
 
 
-def cylinders(model: _mj.MjModel) -> list[Cylinder]:
+def cylinders(model: Any) -> list[Cylinder]:
     """The ``pneuctl.cylinder`` actuators of a compiled model."""
     mj = _mujoco()
     out = []

@@ -74,16 +74,8 @@ pub const FLAG_CONTROL: c_int = 2;
 pub const FLAG_FAILED: c_int = -1;
 
 /// The config keys other than the [`ParamValues`] fields.
-pub const OTHER_KEYS: &[&str] = &[
-    "mode",
-    "companion",
-    "valve_time_constant",
-    "control_period",
-    "k",
-    "phi",
-    "controller_mode",
-    "demand_rates",
-];
+pub const OTHER_KEYS: &[&str] =
+    &["mode", "companion", "valve_time_constant", "control_period", "k", "phi", "controller_mode", "demand_rates"];
 
 /// What the two `ctrl`s mean.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -161,7 +153,9 @@ impl Config {
                 }
                 "companion" => companion = Some(value.trim().to_string()),
                 "valve_time_constant" => tau = Some(ValveLag::check_tau(number(key, value)?).map_err(err)?),
-                "control_period" => period = within("control_period", number(key, value)?, 1e-6, 1.0, "s").map_err(err)?,
+                "control_period" => {
+                    period = within("control_period", number(key, value)?, 1e-6, 1.0, "s").map_err(err)?;
+                }
                 "k" => kappa = pair(key, value)?,
                 "phi" => phi = pair(key, value)?,
                 "controller_mode" => smc_mode = SmcMode::parse(value.trim()).map_err(err)?,
@@ -169,11 +163,7 @@ impl Config {
                     rates = match value.trim() {
                         "difference" => Rates::Difference,
                         "zero" => Rates::Zero,
-                        v => {
-                            return Err(format!(
-                                "config key 'demand_rates' = '{v}': one of \"difference\", \"zero\""
-                            ))
-                        }
+                        v => return Err(format!("config key 'demand_rates' = '{v}': one of \"difference\", \"zero\"")),
                     }
                 }
                 _ if ParamValues::FIELDS.iter().any(|f| f.name == key) => overrides.push((key, number(key, value)?)),
@@ -184,7 +174,9 @@ impl Config {
         }
         let params = Params::with(&overrides).map_err(err)?;
         let smc = match mode {
-            Mode::ForceStiffness => Some(SlidingModeController::new(params.clone(), kappa, phi, smc_mode).map_err(err)?),
+            Mode::ForceStiffness => {
+                Some(SlidingModeController::new(params.clone(), kappa, phi, smc_mode).map_err(err)?)
+            }
             Mode::Valves => None,
         };
         Ok(Self { params, tau, mode, period, smc, rates, companion })
@@ -238,6 +230,9 @@ pub struct Inputs {
 
 impl Cylinder {
     /// A new instance on a validated config.
+    ///
+    /// # Panics
+    /// Never: the rest state is valid for any valid [`Params`].
     pub fn new(cfg: Config) -> Self {
         let a = cfg.initial_act();
         // The rest state is a valid state of any valid Params (a plant starts there).
@@ -307,8 +302,8 @@ impl Cylinder {
                     state[S_AREA_B] = area[1];
                 }
                 Err(e) => {
-                    self.last_error = CString::new(format!("controller sample refused ({e}); command held"))
-                        .unwrap_or_default();
+                    self.last_error =
+                        CString::new(format!("controller sample refused ({e}); command held")).unwrap_or_default();
                     flags |= FLAG_CONTROL;
                 }
             }
