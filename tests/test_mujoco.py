@@ -258,3 +258,100 @@ def test_rk4_equals_pneuctl_simulate() -> None:
     assert max(diff.values()) <= 1e-8, diff
     # and the run is not trivial: the force followed its demand
     assert np.ptp(r.x) > 0.01
+
+
+def test_rollout_in_threads_equals_serial() -> None:
+    from mujoco import rollout
+
+    s = slide_spec()
+    pm.add_cylinder(s, joint="slide")
+    m = s.compile()
+    d0 = mujoco.MjData(m)
+    stepped(m, d0, 30)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    x0 = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d0, x0, spec)
+    nbatch, nstep = 6, 400
+    rng = np.random.default_rng(3)
+    control = rng.uniform(-1, 1, size=(nbatch, 1, m.nu)).repeat(nstep, axis=1)
+    serial, _ = rollout.rollout(m, mujoco.MjData(m), np.tile(x0, (nbatch, 1)), control)
+    threaded, _ = rollout.rollout(m, [mujoco.MjData(m) for _ in range(3)], np.tile(x0, (nbatch, 1)), control)
+    np.testing.assert_array_equal(serial, threaded)
+    # and each row is what mj_step gives on its own
+    d = mujoco.MjData(m)
+    mujoco.mj_setState(m, d, x0, spec)
+    stepped(m, d, nstep, tuple(control[2, 0]))
+    last = np.empty_like(x0)
+    mujoco.mj_getState(m, d, last, spec)
+    np.testing.assert_array_equal(serial[2, -1], last)
+    assert np.ptp(serial[:, -1, 1]) > 0  # the controls made the runs differ
+
+
+def test_passive_viewer_api_imports_headless() -> None:
+    import mujoco.viewer
+
+    assert callable(mujoco.viewer.launch_passive)
+
+
+def test_valve_lag_is_a_first_order_lag_in_act() -> None:
+    tau = 2e-3
+    s = slide_spec()
+    pm.add_cylinder(s, joint="slide", valve_time_constant=tau)
+    m = s.compile()
+    assert m.na == 4
+    d = mujoco.MjData(m)
+    stepped(m, d, 20, ctrl=(1.0, -1.0))  # t = 2 ms = tau
+    (c,) = pm.cylinders(m)
+    r = c.read(m, d)
+    expected = P.valve_area_max * (1 - np.exp(-d.time / tau))
+    assert r["area_a"] == pytest.approx(expected, rel=1e-6)
+    assert r["area_b"] == pytest.approx(-expected, rel=1e-6)
+
+
+def test_gear_sign_and_a_hinge_lever_arm() -> None:
+    # gear -1 on a slide: x = -qpos and the force pushes qpos the other way
+    ends = []
+    for gear in (1.0, -1.0):
+        s = slide_spec()
+        c = pm.add_cylinder(s, joint="slide", gear=gear)
+        m = s.compile()
+        d = mujoco.MjData(m)
+        stepped(m, d, 300, ctrl=(0.5, -0.5))
+        r = c.read(m, d)
+        assert r["x"] == pytest.approx(gear * float(d.qpos[0]))
+        assert r["x"] > 0 and r["force"] > 0
+        ends.append(float(d.qpos[0]))
+    assert ends[0] == pytest.approx(-ends[1], rel=1e-12)
+    # a hinge with a 0.1 m lever arm: x = r theta, torque = r F
+    s = mujoco.MjSpec()
+    s.option.timestep = 1e-4
+    s.option.gravity = [0, 0, 0]
+    b = s.worldbody.add_body(name="arm")
+    b.add_joint(name="hinge", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1])
+    b.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, 0, 0, 0.5, 0, 0], size=[0.02, 0, 0], mass=2.0,
+               contype=0, conaffinity=0)
+    c = pm.add_cylinder(s, joint="hinge", gear=0.1)
+    m = s.compile()
+    d = mujoco.MjData(m)
+    stepped(m, d, 100, ctrl=(0.5, -0.5))
+    mujoco.mj_forward(m, d)
+    r = c.read(m, d)
+    assert r["x"] == pytest.approx(0.1 * float(d.qpos[0]))
+    assert d.qfrc_actuator[0] == pytest.approx(0.1 * r["force"], rel=1e-12)
+
+
+def test_load_plugin_refuses_another_mujoco_version(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(pm, "_loaded", None)
+    monkeypatch.setattr(mujoco, "__version__", "3.4.0")
+    with pytest.raises(pm.MujocoUnavailableError, match=r"3\.4\.0.*mujoco==3\.3\.7"):
+        pm.load_plugin()
+    assert issubclass(pm.MujocoUnavailableError, ImportError)
+    assert issubclass(pm.MujocoUnavailableError, pc.PneuctlError)
+
+
+def test_without_mujoco_the_error_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+
+    monkeypatch.setitem(sys.modules, "mujoco", None)
+    with pytest.raises(ImportError, match=r'pip install "pneuctl\[mujoco\]"'):
+        pm.load_plugin()
