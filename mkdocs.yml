@@ -30,6 +30,7 @@ nav:
   - "Objects are data": data.md
   - "Interoperability: gymnasium, python-control": interop.md
   - Sweeps on any executor: sweep.md
+  - "MuJoCo: the cylinder plugin": mujoco.md
   - Deploying the controller: deploy.md
   - Benchmarks: benchmarks.md
   - Inside pneuctl: inside.md
