@@ -696,4 +696,57 @@ mod tests {
         assert_eq!(bad[..], cyl.config().initial_act()[..2]);
         assert_eq!(st[S_RESETS], 1.0);
     }
+
+    #[test]
+    fn force_mode_samples_once_per_period_at_a_steps_first_evaluation() {
+        let cfg = parse(&[("mode", "force_stiffness"), ("control_period", "1e-3")]).unwrap();
+        let p = cfg.params.clone();
+        let mut cyl = Cylinder::new(cfg);
+        let mut st = [0.0; NSTATE];
+        Cylinder::reset_state(&mut st);
+        let (mut act, mut ad) = ([0.0; 2], [0.0; 2]);
+        let h = 1e-4;
+        let mut inp = Inputs { time: 0.0, x: 0.0, v: 0.0, ctrl_a: 50.0, ctrl_b: 8000.0 };
+        cyl.act_dot(&inp, &mut act, &mut ad, &mut st);
+        assert_eq!(st[S_NEXT_SAMPLE], 1.0);
+        let held = [st[S_AREA_A], st[S_AREA_B]];
+        assert!(held[0] > 0.0, "{held:?}");
+        // An RK4 stage (t + h/2: not the step's start) with another demand: no sample.
+        inp.time = 0.5 * h;
+        inp.ctrl_a = -50.0;
+        cyl.act_dot(&inp, &mut act, &mut ad, &mut st);
+        assert_eq!([st[S_AREA_A], st[S_AREA_B]], held);
+        // Steps 1..9 start before the next sample is due: the command is held.
+        let mut t = 0.0;
+        for _ in 1..10 {
+            t += h;
+            st[S_STEP_START] = t; // what `advance` records
+            inp.time = t;
+            cyl.act_dot(&inp, &mut act, &mut ad, &mut st);
+            assert_eq!([st[S_AREA_A], st[S_AREA_B]], held);
+        }
+        // Step 9's last RK4 stage is at t + h, the next sample's time, but not a
+        // step's start: no sample from a stage's predicted state.
+        inp.time = t + h;
+        cyl.act_dot(&inp, &mut act, &mut ad, &mut st);
+        assert_eq!([st[S_AREA_A], st[S_AREA_B]], held);
+        assert_eq!(st[S_NEXT_SAMPLE], 1.0);
+        // Step 10 starts at (about) 1 ms: the next sample, its rate the backward difference.
+        t += h;
+        st[S_STEP_START] = t;
+        inp.time = t;
+        inp.ctrl_a = 60.0;
+        cyl.act_dot(&inp, &mut act, &mut ad, &mut st);
+        assert_eq!(st[S_NEXT_SAMPLE], 2.0);
+        let rest = State::rest(&p);
+        let mut smc = SlidingModeController::new(
+            p.clone(),
+            SlidingModeController::DEFAULT_KAPPA,
+            SlidingModeController::DEFAULT_PHI,
+            SmcMode::Track,
+        )
+        .unwrap();
+        let want = smc.step(&rest, 60.0, (60.0 - 50.0) / 1e-3, 8000.0, 0.0).unwrap();
+        assert_eq!([st[S_AREA_A], st[S_AREA_B]], want);
+    }
 }
