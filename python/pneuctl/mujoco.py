@@ -32,6 +32,7 @@ from typing import Any
 from pneuctl._core import ActuatorParams, Plant, PneuctlError, force, force_range, stiffness
 
 __all__ = [
+    "K_D_MAX",
     "MUJOCO_VERSION",
     "PLUGIN_NAME",
     "Cylinder",
