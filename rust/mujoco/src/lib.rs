@@ -555,7 +555,7 @@ pub unsafe extern "C" fn pneuctl_mj_reset(state: *mut f64, n: c_int) {
     // SAFETY: `n` numbers (the contract).
     if let Some(s) = unsafe { slice(state, n) } {
         if s.len() == NSTATE {
-            Cylinder::reset_state(s);
+            let _ = catch_unwind(AssertUnwindSafe(|| Cylinder::reset_state(s)));
         }
     }
 }
