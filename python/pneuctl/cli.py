@@ -3,6 +3,7 @@
     pneuctl demo                      open-loop valve sequence, printed as a table
     pneuctl reproduce [--out DIR]     the paper's experiments and the contact study: plots + summary
     pneuctl contact [--quick]         the contact study alone: which mechanism gives stability
+    pneuctl mujoco-contact [--quick]  the contact study against MuJoCo's contact solver (extra mujoco)
     pneuctl robustness [--runs N]     Monte Carlo over a bench's uncertainty, on any executor
     pneuctl bench-loop [--rate HZ]    a kHz loop's timing here: pneuctl.rt.Loop against time.sleep
 
@@ -217,6 +218,20 @@ def _contact(args: argparse.Namespace) -> int:
     return 0
 
 
+def _mujoco_contact(a: argparse.Namespace) -> int:
+    from .studies.mujoco_contact import write_study
+
+    try:
+        importlib.import_module("mujoco")
+    except ImportError:
+        a.parser.error("pneuctl mujoco-contact needs mujoco >= 3.3: pip install \"pneuctl[mujoco]\"")
+
+    write_study(out=a.out, quick=a.quick, quiet=a.quiet, seeds=a.seeds, plots_too=not a.no_plots, backend=a.backend)
+    if not a.quiet:
+        print(Path(a.out, "mujoco-contact.md").read_text().split("\n## Cells")[0])
+    return 0
+
+
 def _robustness(a: argparse.Namespace) -> int:
     from .studies.robustness import write_study
 
@@ -295,6 +310,22 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--no-plots", action="store_true", help="skip the PNG plots (no matplotlib needed)")
     c.set_defaults(func=_contact, parser=c)
 
+    # ---- mujoco-contact: the contact study against MuJoCo's contact solver (pneuctl.studies.mujoco_contact)
+    mc = sub.add_parser("mujoco-contact", help="the contact study against MuJoCo's contact solver: the proposed "
+                                               "controller and the strongest baseline on MuJoCo walls and on "
+                                               "pneuctl's (extra mujoco; --quick: a smoke test)")
+    out_option(mc)
+    mc.add_argument("--quick", action="store_true", help="2 walls, 2 seeds, 1.5 s runs, one check")
+    mc.add_argument("--seeds", type=integer(1, SEEDS_MAX), default=None,
+                    help=f"noise seeds per cell, 1 to {SEEDS_MAX} (default 10, quick 2)")
+    mc.add_argument("--backend", choices=("plugin", "cosim"), default=None,
+                    help="the native actuator plugin (default where it loads) or pneuctl's chambers co-simulated "
+                         "in Python")
+    mc.add_argument("--quiet", action="store_true", help="no progress display")
+    mc.add_argument("--no-plots", action="store_true", help="skip the PNG plots (no matplotlib needed)")
+    mc.set_defaults(func=_mujoco_contact, parser=mc)
+    # ---- end mujoco-contact
+
     # ---- robustness: Monte Carlo over a bench's uncertainty (pneuctl.studies.robustness, on pneuctl.sweep)
     rb = sub.add_parser("robustness", help="Monte Carlo over a real bench's uncertainty: the Fig. 4 and the contact "
                                            "task on N random benches (default 5000: 10,000 runs, 1-3 min on 2 cores)")
@@ -370,7 +401,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         sub: argparse.ArgumentParser = args.parser
         if args.cmd == "demo":
             _check_demo(sub, args)
-        if args.cmd in ("reproduce", "contact", "bench-loop", "fit") and not args.no_plots:
+        if args.cmd in ("reproduce", "contact", "mujoco-contact", "bench-loop", "fit") and not args.no_plots:
             _need_matplotlib(sub, f"pneuctl {args.cmd}")
         out = getattr(args, "out", None)
         if out is not None:

@@ -1,0 +1,106 @@
+"""The contact study against MuJoCo's contact solver (pneuctl.studies.mujoco_contact), the arm example
+(examples/mujoco/arm_press.py) and the pneuctl/ArmPress-v0 environment."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+import pneuctl as pc
+
+mujoco = pytest.importorskip("mujoco")
+
+from pneuctl.cli import main  # noqa: E402
+from pneuctl.gym.arm import ARM_XML, start_pressures  # noqa: E402
+from pneuctl.studies import mujoco_contact as mc  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_cosim_coupling_matches_the_plant_in_free_space() -> None:
+    # The co-simulated chambers on MuJoCo's slide joint against pneuctl's own Plant (RK4, coupled), open-loop
+    # valves, no contact: measured 1.5e-4 to 3.3e-4 relative in x and up to 6.3e-4 in the pressures over 0.15 s.
+    p = pc.ActuatorParams()
+    m = mujoco.MjModel.from_xml_string(mc.rod_model(1e5, 100.0, 1.0, p))
+    d = mujoco.MjData(m)
+    pa, pb = start_pressures(p)
+    cyl = mc.CosimCylinder(mujoco, m, "piston", p, pa, pb)
+    area = (0.05 * p.valve_area_max, -0.05 * p.valve_area_max)
+    cyl.area = area
+    plant = pc.Plant(p, dt=5e-5, state=(0.0, 0.0, pa, pb))
+    for _ in range(3):
+        mc.cosim_steps(mujoco, m, d, [cyl], 1000)
+        for _ in range(1000):
+            plant.step(*area)
+        x, _, p_a, p_b = plant.state
+        assert float(d.qpos[0]) == pytest.approx(x, rel=1e-3)
+        assert cyl.chambers.pressures[0] == pytest.approx(p_a, rel=1e-3)
+        assert cyl.chambers.pressures[1] == pytest.approx(p_b, rel=1e-3)
+
+
+@pytest.mark.parametrize("k_env", [1e3, 1e5])
+def test_mujoco_direct_solref_is_per_unit_mass_and_regularised(k_env: float) -> None:
+    # At rest MuJoCo's soft constraint gives d K r = (1 - d) F / M: the static stiffness F / r is
+    # M d K / (1 - d), not K (measured within 1.7 % at 1e3 N/m, 0.3 % at 1e5, d from solimp at the rest
+    # penetration); near the hard limit far stiffer still.
+    mass = pc.ActuatorParams().mass
+    r = mc.static_stiffness(k_env, 2.0 * 0.1 * math.sqrt(k_env * mass))
+    d = r["impedance"]
+    assert r["contact_force"] == pytest.approx(50.0, rel=1e-6)
+    assert r["static_stiffness"] == pytest.approx(mass * d * k_env / (1.0 - d), rel=0.03)
+    hard = mc.static_stiffness(k_env, 2.0 * 0.1 * math.sqrt(k_env * mass), mc.HARD_SOLIMP)
+    assert hard["static_stiffness"] > 10.0 * r["static_stiffness"]   # measured 115x (1e3 N/m), 21.5x (1e5)
+
+
+def test_impedance_steady_force_formula() -> None:
+    # On the wall it was placed for, the impedance law holds F_c; on a rigid one F_c (1 + K_d / K_env).
+    assert mc.impedance_steady_force(50.0, 6000.0, 1e4, 1e4) == pytest.approx(50.0)
+    assert mc.impedance_steady_force(50.0, 6000.0, 1e4, math.inf) == pytest.approx(80.0)
+
+
+def test_bad_backend_is_an_input_error() -> None:
+    cell = mc.MjCell(mc.CONTENDERS["proposed"], 1e5, 1, mc.ShortSetup(duration=0.01), backend="bullet")
+    with pytest.raises(pc.InputError, match="backend"):
+        mc.run_mujoco(cell)
+    with pytest.raises(pc.InputError, match="backend"):
+        mc.run_study(quick=True, quiet=True, backend="bullet")
+
+
+def test_quick_study_writes_findings_first(tmp_path: Path) -> None:
+    assert main(["mujoco-contact", "--quick", "--quiet", "--backend", "cosim", "--out", str(tmp_path)]) == 0
+    md = (tmp_path / "mujoco-contact.md").read_text()
+    assert md.index("## Findings") < md.index("## Cells") < md.index("## Method")
+    data = json.loads((tmp_path / "mujoco-contact.json").read_text())
+    assert {(r["controller"], r["k_env"]) for r in data["mujoco"]} == {
+        (c, k) for c in mc.CONTENDERS for k in mc.QUICK_GRID}
+    assert len(data["pneuctl"]) == len(data["mujoco"])
+    for name in ("mujoco_contact_force.png", "mujoco_contact_verdicts.png"):
+        assert (tmp_path / name).stat().st_size > 10_000
+    # The proposed law holds F_c on MuJoCo's walls (measured within 0.1 N); the baseline holds what its x_0,
+    # placed for F_c / K_env, gives on MuJoCo's statically stiffer wall (measured within 0.03 N of the formula).
+    k_s = {r["k_env"]: r["static_stiffness"] for r in data["static"] if r["solimp"] == list(mc.DEFAULT_SOLIMP)}
+    for r in data["mujoco"]:
+        if r["controller"] == "proposed":
+            assert r["steady_force_median"] == pytest.approx(50.0, abs=0.5)
+        else:
+            pred = mc.impedance_steady_force(50.0, 6000.0, r["k_env"], k_s[r["k_env"]])
+            assert r["steady_force_median"] == pytest.approx(pred, abs=0.5)
+    assert data["checks"][0]["label"] == "solimp near hard"
+
+
+def _example() -> object:
+    spec = importlib.util.spec_from_file_location("arm_press", ROOT / "examples" / "mujoco" / "arm_press.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["arm_press"] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_example_mjcf_is_the_envs_model() -> None:
+    assert (ROOT / "examples" / "mujoco" / "arm.xml").read_text() == ARM_XML
