@@ -104,3 +104,18 @@ def _example() -> object:
 
 def test_example_mjcf_is_the_envs_model() -> None:
     assert (ROOT / "examples" / "mujoco" / "arm.xml").read_text() == ARM_XML
+
+
+def test_arm_example_settles_on_the_contact_force(tmp_path: Path) -> None:
+    # 1.5 s: contact at 0.21 s, then sliding; over the last 0.5 s measured 19.76 N (plugin) and 19.94 N (cosim),
+    # 0.30 N peak to peak, the tangential tracking error 0.23 mm RMS: the tolerances are about twice those.
+    ex = _example()
+    res = ex.run(1.5)  # type: ignore[attr-defined]
+    assert res["t_contact"] == pytest.approx(0.21, abs=0.03)
+    assert res["f_contact_mean"] == pytest.approx(ex.F_C, abs=0.5)  # type: ignore[attr-defined]
+    assert res["f_contact_ptp"] < 1.0
+    assert res["tracking_rms"] < 1e-3
+    ex.plot(res, tmp_path / "arm_press.png")  # type: ignore[attr-defined]
+    assert (tmp_path / "arm_press.png").stat().st_size > 10_000
+    with pytest.raises(SystemExit):
+        ex.main(["--seconds", "0.1", "--out", str(tmp_path)])  # type: ignore[attr-defined]

@@ -9,7 +9,9 @@
   <option timestep="1e-4" gravity="0 0 -9.81" integrator="Euler"/>
   <default>
     <joint type="hinge" axis="0 1 0" limited="false"/>
-    <geom contype="1" conaffinity="1" condim="3" friction="0.1 0.005 0.0001" solref="0.004 1"/>
+    <!-- frictionless (condim 1): with friction (condim 3, mu 0.1) the sliding tip chatters on MuJoCo's soft
+         friction constraint (contact lost at 190 of 1600 samples over 2 s, measured; see docs/mujoco-contact.md) -->
+    <geom contype="1" conaffinity="1" condim="1" solref="0.004 1"/>
   </default>
   <worldbody>
     <light pos="0.3 -1 1" dir="0 1 -1"/>

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from .._core import ActuatorParams, Chambers, FourWayForceController, Sensors, SlidingModeController
+from .._core import ActuatorParams, Chambers, Sensors, SlidingModeController, force
 from ..errors import InputError
 from ..sweep import integer_argument
 from .bench import (
@@ -189,6 +189,10 @@ class MjCell:
     solimp: tuple[float, ...] = DEFAULT_SOLIMP
     backend: str = "cosim"
     per_mass: bool = False
+    # the proposed law's inner loop: "python" (the contact study's, per control period, on the measured
+    # pressures, through the valves) or "plugin" (the plugin's force_stiffness mode: its own sliding-mode
+    # controller on the chambers' exact pressures, no command delay)
+    inner: str = "python"
 
 
 def plugin_available() -> bool:
@@ -295,35 +299,44 @@ def _run_cosim(mj: Any, m: Any, c: MjCell, p: ActuatorParams, kw: dict[str, Any]
 
 
 def _run_plugin(mj: Any, xml: str, c: MjCell, p: ActuatorParams, kw: dict[str, Any],
-                duration: float | None) -> dict[str, np.ndarray]:  # pragma: no cover - needs the plugin
+                duration: float | None) -> dict[str, np.ndarray]:
     pm = plugin_module()
     cs = c.cs
-    pm.load_plugin()
     spec = mj.MjSpec.from_string(xml)
     ctrl, law, k_ref = kw["controller"], kw["force_law"], kw["k_ref"]
-    proposed = isinstance(ctrl, SlidingModeController)
-    cyl = pm.add_cylinder(spec, joint="rod", params=p, mode="force_stiffness" if proposed else "valves",
-                          control_period=cs.dt_control,
-                          controller={"phi": cs.boundary_layer} if proposed else None)
+    inside = c.inner == "plugin"
+    if inside and not isinstance(ctrl, SlidingModeController):
+        raise InputError(f"argument inner: 'plugin' runs the sliding-mode controller; {c.contender.name} has none")
+    cyl = pm.add_cylinder(spec, joint="rod", params=p, mode="force_stiffness" if inside else "valves",
+                          control_period=cs.dt_control, valve_time_constant=cs.valve_time_constant,
+                          controller={"phi": cs.boundary_layer} if inside else None)
     m = spec.compile()
     d = mj.MjData(m)
-    x0, v0, _, _ = cs.start_state(p)
+    x0, v0, pa0, pb0 = cs.start_state(p)
     d.qpos[0], d.qvel[0] = x0, v0
-    ia, ib = m.actuator(cyl.name).id, m.actuator(cyl.name + "_b").id
+    ia, ib = m.actuator(cyl.name).id, m.actuator(cyl.companion).id
+    adr = int(m.actuator_actadr[ia])
+    d.act[adr:adr + 2] = (pa0, pb0)
+    mj.mj_forward(m, d)
     sn = Sensors(**{**cs.sensors, "seed": c.seed})
     n = round((duration if duration is not None else cs.run_duration(c.k_env)) / cs.dt_control)
     out = {k: np.empty(n) for k in ("t", "f_env", "f", "v", "x")}
     f_env = 0.0
-    assert isinstance(ctrl, (SlidingModeController, FourWayForceController))
+    half = 0.5 * p.stroke
     for i in range(n):
         t = i * cs.dt_control
-        r = cyl.read(m, d)
-        meas, f_meas = sn.measure((r["x"], r["v"], r["p_a"], r["p_b"]), f_env, cs.dt_control)
+        # what Cylinder.read gives, read directly (x, v through the transmission; the pressures from act)
+        x, v, pa, pb = float(d.actuator_length[ia]), float(d.actuator_velocity[ia]), float(d.act[adr]), \
+            float(d.act[adr + 1])
+        r = {"x": x, "v": v, "force": force((min(max(x, -half), half), v, pa, pb), p)}
+        meas, f_meas = sn.measure((x, v, pa, pb), f_env, cs.dt_control)
         f_d, df_d = law.demand(t, meas, f_meas, cs.dt_control)
-        if proposed:
+        if inside:
             d.ctrl[ia], d.ctrl[ib] = f_d, k_ref
         else:
-            a_a, a_b = sn.delay_command(*ctrl.step(meas, f_d, df_d))
+            area = ctrl.step(meas, f_d, df_d, k_ref) if isinstance(ctrl, SlidingModeController) else \
+                ctrl.step(meas, f_d, df_d)
+            a_a, a_b = sn.delay_command(*area)
             d.ctrl[ia], d.ctrl[ib] = a_a / p.valve_area_max, a_b / p.valve_area_max
         for k, val in (("t", t), ("f_env", f_env), ("f", r["force"]), ("v", r["v"]), ("x", r["x"])):
             out[k][i] = val
@@ -347,7 +360,7 @@ def _metrics(tr: dict[str, np.ndarray], c: MjCell, floors: dict[tuple[str, float
 
 def run_grid(k_envs: Sequence[float], n_seeds: int, cs: ContactSetup, solimp: tuple[float, ...], backend: str,
              progress: Callable[[int, int], None] | None = None, contenders: Sequence[str] = tuple(CONTENDERS),
-             keep: int = 1, per_mass: bool = False) -> list[dict[str, Any]]:
+             keep: int = 1, per_mass: bool = False, inner: str = "python") -> list[dict[str, Any]]:
     """Every contender x wall x seed in MuJoCo; one row per cell (its
     summary, its runs' metrics, the first ``keep`` seeds' traces)."""
     floors: dict[tuple[str, float], float | None] = {}
@@ -358,7 +371,7 @@ def run_grid(k_envs: Sequence[float], n_seeds: int, cs: ContactSetup, solimp: tu
             runs: list[dict[str, Any]] = []
             traces: list[dict[str, np.ndarray]] = []
             for s in _seeds(n_seeds):
-                cell = MjCell(CONTENDERS[name], k, s, cs, solimp, backend, per_mass)
+                cell = MjCell(CONTENDERS[name], k, s, cs, solimp, backend, per_mass, inner)
                 tr = run_mujoco(cell)
                 runs.append(_metrics(tr, cell, floors))
                 if len(traces) < keep:
@@ -423,6 +436,8 @@ def run_study(quick: bool = False, quiet: bool = False, seeds: int | None = None
     prog.say(f"MuJoCo contact study ({backend}): {len(k_envs)} walls x {n} seeds x {len(CONTENDERS)} controllers"
              f"{' (quick)' if quick else ''}")
     mj_rows = run_grid(k_envs, n, cs, DEFAULT_SOLIMP, backend, prog.phase("MuJoCo, solref -K -B"))
+    fs_rows = run_grid(k_envs, n, cs, DEFAULT_SOLIMP, backend, prog.phase("MuJoCo, proposed in force_stiffness mode"),
+                       contenders=("proposed",), inner="plugin") if backend == "plugin" else []
     own_rows = pneuctl_grid(k_envs, n, cs, prog.phase("pneuctl's wall"))
     check_walls = (max(k_envs),) if quick else (min(k_envs), max(k_envs))
     checks = [{"label": label, "solimp": list(si), "per_mass": pm, "seeds": n_check,
@@ -438,7 +453,8 @@ def run_study(quick: bool = False, quiet: bool = False, seeds: int | None = None
     study = {"quick": quick, "seeds": n, "k_env": list(k_envs), "backend": backend, "setup": asdict(cs),
              "solimp_default": list(DEFAULT_SOLIMP), "solimp_hard": list(HARD_SOLIMP),
              "contenders": {k: v.name for k, v in CONTENDERS.items()}, "mass": mass,
-             "mujoco": mj_rows, "pneuctl": own_rows, "checks": checks, "static": statics,
+             "mujoco": mj_rows, "mujoco_force_stiffness": fs_rows, "pneuctl": own_rows, "checks": checks,
+             "static": statics,
              "mujoco_version": mujoco_module().__version__}
     study["elapsed_s"] = prog.elapsed()
     study["cpu_s"] = time.process_time() - cpu0
@@ -492,6 +508,18 @@ def findings(study: dict[str, Any]) -> list[str]:
             text += (f" Steady force (median over seeds, last 0.5 s) differs by at most {max(f_gap):.2f} N "
                      f"(F_c = {cs.f_c:g} N).")
         out.append(text)
+    fs = study.get("mujoco_force_stiffness") or []
+    if fs:
+        agree = 0
+        for k in ks:
+            a, b = _cell(fs, "proposed", k), _cell(study["mujoco"], "proposed", k)
+            agree += a is not None and b is not None and a["verdict"] == b["verdict"] and not fractions_differ(a, b)
+        stable = sum(1 for k in ks if (_cell(fs, "proposed", k) or {}).get("verdict") == "stable")
+        gap = max(abs((_cell(fs, "proposed", k) or {})["steady_force_median"] - cs.f_c) for k in ks)
+        out.append(f"**The proposed law with its sliding-mode loop inside the plugin** (force_stiffness mode: exact "
+                   f"pressures, no command delay, F_d from the contact law in Python): stable on {stable} of "
+                   f"{len(ks)} walls, the same verdict as the Python loop on {agree} of {len(ks)}; its steady "
+                   f"force within {gap:.2f} N of F_c.")
     st = [r for r in study["static"] if r["solimp"] == study["solimp_default"]]
     hd = [r for r in study["static"] if r["solimp"] == study["solimp_hard"]]
     if st:
@@ -580,7 +608,9 @@ def _table_rows(study: dict[str, Any]) -> list[list[str]]:
     for name in CONTENDERS:
         for k in study["k_env"]:
             a, b = _cell(study["mujoco"], name, k), _cell(study["pneuctl"], name, k)
-            rows.append([name, f"{k:.0e}", _frac(a), _frac(b), _force(a), _force(b), _amp(a), _amp(b)])
+            fs = _cell(study["mujoco_force_stiffness"], name, k)
+            rows.append([name, f"{k:.0e}", _frac(a), _frac(b), _frac(fs), _force(a), _force(b), _force(fs), _amp(a),
+                         _amp(b), _amp(fs)])
     return rows
 
 
@@ -594,9 +624,12 @@ def report(study: dict[str, Any]) -> str:
     lines += [f"{i}. {t}" for i, t in enumerate(findings(study), 1)]
     lines += ["", "## Cells", "",
               "Stable seeds / seeds and the word verdict, steady force (N, median over seeds of the last 0.5 s "
-              "mean) and oscillation amplitude (N, median of half the peak-to-peak over the last 0.5 s).", ""]
-    lines += table(["controller", "K_env N/m", "MuJoCo", "pneuctl wall", "F MuJoCo", "F pneuctl", "amp MuJoCo",
-                    "amp pneuctl"], _table_rows(study))
+              "mean) and oscillation amplitude (N, median of half the peak-to-peak over the last 0.5 s). "
+              "\"SMC in plugin\": the proposed law's F_d into the plugin's force_stiffness mode (backend plugin "
+              "only).", ""]
+    lines += table(["controller", "K_env N/m", "MuJoCo", "pneuctl wall", "MuJoCo, SMC in plugin", "F MuJoCo",
+                    "F pneuctl", "F SMC in plugin", "amp MuJoCo", "amp pneuctl", "amp SMC in plugin"],
+                   _table_rows(study))
     lines += ["", "## MuJoCo's contact, static", ""]
     lines += table(["solimp", "K_env N/m", "penetration µm", "F / r N/m", "(F / r) / K_env", "impedance d"],
                    [[" ".join(f"{v:g}" for v in r["solimp"]), f"{r['k_env']:.0e}", f"{r['penetration'] * 1e6:.4g}",
@@ -611,8 +644,10 @@ def to_json(study: dict[str, Any]) -> dict[str, Any]:
     def rows(rs: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
         return [{"controller": r["controller"], "k_env": r["k_env"], **r["summary"]} for r in rs]
 
-    return {**{k: v for k, v in study.items() if k not in ("mujoco", "pneuctl", "checks")},
-            "mujoco": rows(study["mujoco"]), "pneuctl": rows(study["pneuctl"]),
+    grids = ("mujoco", "mujoco_force_stiffness", "pneuctl", "checks")
+    return {**{k: v for k, v in study.items() if k not in grids},
+            "mujoco": rows(study["mujoco"]), "mujoco_force_stiffness": rows(study["mujoco_force_stiffness"]),
+            "pneuctl": rows(study["pneuctl"]),
             "checks": [{**{k: v for k, v in c.items() if k != "rows"}, "rows": rows(c["rows"])}
                        for c in study["checks"]]}
 
