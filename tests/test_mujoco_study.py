@@ -3,12 +3,15 @@
 
 from __future__ import annotations
 
+import copy
 import importlib.util
 import json
 import math
+import pickle
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import pneuctl as pc
@@ -119,3 +122,46 @@ def test_arm_example_settles_on_the_contact_force(tmp_path: Path) -> None:
     assert (tmp_path / "arm_press.png").stat().st_size > 10_000
     with pytest.raises(SystemExit):
         ex.main(["--seconds", "0.1", "--out", str(tmp_path)])  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize("backend", ["plugin", "cosim"])
+def test_arm_press_env_passes_check_env_and_copies_bitwise(backend: str) -> None:
+    gymnasium = pytest.importorskip("gymnasium")
+    from gymnasium.utils.env_checker import check_env
+
+    import pneuctl.gym  # noqa: F401  (registers the ids)
+
+    env = gymnasium.make("pneuctl/ArmPress-v0", backend=backend)
+    check_env(env.unwrapped, skip_render_check=True)
+    e = env.unwrapped
+    e.reset(seed=3)
+    a = np.array([0.2, 0.1, 0.0, 0.0], dtype=np.float32)
+    for _ in range(3):
+        e.step(a)
+    twins = [copy.copy(e), copy.deepcopy(e), pickle.loads(pickle.dumps(e))]
+    ref = [e.step(a) for _ in range(3)]
+    for t in twins:
+        for (o1, r1, *_), (o2, r2, *_) in zip(ref, [t.step(a) for _ in range(3)], strict=True):
+            assert np.array_equal(o1, o2) and r1 == r2
+
+
+def test_arm_press_env_reward_steps_and_errors() -> None:
+    gymnasium = pytest.importorskip("gymnasium")
+    import pneuctl.gym  # noqa: F401
+
+    env = gymnasium.make("pneuctl/ArmPress-v0", max_episode_steps=4)
+    env.reset(seed=1)
+    a = np.array([0.1, -0.1, 0.5, -0.5], dtype=np.float32)
+    for i in range(4):
+        _, r, term, trunc, info = env.step(a)
+        assert r == pytest.approx(-((info["f_env"] - info["f_c"]) / 10.0) ** 2 - 1e-3 * float(a @ a) / 2.0)
+        assert not term and trunc == (i == 3)
+    e = env.unwrapped
+    assert e.demands(np.array([1.0, -1.0, -1.0, 1.0]))[0].tolist() == [400.0, -400.0]
+    assert e.demands(np.array([1.0, -1.0, -1.0, 1.0]))[1].tolist() == [1e3, 3e4]
+    with pytest.raises(pc.InputError, match="action"):
+        e.step(np.array([0.0, np.nan, 0.0, 0.0]))
+    with pytest.raises(pc.InputError, match="f_c"):
+        gymnasium.make("pneuctl/ArmPress-v0", f_c=-1.0)
+    with pytest.raises(pc.InputError, match="stiffness_range"):
+        gymnasium.make("pneuctl/ArmPress-v0", stiffness_range=(5e3, 1e3))

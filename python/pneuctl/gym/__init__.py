@@ -12,7 +12,12 @@ Importing ``pneuctl.gym`` registers
   sliding-mode controller of Eqs. (30)-(32) running inside at its own rate:
   an outer policy on top of the paper's controller.
 
-Both have a vector counterpart (:class:`CylinderVectorEnv`,
+- ``"pneuctl/ArmPress-v0"`` (:class:`~pneuctl.gym.arm_press.ArmPressEnv`,
+  with the extra ``mujoco`` too): a 2-DOF arm in MuJoCo, two cylinders on
+  its joints, its tip pressing on a table; the agent sets each cylinder's
+  (F_d, K_d) and is rewarded for holding the contact force F_c.
+
+The first two have a vector counterpart (:class:`CylinderVectorEnv`,
 :class:`ForceStiffnessVectorEnv`), whose step is one Rust call over all
 environments; ``gymnasium.make_vec(id, num_envs, vectorization_mode="vector_entry_point")``
 makes it. See the documentation's "Interoperability" page.
@@ -47,3 +52,10 @@ for _id, (_single, _vector) in ENV_IDS.items():
     if _id not in gymnasium.registry:
         gymnasium.register(id=_id, entry_point=_single, vector_entry_point=_vector,
                            max_episode_steps=DEFAULT_STEPS[_KINDS[_id]])
+
+# pneuctl/ArmPress-v0 (MuJoCo; no vector counterpart): registered here whatever is installed, made only with
+# mujoco (gymnasium imports the entry point at make).
+ARM_PRESS_ID = "pneuctl/ArmPress-v0"
+if ARM_PRESS_ID not in gymnasium.registry:
+    gymnasium.register(id=ARM_PRESS_ID, entry_point="pneuctl.gym.arm_press:registered_arm_press",
+                       max_episode_steps=200)
