@@ -27,6 +27,7 @@ nav:
   - "Fitting to a bench": fit.md
   - Contact study: contact.md
   - Contact analysis: contact-analysis.md
+  - "Contact against MuJoCo": mujoco-contact.md
   - "Objects are data": data.md
   - "Interoperability: gymnasium, python-control": interop.md
   - Sweeps on any executor: sweep.md

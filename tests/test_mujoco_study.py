@@ -18,6 +18,7 @@ import pneuctl as pc
 
 mujoco = pytest.importorskip("mujoco")
 
+from pneuctl import mujoco_cosim  # noqa: E402
 from pneuctl.cli import main  # noqa: E402
 from pneuctl.gym.arm import ARM_XML, start_pressures  # noqa: E402
 from pneuctl.studies import mujoco_contact as mc  # noqa: E402
@@ -32,12 +33,12 @@ def test_cosim_coupling_matches_the_plant_in_free_space() -> None:
     m = mujoco.MjModel.from_xml_string(mc.rod_model(1e5, 100.0, 1.0, p))
     d = mujoco.MjData(m)
     pa, pb = start_pressures(p)
-    cyl = mc.CosimCylinder(mujoco, m, "piston", p, pa, pb)
+    cyl = mujoco_cosim.CosimCylinder(mujoco, m, "piston", p, pa, pb)
     area = (0.05 * p.valve_area_max, -0.05 * p.valve_area_max)
     cyl.area = area
     plant = pc.Plant(p, dt=5e-5, state=(0.0, 0.0, pa, pb))
     for _ in range(3):
-        mc.cosim_steps(mujoco, m, d, [cyl], 1000)
+        mujoco_cosim.cosim_steps(mujoco, m, d, [cyl], 1000)
         for _ in range(1000):
             plant.step(*area)
         x, _, p_a, p_b = plant.state
@@ -75,7 +76,7 @@ def test_bad_backend_is_an_input_error() -> None:
 
 
 def test_quick_study_writes_findings_first(tmp_path: Path) -> None:
-    assert main(["mujoco-contact", "--quick", "--quiet", "--backend", "cosim", "--out", str(tmp_path)]) == 0
+    assert main(["mujoco-contact", "--quick", "--quiet", "--out", str(tmp_path)]) == 0
     md = (tmp_path / "mujoco-contact.md").read_text()
     assert md.index("## Findings") < md.index("## Cells") < md.index("## Method")
     data = json.loads((tmp_path / "mujoco-contact.json").read_text())
@@ -94,6 +95,23 @@ def test_quick_study_writes_findings_first(tmp_path: Path) -> None:
             pred = mc.impedance_steady_force(50.0, 6000.0, r["k_env"], k_s[r["k_env"]])
             assert r["steady_force_median"] == pytest.approx(pred, abs=0.5)
     assert data["checks"][0]["label"] == "solimp near hard"
+    assert data["backend"] == ("plugin" if mujoco_cosim.plugin_available() else "cosim")
+    if data["backend"] == "plugin":
+        assert [r["controller"] for r in data["mujoco_force_stiffness"]] == ["proposed"] * len(mc.QUICK_GRID)
+
+
+def test_cosim_and_plugin_backends_hold_the_same_force() -> None:
+    # The same cell on the two couplings of the chambers to MuJoCo: the mean contact force over the last 0.3 s
+    # of a 1.2 s run (contact at 0.413 s on both) agrees within 0.5 N (measured: 50.018 and 50.019 N).
+    if not mujoco_cosim.plugin_available():
+        pytest.skip("the native plugin is not built")
+    cs = mc.ShortSetup(x_start=-0.02, duration=1.2)
+    means = []
+    for backend in ("cosim", "plugin"):
+        tr = mc.run_mujoco(mc.MjCell(mc.CONTENDERS["proposed"], 1e5, 1000, cs, backend=backend))
+        means.append(float(tr["f_env"][tr["t"] >= 0.9].mean()))
+    assert means[0] == pytest.approx(means[1], abs=0.5)
+    assert means[1] == pytest.approx(50.0, abs=2.0)
 
 
 def _example() -> object:

@@ -44,7 +44,7 @@ import numpy as np
 
 import pneuctl as pc
 from pneuctl.gym.arm import LEVER, build, tip_contact_force
-from pneuctl.studies.mujoco_contact import cosim_steps, plugin_available
+from pneuctl.mujoco_cosim import cosim_steps, plugin_available
 
 HERE = Path(__file__).resolve().parent
 

@@ -6,7 +6,7 @@ and the tip's contact force (:func:`tip_contact_force`).
 Needs mujoco >= 3.3 (extra ``mujoco``). The cylinders are the native plugin's
 (``pneuctl.mujoco``, backend ``"plugin"``) where it loads, else pneuctl's
 :class:`~pneuctl.Chambers` co-simulated in Python (backend ``"cosim"``,
-:class:`pneuctl.studies.mujoco_contact.CosimCylinder`).
+:class:`pneuctl.mujoco_cosim.CosimCylinder`).
 """
 
 from __future__ import annotations
@@ -75,11 +75,11 @@ def build(backend: str, params: ActuatorParams | None = None, dt_control: float 
     :data:`JOINTS` at gear :data:`LEVER` in ``force_stiffness`` mode (ctrl: F_d
     N on ``cyl_<joint>``, K_d N/m on ``cyl_<joint>_b``) for ``backend``
     "plugin"; for "cosim" a motor of that gear per joint (ctrl: the piston
-    force, N) and a :class:`~pneuctl.studies.mujoco_contact.CosimCylinder`
+    force, N) and a :class:`~pneuctl.mujoco_cosim.CosimCylinder`
     each, starting at F = 0. Each joint's armature and damping are the
     piston's mass and viscous friction through the lever (M r^2 kg m^2,
     B r^2 N m s/rad). ``xml``: the MJCF text (default :data:`ARM_XML`)."""
-    from ..studies.mujoco_contact import CosimCylinder, mujoco_module, plugin_module
+    from ..mujoco_cosim import CosimCylinder, mujoco_module, plugin_module
 
     mujoco = mujoco_module()
     p = params or ActuatorParams()
@@ -105,7 +105,7 @@ def build(backend: str, params: ActuatorParams | None = None, dt_control: float 
 
 def tip_contact_force(m: Any, d: Any) -> float:
     """The normal force between the tip and the table, N (MuJoCo's ``mj_contactForce``, summed)."""
-    from ..studies.mujoco_contact import mujoco_module
+    from ..mujoco_cosim import mujoco_module
 
     mujoco = mujoco_module()
     tip, table = m.geom("tip").id, m.geom("table").id

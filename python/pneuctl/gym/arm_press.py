@@ -90,7 +90,7 @@ class ArmPressEnv(gymnasium.Env[ObsType, ActType]):
             raise InputError(f"argument q_noise = {q_noise!r} is invalid: must be within [0, 0.1] rad")
         if not (1e-9 <= error_scale <= 1e9):
             raise InputError(f"argument error_scale = {error_scale!r} is invalid: must be within [1e-9, 1e9] N")
-        from ..studies.mujoco_contact import plugin_available
+        from ..mujoco_cosim import plugin_available
 
         self.backend = backend or ("plugin" if plugin_available() else "cosim")
         self.params = ActuatorParams()
@@ -176,7 +176,7 @@ class ArmPressEnv(gymnasium.Env[ObsType, ActType]):
         """One agent step: (observation, reward, terminated, truncated, info)."""
         import mujoco
 
-        from ..studies.mujoco_contact import cosim_steps
+        from ..mujoco_cosim import cosim_steps
 
         if self._done:
             raise InputError("ArmPress-v0: step() after the episode ended; call reset()")

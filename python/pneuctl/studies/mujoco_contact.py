@@ -8,24 +8,26 @@ same cells on pneuctl's wall (:func:`pneuctl.studies.contact.experiments.run_cel
 
 Two couplings of the chambers to MuJoCo's body (``backend``):
 
+- ``"plugin"`` (the default where it loads): the native actuator plugin
+  (``pneuctl.mujoco``), MuJoCo integrating chambers and body together. Both
+  contenders drive it in ``valves`` mode with the contact study's own
+  controllers in Python per control period (the same
+  :class:`~pneuctl.Sensors`, the same one-sample command delay, the same
+  laws from :func:`pneuctl.studies.bench.build`): only the contact differs
+  from the contact study's bench. The proposed law also runs with its
+  sliding-mode loop inside the plugin (``force_stiffness`` mode: F_d from the
+  contact law in Python, the loop on the chambers' exact pressures, no
+  command delay).
 - ``"cosim"``: pneuctl's :class:`~pneuctl.Chambers` stepped in Python at
-  every MuJoCo step with the rod's (x, v) from MuJoCo, its piston force
-  (Eq. (1)) applied through a plain motor; the controllers run in Python
-  exactly as in the contact study (the same :class:`~pneuctl.Sensors`, the
-  same one-sample command delay, the same laws from
-  :func:`pneuctl.studies.bench.build`). Only the contact differs.
-- ``"plugin"``: the native actuator plugin (``pneuctl.mujoco``): the
-  proposed controller in its ``force_stiffness`` mode (the sliding-mode
-  controller inside the plugin, F_d from the contact law in Python per
-  control period), the baseline in ``valves`` mode (its 4-way law in
-  Python per control period).
+  every MuJoCo step with the rod's (x, v), their piston force (Eq. (1))
+  applied through a plain motor (:class:`CosimCylinder`); the controllers
+  as above. The fallback where the plugin is not built.
 
 The report's method: :data:`METHOD`.
 """
 
 from __future__ import annotations
 
-import importlib
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -35,8 +37,9 @@ from typing import Any
 
 import numpy as np
 
-from .._core import ActuatorParams, Chambers, Sensors, SlidingModeController, force
+from .._core import ActuatorParams, Sensors, SlidingModeController, force
 from ..errors import InputError
+from ..mujoco_cosim import CosimCylinder, cosim_steps, mujoco_module, plugin_available, plugin_module
 from ..sweep import integer_argument
 from .bench import (
     CONTROLLERS,
@@ -57,14 +60,9 @@ __all__ = [
     "DEFAULT_SOLIMP",
     "HARD_SOLIMP",
     "QUICK_GRID",
-    "CosimCylinder",
     "MjCell",
-    "cosim_steps",
     "findings",
     "impedance_steady_force",
-    "mujoco_module",
-    "plugin_available",
-    "plugin_module",
     "rod_model",
     "run_mujoco",
     "run_study",
@@ -121,19 +119,6 @@ def rod_model(k_env: float, b_env: float, x_w: float, params: ActuatorParams | N
   </worldbody>
   {act}
 </mujoco>"""
-
-
-def mujoco_module() -> Any:
-    """The mujoco module (extra ``mujoco``; imported by name: it ships no type information)."""
-    try:
-        return importlib.import_module("mujoco")
-    except ImportError as e:  # pragma: no cover - exercised without the extra only
-        raise ImportError("the MuJoCo contact study needs mujoco >= 3.3: pip install 'pneuctl[mujoco]'") from e
-
-
-def plugin_module() -> Any:
-    """pneuctl.mujoco, the native plugin's helpers (imported by name: built only with the extra)."""
-    return importlib.import_module("pneuctl.mujoco")
 
 
 def static_stiffness(k_env: float, b_env: float, solimp: Sequence[float] = DEFAULT_SOLIMP,
@@ -195,14 +180,6 @@ class MjCell:
     inner: str = "python"
 
 
-def plugin_available() -> bool:
-    try:
-        plugin_module().load_plugin()
-    except (ImportError, AttributeError, OSError, RuntimeError, ValueError):
-        return False
-    return True
-
-
 def run_mujoco(c: MjCell, duration: float | None = None) -> dict[str, np.ndarray]:
     """One approach-and-hold run of cell ``c`` in MuJoCo: the trace at the
     controller's samples (t s, f_env N: MuJoCo's contact force on the rod,
@@ -217,55 +194,6 @@ def run_mujoco(c: MjCell, duration: float | None = None) -> dict[str, np.ndarray
     if c.backend == "plugin":
         return _run_plugin(mj, xml, c, p, kw, duration)
     raise InputError(f"argument backend: {c.backend!r} is not 'cosim' or 'plugin'")
-
-
-class CosimCylinder:
-    """A cylinder co-simulated with MuJoCo in Python (the fallback where the
-    native plugin is not built): pneuctl's :class:`~pneuctl.Chambers` on the
-    joint of the motor actuator ``actuator`` (a joint transmission: the
-    piston's x = gear q m, v = gear q̇ m/s), stepped at every MuJoCo step
-    (:func:`cosim_steps`) with the motion MuJoCo gave, its piston force
-    (Eq. (1), N) the motor's ``ctrl`` at the next step.
-
-    ``read`` gives what ``pneuctl.mujoco.Cylinder.read`` gives: p_a, p_b
-    (Pa), force (N), x (m), v (m/s)."""
-
-    def __init__(self, mj: Any, m: Any, actuator: str, params: ActuatorParams, p_a: float, p_b: float,
-                 valve_time_constant: float | None = None) -> None:
-        a = m.actuator(actuator)
-        self.id = int(a.id)
-        self.gear = float(a.gear[0])
-        j = m.joint(int(a.trnid[0]))
-        self.qpos, self.qvel = int(j.qposadr[0]), int(j.dofadr[0])
-        self.params = params
-        self.chambers = Chambers(params, p_a, p_b, dt=float(m.opt.timestep), valve_time_constant=valve_time_constant)
-        self.force = self.chambers.force
-        self.area = (0.0, 0.0)
-
-    def motion(self, d: Any) -> tuple[float, float]:
-        """The piston's (x m, v m/s) from the joint."""
-        return self.gear * float(d.qpos[self.qpos]), self.gear * float(d.qvel[self.qvel])
-
-    def read(self, m: Any, d: Any) -> dict[str, float]:
-        """Pressures (Pa), piston force (N), x (m), v (m/s) now."""
-        x, v = self.motion(d)
-        pa, pb = self.chambers.pressures
-        return {"p_a": pa, "p_b": pb, "force": self.force, "x": x, "v": v}
-
-
-def cosim_steps(mj: Any, m: Any, d: Any, cylinders: Sequence[CosimCylinder], n: int) -> None:
-    """``n`` MuJoCo steps with the cylinders' chambers stepped alongside, each
-    at its valve areas ``area`` (m^2, held): the piston force at a step's
-    start drives MuJoCo's step, then the chambers follow the motion it gave
-    (linear in time from the step's start to its end)."""
-    for _ in range(n):
-        start = [c.motion(d) for c in cylinders]
-        for c in cylinders:
-            d.ctrl[c.id] = c.force
-        mj.mj_step(m, d)
-        for c, (x0, v0) in zip(cylinders, start, strict=True):
-            x1, v1 = c.motion(d)
-            c.force = c.chambers.step(x0, v0, c.area[0], c.area[1], 1, x1, v1)
 
 
 def _run_cosim(mj: Any, m: Any, c: MjCell, p: ActuatorParams, kw: dict[str, Any],
@@ -575,31 +503,33 @@ def impedance_steady_force(f_c: float, k_d: float, k_env: float, k_static: float
 #: The study's method, as the report states it.
 METHOD = """
 The rod: a body of the Table 1 mass M on a slide joint along x, joint damping B (N s/m), no joint limit (the
-chambers' soft-stop rule keeps the stroke), gravity off, MuJoCo's default (semi-implicit Euler) integrator at
+chambers' soft-stop rule keeps the stroke), gravity off, MuJoCo's default integrator (semi-implicit Euler) at
 the contact study's plant step (50 µs). The wall: a box the rod's tip sphere touches when the joint is at x_w
-(the contact study's wall position), frictionless contact (condim 1, so impratio, which scales only the
-friction rows, plays no part), ``solref="-K_env -B_env"`` (MuJoCo's direct stiffness and damping) with
-B_env = 2 ζ_env sqrt(K_env M), ζ_env = 0.1, and MuJoCo's default solimp (0.9, 0.95, 1 mm, 0.5, 2), or one near
-its hard limit (0.9999 from 1 µm on) on the softest and stiffest walls. The contact force is MuJoCo's constraint
-force on the joint, read after each control period's last step (the state one plant step before the sample);
-pneuctl's load cell and noise act on it as in the contact study.
+(the contact study's wall position), frictionless contact (condim 1: impratio scales only friction rows and
+plays no part), ``solref="-K_env -B_env"`` (MuJoCo's direct stiffness and damping) with
+B_env = 2 ζ_env sqrt(K_env M), ζ_env = 0.1, and MuJoCo's default solimp (0.9, 0.95, 1 mm, 0.5, 2). The contact
+force is MuJoCo's constraint force on the joint after each control period's last step (its solve at the state
+one plant step before the sample); the load cell's noise acts on it as in the contact study.
 
-The coupling (backend ``cosim``): pneuctl's ``Chambers`` (Eqs. (3), (4), the valve lag) stepped at every
-MuJoCo step with the rod's x and v, their piston force (Eq. (1)) applied through a plain motor at the next
-step; the contact study's sensors, one-sample command delay, contact law and inner controllers run in Python
-per control period, unchanged. Backend ``plugin``: the native actuator, the proposed controller's
-sliding-mode loop inside it (force_stiffness mode), the baseline's 4-way law in Python (valves mode).
+The chambers: the native plugin (backend ``plugin``) in valves mode, the contact study's sensors, command
+delay, contact law and inner controller in Python per control period, unchanged; the proposed law also in the
+plugin's force_stiffness mode (its sliding-mode loop inside, on exact pressures, no command delay). Backend
+``cosim``: pneuctl's ``Chambers`` stepped in Python at every MuJoCo step.
 
 The contenders: the proposed controller (the exogenous contact law, two 3-way valves tracking 6 kN/m, damping
 released in contact) and the contact study's strongest baseline (the impedance law with x_0 placed for the
 known K_env, no force feedback, damping released, one 4-way valve): of the contact study's 32 contenders the
-one stable on as many cells as the proposed (docs/contact.md, finding 2). Each cell (contender, wall) runs
-the same seeds as the contact study (1000 + 7919 i) on MuJoCo and on pneuctl's own wall (the contact study's
-batch simulator, the same cells); the verdicts are the contact study's (an instability is growth above the
-cell's noise floor, the floor from the linearised loop on pneuctl's wall; a cell is the fraction of its seeds
-stable, its word verdict stable when more than half are; two cells differ when their 95 % Wilson intervals
-do not overlap). The static check pushes the rod with a constant 50 N (no chambers) for 2 s and reads the
-penetration.
+one whose fractions of stable seeds are within the proposed's intervals on all 18 cells (docs/contact.md,
+finding 2). Each cell (contender, wall) runs the contact study's seeds (1000 + 7919 i) and run length (5 s)
+on MuJoCo and on pneuctl's own wall (the contact study's batch simulator, the same cells); the verdicts are
+the contact study's (an instability is growth above the cell's noise floor, the floor from the linearised
+loop on pneuctl's wall; a cell is the fraction of its seeds stable, its word verdict stable when more than
+half are; two cells differ when their 95 % Wilson intervals do not overlap).
+
+Where they differ, measured: the static check pushes the rod with a constant 50 N (no chambers) for 2 s and
+reads the penetration; the checks rerun the softest and stiffest walls (3 seeds) with solimp near its hard
+limit (d = 0.9999 from 1 µm), with solref divided by M (the wall mode and damping ratio of pneuctl's wall),
+and with both.
 """
 
 
