@@ -465,18 +465,22 @@ def findings(study: dict[str, Any]) -> list[str]:
             "follows the actuator's force almost at once (a feedthrough of d).")
     if st:
         k_s = {r["k_env"]: r["static_stiffness"] for r in st}
+        p = ActuatorParams()
         parts = []
         for k in ks:
             a = _cell(study["mujoco"], "baseline", k)
             if a is None or k not in k_s:
                 continue
-            pred = impedance_steady_force(cs.f_c, cs.imp_stiffness, k, k_s[k])
+            # capped at the actuator's largest force, Eq. (1) at p_a = p_s, p_b = p_atm
+            f_max = force((0.0, 0.0, p.p_supply, p.p_atm), p)
+            pred = min(impedance_steady_force(cs.f_c, cs.imp_stiffness, k, k_s[k]), f_max)
             parts.append(f"{k:.0e} N/m: {a['steady_force_median']:.2f} N held, {pred:.2f} N predicted")
         out.append(
             "**The baseline needs K_env, and MuJoCo's K_env is not the wall's N/m.** Its x_0 is placed for a "
             f"penetration F_c / K_env; on MuJoCo's wall, statically stiffer (finding above), its spring K_d = "
             f"{cs.imp_stiffness:g} N/m then holds F = F_c (1 + K_d/K_env) / (1 + K_d/K_s), K_s the measured static "
-            "stiffness: " + "; ".join(parts) + ". The proposed law, which never uses K_env, holds F_c on every wall.")
+            "stiffness (at most the actuator's largest force, Eq. (1) at p_a = p_s, p_b = p_atm): " + "; ".join(parts)
+            + ". The proposed law, which never uses K_env, holds F_c on every wall.")
     for chk in study["checks"]:
         parts = []
         for r in chk["rows"]:
