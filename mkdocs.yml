@@ -28,6 +28,7 @@ nav:
   - "Identification, closed loop": identify.md
   - Contact study: contact.md
   - Contact analysis: contact-analysis.md
+  - "Contact against MuJoCo": mujoco-contact.md
   - "Objects are data": data.md
   - "Interoperability: gymnasium, python-control": interop.md
   - Sweeps on any executor: sweep.md
