@@ -41,33 +41,35 @@ def _digest(arrays: dict[str, np.ndarray], final: object, cols: tuple[str, ...] 
 #: must give these bits, whatever the options add beside it. The eight
 #: impedance runs were re-recorded when the contact study gave every law the
 #: same B_d (issue 20, item 5: the impedance law's damping 350 -> 987 N s/m,
-#: an input of the law, not the plant).
+#: an input of the law, not the plant). All re-recorded when the control path's math became
+#: libm's in both builds (issue 23: the flow table's fit, the references' sin_cos): on the Fig. 4
+#: scenario, max |change| / max |column| 1.8e-13 (the valve areas), 8.3e-16 on x, v, p_a, p_b.
 MAIN_DIGESTS = {
-    "scenario/fig4": "771f104a087e4a90",
-    "scenario/fig5": "d49b70e5d9f7ded2",
-    "scenario/fig6": "fbf773bb598d2d72",
-    "scenario/fig7": "8122506355e95b26",
-    "scenario/fig8": "61395272de075ecb",
-    "scenario/robust": "19a457f1ae677821",
-    "scenario/robust_fig5": "33851652d4710615",
-    "scenario/fig4_bench": "07fc1167b1a6ba2c",
-    "scenario/fig5_bench": "50b86f60106e2130",
-    "contact/proposed/10000": "d46a35ede9163756",
-    "contact/proposed/3e+06": "849bbaae9e9b5983",
-    "contact/proposed_damping_kept/10000": "613503bfc817e2c5",
-    "contact/proposed_damping_kept/3e+06": "9c5a93be3643f3bf",
-    "contact/impedance_force_feedback/10000": "486fca18e9580c38",
-    "contact/impedance_force_feedback/3e+06": "0ca4374003acc1cf",
-    "contact/impedance/10000": "7c3ae45ed764a4f0",
-    "contact/impedance/3e+06": "360e5cee42266d21",
+    "scenario/fig4": "2bf866a7cb089f9b",
+    "scenario/fig5": "548eb1f590cbd422",
+    "scenario/fig6": "cd25fc532accc678",
+    "scenario/fig7": "be3e9c7f88721c0e",
+    "scenario/fig8": "f7f0f38eca7c54b9",
+    "scenario/robust": "0a61dfd50cef535b",
+    "scenario/robust_fig5": "caf284ee92e1f5cb",
+    "scenario/fig4_bench": "42647d2cbefe970b",
+    "scenario/fig5_bench": "3198028c286401cc",
+    "contact/proposed/10000": "585d0bf13d09c6f8",
+    "contact/proposed/3e+06": "3966f8a49ce30a6b",
+    "contact/proposed_damping_kept/10000": "bbc6f69e915617b8",
+    "contact/proposed_damping_kept/3e+06": "d1e62c69269e6fbd",
+    "contact/impedance_force_feedback/10000": "a1164c3087bb102d",
+    "contact/impedance_force_feedback/3e+06": "f34489314a2cea8f",
+    "contact/impedance/10000": "50791f9d5f42c6be",
+    "contact/impedance/3e+06": "71d4faff480aaa00",
     "cells/exogenous|3-wayx2|6k|released/300000/1000": "a727961593098f1f",
     "cells/exogenous|3-wayx2|6k|released/300000/8919": "2a2776523a924e2c",
     "cells/exogenous|3-wayx2|6k|released/1e+07/1000": "6b1b7f07eb068cc6",
     "cells/exogenous|3-wayx2|6k|released/1e+07/8919": "f180dbf1afc112f4",
-    "cells/impedance|4-way|4-way|released|x0=known|kf=0/300000/1000": "572393d7c655a306",
-    "cells/impedance|4-way|4-way|released|x0=known|kf=0/300000/8919": "4d5e4f994dcf3cc8",
-    "cells/impedance|4-way|4-way|released|x0=known|kf=0/1e+07/1000": "cca25be093004d6a",
-    "cells/impedance|4-way|4-way|released|x0=known|kf=0/1e+07/8919": "e46bf4a710e40ce5",
+    "cells/impedance|4-way|4-way|released|x0=known|kf=0/300000/1000": "b07d3c15e50af98f",
+    "cells/impedance|4-way|4-way|released|x0=known|kf=0/300000/8919": "c9e228700a8335b5",
+    "cells/impedance|4-way|4-way|released|x0=known|kf=0/1e+07/1000": "38396d53fdf40b12",
+    "cells/impedance|4-way|4-way|released|x0=known|kf=0/1e+07/8919": "8d230e108be8cf19",
 }
 
 
@@ -102,11 +104,11 @@ def test_the_papers_plant_is_bitwise_mains() -> None:
 #: build (728884a), max |change| over the 0.3 s: fig4 sine x 6.5 um, f 1.5 N, k 1.7 %, T_a 1.4 K; iso
 #: ctrl + lag x 33 um, f 9.6 N, k 1.4 %; the 1 m tube without resistance (L/c = 2.9 ms) x 108 um, f 17.8 N,
 #: p_a 60 kPa. The full plant's distance to its segmented-line version is unchanged (RMS x 0.190 vs
-#: 0.192 mm, f 7.79 N both).
+#: 0.192 mm, f 7.79 N both). Re-recorded with MAIN_DIGESTS (libm on the control path, issue 23).
 FULL_PLANT_DIGESTS = {
-    "fig4 sine": "d60a464e713a8ef0",
-    "iso ctrl + lag": "ac9803509f1f2c59",
-    "tube no resistance": "47a697a925367ea8",
+    "fig4 sine": "78dd744cc67962cc",
+    "iso ctrl + lag": "f4c344a19e780ab7",
+    "tube no resistance": "a7ef7e5f753a04a5",
 }
 
 

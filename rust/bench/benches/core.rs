@@ -11,6 +11,7 @@ use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use pneuctl_core::batch::simulate_batch_into_with;
+use pneuctl_core::flow_table::FlowTable;
 #[cfg(target_arch = "x86_64")]
 use pneuctl_core::lanes::isa::{Avx2, Avx2x2, Avx512, Avx512x2, Sse2, Sse2x2, Tables, F};
 use pneuctl_core::lanes::kernel::Kernel;
@@ -106,10 +107,30 @@ fn bench_control(c: &mut Criterion) {
             });
         });
     }
-    let outer = PositionController::new(p, 20.0).expect("valid");
+    let outer = PositionController::new(p.clone(), 20.0).expect("valid");
     let x_ref = Reference::sine(0.04, 0.5, 0.0, 0.0).expect("valid").eval(0.3);
     c.bench_function("control/position_step", |b| {
         b.iter(|| outer.step(black_box(&s), black_box(&x_ref)));
+    });
+    // One Fig. 4 sample of the control path: both references (their sin_cos),
+    // the position loop, the sliding-mode step; t advances so no sin_cos repeats.
+    let (x_sine, k_sine) = (
+        Reference::sine(0.04, 0.5, 0.0, 0.0).expect("valid"),
+        Reference::sine(3000.0, 0.5, 8000.0, 0.0).expect("valid"),
+    );
+    let mut ctrl = SlidingModeController::new(p, [5e3, 5e5], [10.0, 1000.0], Mode::Track).expect("valid");
+    let mut t = 0.0;
+    c.bench_function("control/fig4 sample (2 Reference::sine, position, smc)", |b| {
+        b.iter(|| {
+            t += 1e-3;
+            let (r, kr) = (x_sine.eval(black_box(t)), k_sine.eval(black_box(t)));
+            let (f_d, df_d) = outer.step(black_box(&s), &r);
+            ctrl.step(black_box(&s), f_d, df_d, kr[0], kr[1]).expect("valid args")
+        });
+    });
+    // The flow table's fit and verification (exp, ln, cos at construction).
+    c.bench_function("control/FlowTable::build (params construction, uncached)", |b| {
+        b.iter(|| FlowTable::build(black_box(1.4)));
     });
 }
 

@@ -1,86 +1,139 @@
-//! The one door to the floating-point functions that `core` lacks, for the
-//! control path in both builds: with `std` each function is the platform's
-//! (the `f64` method: glibc's libm on Linux, as on main, so the std build's
-//! results are unchanged bit for bit); without `std` it is the `libm`
-//! crate's (a port of musl's).
+//! The one door to the floating-point functions that `core` lacks.
 //!
-//! Which ones differ (measured on the Fig. 4 samples with the example
-//! `control_bits`, built with and without `std`, x86-64, glibc): `sqrt` is
-//! correctly rounded in both (IEEE 754), so never. `exp`, `exp_m1`, `ln`,
-//! `ln_1p`, `powf`, `sin`, `cos`, `sin_cos`, `tanh` need not be correctly
-//! rounded and glibc's and musl's differ in the last bit on some arguments.
-//! Two reach the controller: `exp` (in the flow table's fit, built when the
-//! parameters are: with libm the table's bits change and 33 of the 2000
-//! controller outputs of `control_bits controller` differ in the last bits)
-//! and `sin_cos` (in `Reference::sine`: 108 of 2000 with the library's
-//! references). `cos`, `exp_m1`, `ln`, `ln_1p` alone change nothing there.
-//! So the no_std build is NOT yet bitwise equal to the std build; making it
-//! so means one implementation of `exp` and `sin_cos` in both builds, which
-//! changes the std build's bits (a decision left open: the std build stays
-//! as on main here).
+//! **The control path's functions are the `libm` crate's in both builds**
+//! (a pure-Rust port of musl's libm: the same bits on every platform and
+//! with or without `std`). They are the ones params construction (the flow
+//! table's fit, Eq. (4)'s critical ratio), the references, the sensors, the
+//! controllers and the valve models they invert reach: [`exp`], [`exp_m1`],
+//! [`ln`], [`ln_1p`], [`cos`], [`sin_cos`], [`powf`]. So the controller's outputs are bitwise equal with and
+//! without `std` (checked by the `control_bits` example, built both ways,
+//! in `.ci/capi`). `sqrt` and `round` are exact in IEEE 754 (correctly
+//! rounded / exact), so the platform's and libm's agree: [`sqrt`] and
+//! [`round`] take the platform's with `std` (one instruction).
+//!
+//! Measured before this choice (the Fig. 4 samples, `control_bits`, x86-64,
+//! glibc): with glibc's functions in the std build, 33 of the 2000
+//! controller outputs differed from the no_std build's (through `exp` in the
+//! flow table's fit) and 108 of 2000 with the library's references
+//! (`sin_cos` in `Reference::sine`).
+//!
+//! [`platform`]: the functions only the plant uses (the Coulomb friction's
+//! `tanh`, the moving wall's `sin_cos`, the valve lag's `exp`). With `std`
+//! they stay the platform's (glibc on Linux), without it libm's: the issue
+//! lets the plant differ between the builds in the last bits, the
+//! controller not; and the lanes (`crate::lanes`, std only) compute the
+//! same three with std's methods, bitwise with the scalar plant.
 
-macro_rules! unary {
-    ($($(#[$doc:meta])* $name:ident => $libm:ident;)*) => {
-        $(
-            $(#[$doc])*
-            #[inline]
-            pub fn $name(x: f64) -> f64 {
-                #[cfg(feature = "std")]
-                {
-                    x.$name()
-                }
-                #[cfg(not(feature = "std"))]
-                {
-                    libm::$libm(x)
-                }
-            }
-        )*
-    };
-}
-
-unary! {
-    /// Square root (correctly rounded in both builds).
-    sqrt => sqrt;
-    /// e^x.
-    exp => exp;
-    /// e^x - 1, accurate near 0.
-    exp_m1 => expm1;
-    /// Natural logarithm.
-    ln => log;
-    /// ln(1 + x), accurate near 0.
-    ln_1p => log1p;
-    /// Sine (radians).
-    sin => sin;
-    /// Cosine (radians).
-    cos => cos;
-    /// Hyperbolic tangent.
-    tanh => tanh;
-    /// Round half away from zero (exact in both builds).
-    round => round;
-}
-
-/// x^y.
+/// Square root (correctly rounded in both builds, so the same bits).
 #[inline]
-pub fn powf(x: f64, y: f64) -> f64 {
+pub fn sqrt(x: f64) -> f64 {
     #[cfg(feature = "std")]
     {
-        x.powf(y)
+        x.sqrt()
     }
     #[cfg(not(feature = "std"))]
     {
-        libm::pow(x, y)
+        libm::sqrt(x)
     }
 }
 
-/// (sin x, cos x), radians.
+/// Round half away from zero (exact in both builds).
+#[inline]
+pub fn round(x: f64) -> f64 {
+    #[cfg(feature = "std")]
+    {
+        x.round()
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        libm::round(x)
+    }
+}
+
+/// e^x (libm's in both builds).
+#[inline]
+pub fn exp(x: f64) -> f64 {
+    libm::exp(x)
+}
+
+/// e^x - 1, accurate near 0 (libm's in both builds).
+#[inline]
+pub fn exp_m1(x: f64) -> f64 {
+    libm::expm1(x)
+}
+
+/// Natural logarithm (libm's in both builds).
+#[inline]
+pub fn ln(x: f64) -> f64 {
+    libm::log(x)
+}
+
+/// ln(1 + x), accurate near 0 (libm's in both builds).
+#[inline]
+pub fn ln_1p(x: f64) -> f64 {
+    libm::log1p(x)
+}
+
+/// Cosine, radians (libm's in both builds).
+#[inline]
+pub fn cos(x: f64) -> f64 {
+    libm::cos(x)
+}
+
+/// (sin x, cos x), radians (libm's in both builds).
 #[inline]
 pub fn sin_cos(x: f64) -> (f64, f64) {
-    #[cfg(feature = "std")]
-    {
-        x.sin_cos()
+    libm::sincos(x)
+}
+
+/// The plant's own functions: the platform's with `std`, libm's without.
+/// The plant may differ between the builds in the last bits (the controller
+/// may not); keeping the platform's here leaves the std build's plant as it
+/// was and takes glibc's faster `tanh` in the plant's inner loop.
+pub mod platform {
+    /// Hyperbolic tangent.
+    #[inline]
+    pub fn tanh(x: f64) -> f64 {
+        #[cfg(feature = "std")]
+        {
+            x.tanh()
+        }
+        #[cfg(not(feature = "std"))]
+        {
+            libm::tanh(x)
+        }
     }
-    #[cfg(not(feature = "std"))]
-    {
-        libm::sincos(x)
+
+    /// e^x.
+    #[inline]
+    pub fn exp(x: f64) -> f64 {
+        #[cfg(feature = "std")]
+        {
+            x.exp()
+        }
+        #[cfg(not(feature = "std"))]
+        {
+            libm::exp(x)
+        }
     }
+
+    /// (sin x, cos x), radians.
+    #[inline]
+    pub fn sin_cos(x: f64) -> (f64, f64) {
+        #[cfg(feature = "std")]
+        {
+            x.sin_cos()
+        }
+        #[cfg(not(feature = "std"))]
+        {
+            libm::sincos(x)
+        }
+    }
+}
+
+/// x^y (libm's in both builds: the valve models the controllers invert,
+/// ISO 6358 and the laminar region of Eq. (4), take it).
+#[inline]
+pub fn powf(x: f64, y: f64) -> f64 {
+    libm::pow(x, y)
 }

@@ -144,7 +144,7 @@ impl Wall {
         if self.amplitude == 0.0 {
             (self.x_w, 0.0)
         } else {
-            let (s, c) = math::sin_cos(self.omega * t);
+            let (s, c) = math::platform::sin_cos(self.omega * t);
             (self.x_w + self.amplitude * s, self.amplitude * self.omega * c)
         }
     }
@@ -195,7 +195,7 @@ pub(crate) fn resisting_force(p: &Params, x: f64, v: f64, t: f64, f_ext: f64, wa
         Some(w) => w.force(x, v, t),
         None => 0.0,
     };
-    let f_coul = if p.f_coulomb > 0.0 { p.f_coulomb * math::tanh(v / p.v_coulomb) } else { 0.0 };
+    let f_coul = if p.f_coulomb > 0.0 { p.f_coulomb * math::platform::tanh(v / p.v_coulomb) } else { 0.0 };
     p.b * v + f_coul + f_ext + f_wall + stop_force(p, x, v)
 }
 
@@ -461,7 +461,7 @@ impl ValveLag {
 
     pub(crate) fn new(tau: f64, dt: f64) -> Result<Self> {
         Self::check_tau(tau)?;
-        let decay = math::exp(-dt / tau);
+        let decay = math::platform::exp(-dt / tau);
         Ok(Self { tau, decay, mean: tau / dt * (1.0 - decay) })
     }
 
