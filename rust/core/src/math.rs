@@ -88,8 +88,9 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
 
 /// The plant's own functions: the platform's with `std`, libm's without.
 /// The plant may differ between the builds in the last bits (the controller
-/// may not); keeping the platform's here leaves the std build's plant as it
-/// was and takes glibc's faster `tanh` in the plant's inner loop.
+/// may not). The SIMD lanes (std only) call the same three as std's
+/// methods, so keeping the platform's here keeps the scalar plant and the
+/// lanes bitwise equal.
 pub mod platform {
     /// Hyperbolic tangent.
     #[inline]
