@@ -37,13 +37,14 @@ def test_recovery_the_truth_inside_the_95_percent_intervals():
     truth = {**TRUTH, "valve_time_constant": TAU}
     p0 = ActuatorParams(discharge_coeff=0.85, dead_length=4e-3, polytropic_n=1.05)
     covered, total = 0, 0
-    for seed in range(5):
+    for seed in range(10):
         with warnings.catch_warnings(record=True) as said:
             warnings.simplefilter("always", PneuctlWarning)
             res = pneuctl.fit(bench_log(seed), p0, free=free, valve_time_constant=1.5e-3)
         # dead_length and polytropic_n are correlated near the 0.95 line on a 3 s PRBS log (said, when over)
         assert all("dead_length and polytropic_n" in str(w.message) for w in said), [str(w.message) for w in said]
         assert res.success
+        assert len(res.p_start) == 1 and abs(res.p_start[0][0] - res.measured["p_a"][0]) < 2e3
         lo_hi = res.interval(0.95)
         for n in free:
             lo, hi = lo_hi[n]
@@ -52,9 +53,34 @@ def test_recovery_the_truth_inside_the_95_percent_intervals():
             assert abs(res.values[res.free.index(n)] - truth[n]) < 0.1 * truth[n], (n, res.values)
         assert min(res.fit_percent.values()) > 95.0
         assert res.params.discharge_coeff == res.values[0]
-    # Measured: 17 of 20 (85 %): v differentiated from the quantised x biases the fit a little (errors in the
-    # input); the issue's 90 % is for the 50-seed study.
-    assert covered >= 0.85 * total, f"{covered} of {total} intervals cover the truth"
+    # The issue's >= 90 %, tested on 40 intervals with its binomial margin: a one-sided 5 % test of "coverage
+    # >= 0.90" rejects below 33 of 40 (P(X < 33) = 0.042 at 0.90; 0.0007 at the nominal 0.95). The 50-seed
+    # study (pneuctl fit-recovery) gives each parameter's coverage with its Clopper-Pearson interval.
+    # Measured: 34 of 40 here; 184 of 200 (92 %) on seeds 100-149. Before (central differences of x, x and v
+    # both linear between samples, the logged first pressures as the start): 17 of 20 on seeds 0-4.
+    assert covered >= 33, f"{covered} of {total} intervals cover the truth"
+
+
+def test_noise_free_log_gives_the_truth_to_well_inside_a_standard_error():
+    # With the true v and noise-free pressures, what is left is the replay's own error: the motion between
+    # samples (the cubic Hermite through x and v; x and v both linear before, which biased discharge_coeff
+    # by -5.8e-5, 0.4 of the noisy log's standard error, measured over 20 seeds).
+    ex = experiments.prbs(ActuatorParams(**TRUTH), duration=3.0, seed=1, valve_time_constant=TAU)
+    res = pneuctl.fit(ex.log, ActuatorParams(**TRUTH), free=("discharge_coeff",), valve_time_constant=TAU)
+    assert abs(res.values[0] - TRUTH["discharge_coeff"]) < 1e-5, res.values
+
+
+def test_the_velocity_from_x_is_the_splines_derivative():
+    # No logged v: the cubic spline's derivative of x, O(dt^3), not a central difference's O(dt^2).
+    from pneuctl.fit import _velocity
+
+    t = np.arange(0.0, 0.5, 1e-3)
+    x = 0.01 * np.sin(2 * np.pi * 20 * t)
+    lg = Log(t=t, area_a=np.zeros_like(t), area_b=np.zeros_like(t), x=x, p_a=np.full_like(t, 2e5),
+             p_b=np.full_like(t, 2e5))
+    v = 0.01 * 2 * np.pi * 20 * np.cos(2 * np.pi * 20 * t)
+    err = np.max(np.abs(_velocity(lg) - v)[5:-5])
+    assert err < 0.2 * np.max(np.abs(np.gradient(x, t) - v)[5:-5]), err
 
 
 def test_what_the_log_cannot_tell_apart_warns():

@@ -1929,13 +1929,14 @@ def _replay(
     substeps: int,
     window: int,
     threads: int,
+    p_start: list[tuple[float, float] | None] | None = None,
 ) -> tuple[NDArray[np.float64], list[bool]]:
     """Replay a uniformly sampled log under each parameter set of a batch.
 
     The logged valve commands are held (zero-order hold) from each sample
     to the next; ``method="plant"`` drives the whole plant from the commands,
-    ``method="chambers"`` the chambers with the logged x and v (linear between
-    samples) as input. Every ``window`` samples the replay restarts from the
+    ``method="chambers"`` the chambers with the logged x and v (the cubic
+    Hermite through the samples) as input. Every ``window`` samples the replay restarts from the
     logged state (multiple shooting), the actual valve areas carried on.
 
     Args:
@@ -1948,6 +1949,9 @@ def _replay(
         substeps (int): RK4 steps per sample.
         window (int): samples per shooting window, >= 2.
         threads (int): threads to use, >= 1.
+        p_start (list[tuple[float, float] | None] | None): per set, the
+            pressures (P_a, P_b), Pa absolute, the replay starts from instead
+            of the log's first sample (None: as logged).
 
     Returns:
         tuple[numpy.ndarray, list[bool]]: (x, v, p_a, p_b) per set and sample,

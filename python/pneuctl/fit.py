@@ -9,8 +9,8 @@ Two ways to compare the model with a log:
 
 - ``method="chambers"`` (the default): the chambers alone, driven by the
   logged valve commands (zero-order hold) and the logged motion x, v
-  (linear between samples; v, if not logged, is ``numpy.gradient(x, t)``,
-  second-order central differences). Pressures are the outputs; this fit
+  (the cubic Hermite through the samples; v, if not logged, is the
+  derivative of the cubic spline through x). Pressures are the outputs; this fit
   "in pieces" does not drift, and it sees the valve and chamber parameters
   (discharge coefficient, valve size, dead length, polytropic exponent,
   supply, valve lag) but not the piston's (friction, damping, mass).
@@ -83,6 +83,10 @@ class FitResult:
         method, cost, nfev, success, message: as least_squares reports them.
         unidentifiable: pairs (name, name, corr) with |corr| > 0.95, and names
             in a near-singular direction of J.
+        p_start: per log, the fitted starting pressures (p_a, p_b), Pa
+            absolute, of a whole-log chambers replay (estimated with the
+            parameters; their uncertainty is in the others' standard
+            errors); empty for shooting windows and method="replay".
     """
 
     params: ActuatorParams
@@ -104,6 +108,7 @@ class FitResult:
     t: F64 = field(default_factory=lambda: np.zeros(0))
     measured: dict[str, F64] = field(default_factory=dict)
     simulated: dict[str, F64] = field(default_factory=dict)
+    p_start: list[tuple[float, float]] = field(default_factory=list)
 
     def interval(self, level: float = 0.95) -> dict[str, tuple[float, float]]:
         """Normal-approximation confidence intervals per free parameter."""
@@ -135,6 +140,7 @@ class FitResult:
             "t": self.t.tolist(),
             "measured": {k: v.tolist() for k, v in self.measured.items()},
             "simulated": {k: v.tolist() for k, v in self.simulated.items()},
+            "p_start": [list(ps) for ps in self.p_start],
         }
 
     @classmethod
@@ -161,6 +167,7 @@ class FitResult:
             t=arr(d["t"], float),
             measured={k: arr(v, float) for k, v in d["measured"].items()},
             simulated={k: arr(v, float) for k, v in d["simulated"].items()},
+            p_start=[(float(a), float(b)) for a, b in d.get("p_start", [])],
         )
 
     def plot(self, path: str | os.PathLike[str] | None = None) -> Any:
@@ -186,8 +193,15 @@ class FitResult:
 
 
 def _velocity(log: Log) -> F64:
-    """The logged v, or the second-order central difference of x."""
-    return log.v if log.v is not None else np.gradient(log.x, log.t)
+    """The logged v, or the derivative of the cubic spline through x (not
+    a central difference: its O(dt^2) truncation error, largest where the
+    valves step, biases the fit by more than its standard error; the
+    spline's is O(dt^3), and its noise gain on a quantised x about the same)."""
+    if log.v is not None:
+        return log.v
+    from scipy.interpolate import CubicSpline
+
+    return np.asarray(CubicSpline(log.t, log.x)(log.t, 1), dtype=np.float64)
 
 
 def _slowest_time_constant(p: ActuatorParams, tau: float | None, method: str) -> float:
@@ -260,7 +274,18 @@ class _Problem:
         theta0 = np.array([self._get(params0, tau0, n) for n in free])
         lo = np.array([FREE_BOUNDS[n][0] for n in free])
         hi = np.array([FREE_BOUNDS[n][1] for n in free])
-        self.scale = np.where(np.abs(theta0) > 0, np.abs(theta0), hi - lo)
+        # The chambers replayed over a whole log start from its first logged
+        # pressures, as noisy as every other sample: an error there decays
+        # with the fill time, like a change of the discharge coefficient or
+        # the valve lag, and (measured) makes the spread of those estimates
+        # 1.2-1.5 times the standard error. So those starts are estimated
+        # too (nuisance parameters, two per log, scaled by the logged value).
+        self.n_free = len(free)
+        self.fit_start = method == "chambers" and window is None
+        self.start_names = [f"log {i} {c}[0]" for i in range(len(logs)) for c in ("p_a", "p_b")] \
+            if self.fit_start else []
+        p_first = [float(getattr(lg, c)[0]) for lg in logs for c in ("p_a", "p_b")] if self.fit_start else []
+        self.scale = np.concatenate([np.where(np.abs(theta0) > 0, np.abs(theta0), hi - lo), p_first])
 
     @staticmethod
     def _get(p: ActuatorParams, tau: float | None, name: str) -> float:
@@ -269,7 +294,7 @@ class _Problem:
         return float(getattr(p, name))
 
     def model(self, z: F64) -> tuple[ActuatorParams, float | None]:
-        theta = z * self.scale
+        theta = z[:self.n_free] * self.scale[:self.n_free]
         ch = {n: float(v) for n, v in zip(self.free, theta, strict=True) if n != "valve_time_constant"}
         tau = float(theta[self.free.index("valve_time_constant")]) if "valve_time_constant" in self.free \
             else self.tau0
@@ -285,9 +310,13 @@ class _Problem:
         ps = [m[0] for m in models]
         taus = [m[1] for m in models]
         parts: list[F64] = []
-        for lg, dt, v, win in zip(self.logs, self.dts, self.v, self.windows, strict=True):
+        for i, (lg, dt, v, win) in enumerate(zip(self.logs, self.dts, self.v, self.windows, strict=True)):
+            k = self.n_free + 2 * i
+            starts: list[tuple[float, float] | None] | None = [
+                (float(z[k] * self.scale[k]), float(z[k + 1] * self.scale[k + 1])) for z in zs] \
+                if self.fit_start else None
             out, _ = _core._replay(ps, taus, dt, lg.area_a, lg.area_b, lg.x, v, lg.p_a, lg.p_b, lg.f_env,
-                                   self.method, self.substeps, win, self.threads)
+                                   self.method, self.substeps, win, self.threads, starts)
             parts.append(out)
         return [{c: np.concatenate([o[k, :, self.cols[c]] for o in parts]) for c in self.channels}
                 for k in range(len(zs))]
@@ -378,15 +407,20 @@ def fit(log: Log | Sequence[Log], params0: ActuatorParams | None = None, *,
         bnd[n] = (lo_, hi_)
     prob = _Problem(logs, p0, tau0, free_t, method, weights, window, int(substeps),
                     int(threads or os.cpu_count() or 1))
-    lo = np.array([bnd[n][0] for n in free_t]) / prob.scale
-    hi = np.array([bnd[n][1] for n in free_t]) / prob.scale
-    z0 = np.array([prob._get(p0, tau0, n) for n in free_t]) / prob.scale
+    nf = len(free_t)
+    lo = np.array([bnd[n][0] for n in free_t]) / prob.scale[:nf]
+    hi = np.array([bnd[n][1] for n in free_t]) / prob.scale[:nf]
+    z0 = np.array([prob._get(p0, tau0, n) for n in free_t]) / prob.scale[:nf]
     for n, z, a, b in zip(free_t, z0, lo, hi, strict=True):
         if not a <= z <= b:
             raise InputError(f"argument 'params0': {n} = {z * prob.scale[free_t.index(n)]:g} is outside its "
                              f"bounds [{a * prob.scale[free_t.index(n)]:g}, {b * prob.scale[free_t.index(n)]:g}]")
     rng = np.random.default_rng(seed)
     starts = [z0] + [lo + (hi - lo) * rng.uniform(size=len(z0)) for _ in range(int(multistart))]
+    # The starting pressures (scaled by the logged ones) start as logged, within ±50 %.
+    ns = len(prob.start_names)
+    starts = [np.concatenate([zs, np.ones(ns)]) for zs in starts]
+    lo, hi = np.concatenate([lo, np.full(ns, 0.5)]), np.concatenate([hi, np.full(ns, 1.5)])
     best = None
     for zs in starts:
         sol = least_squares(prob.fun, zs, jac=lambda z: prob.jac(z, lo, hi), bounds=(lo, hi), method="trf",
@@ -406,12 +440,11 @@ def _result(prob: _Problem, sol: Any, lo: F64, hi: F64) -> FitResult:
     # BLOCK_SAMPLES consecutive samples of all channels): the residual of a
     # log is not white (the measured motion drives the chambers with its own
     # noise), and the plain (J^T J)^-1 s^2 understates the spread.
-    jac = prob.jac(z, lo, hi)
-    scale_c = {c: 1.0 / max(float(np.sqrt(np.mean(resid[c] ** 2))), 1e-300) for c in prob.channels}
-    rows = np.concatenate([np.full(len(prob.measured[c]), scale_c[c] / prob.w[c]) for c in prob.channels])
-    rw = np.concatenate([resid[c] * scale_c[c] for c in prob.channels])
-    jw = jac * rows[:, None]
+    jw = prob.jac(z, lo, hi)
+    rw = prob.residual_of(sim)
     n = len(z)
+    nf = prob.n_free
+    names = [*prob.free, *prob.start_names]
     _, s, vt = np.linalg.svd(jw, full_matrices=False)
     unident: list[tuple[str, str, float]] = []
     tol = s[0] * 1e-8 if len(s) and s[0] > 0 else 1.0
@@ -422,17 +455,18 @@ def _result(prob: _Problem, sol: Any, lo: F64, hi: F64) -> FitResult:
     g = np.zeros((int(block.max()) + 1, n))
     np.add.at(g, block, jw * rw[:, None])
     cov_z = bread @ (g.T @ g) @ bread
-    stderr = np.sqrt(np.maximum(np.diag(cov_z), 0.0)) * prob.scale
+    stderr_all = np.sqrt(np.maximum(np.diag(cov_z), 0.0)) * prob.scale
+    stderr = stderr_all[:nf]
     d = np.sqrt(np.maximum(np.diag(cov_z), 1e-300))
-    corr = cov_z / np.outer(d, d)
+    corr = (cov_z / np.outer(d, d))[:nf, :nf]
     for j in range(n):
         if s[j] <= tol:
-            weak = [prob.free[k] for k in np.flatnonzero(np.abs(vt[j]) > 0.3)] or [
-                prob.free[int(np.argmax(abs(vt[j])))]]
+            weak = [names[k] for k in np.flatnonzero(np.abs(vt[j]) > 0.3)] or [
+                names[int(np.argmax(abs(vt[j])))]]
             unident.append((", ".join(weak), "the log does not depend on it" if len(weak) == 1
                             else "only a combination of them is seen", float("nan")))
-    for i in range(n):
-        for j in range(i + 1, n):
+    for i in range(nf):
+        for j in range(i + 1, nf):
             if abs(corr[i, j]) > CORR_LIMIT:
                 unident.append((prob.free[i], prob.free[j], float(corr[i, j])))
     if unident:
@@ -443,11 +477,13 @@ def _result(prob: _Problem, sol: Any, lo: F64, hi: F64) -> FitResult:
                                                  or 1.0)) for c in prob.channels}
     p, tau = prob.model(z)
     t = np.concatenate([lg.t for lg in prob.logs])
-    return FitResult(params=p, valve_time_constant=tau, free=prob.free, values=z * prob.scale, stderr=stderr,
+    p_start = [(float(a), float(b)) for a, b in (z[nf:] * prob.scale[nf:]).reshape(-1, 2)]
+    return FitResult(params=p, valve_time_constant=tau, free=prob.free, values=z[:nf] * prob.scale[:nf],
+                     stderr=stderr,
                      corr=corr, channels=prob.channels, residuals=resid, nrmse=nrmse,
                      fit_percent={c: 100.0 * (1.0 - v) for c, v in nrmse.items()}, method=prob.method,
                      cost=float(sol.cost), nfev=int(sol.nfev), success=bool(sol.success), message=str(sol.message),
-                     unidentifiable=unident, t=t, measured=dict(prob.measured), simulated=sim)
+                     unidentifiable=unident, t=t, measured=dict(prob.measured), simulated=sim, p_start=p_start)
 
 
 def write_report(res: FitResult, out: str | os.PathLike[str], *, plots: bool = True) -> list[str]:

@@ -2,7 +2,8 @@
 //! (zero-order hold) from each sample to the next, drive either the whole
 //! plant ([`Method::Plant`], [`crate::Plant::step`] with an [`Input`]) or
 //! the chambers alone with the logged motion as input ([`Method::Chambers`],
-//! [`Chambers::step`] with x and v linear between samples). The outputs are
+//! [`Chambers::step`] with x on the cubic Hermite through the samples'
+//! (x, v), v its derivative). The outputs are
 //! `(x, v, P_a, P_b)` at the log's times; a batch replays one log under many
 //! parameter sets side by side (a Jacobian's perturbed runs), on threads.
 //!
@@ -53,6 +54,10 @@ pub struct Model {
     pub params: Params,
     /// valve time constant τ, s
     pub tau: Option<f64>,
+    /// the chamber pressures `[P_a, P_b]`, Pa absolute, the replay starts
+    /// from instead of the log's first sample (`None`: as logged): a fit
+    /// estimates them, the first logged pressures being as noisy as the rest
+    pub p_start: Option<[f64; 2]>,
 }
 
 impl LogView<'_> {
@@ -93,6 +98,22 @@ impl LogView<'_> {
     }
 }
 
+/// `(x, v)` at the fraction `s` in [0, 1] of a sample period `h` (s) on
+/// the cubic Hermite through `(x0, v0)` and `(x1, v1)`: x in m, v = dx/dt in
+/// m/s (exact at both ends).
+fn hermite(m: &Motion, h: f64, s: f64) -> (f64, f64) {
+    if s >= 1.0 {
+        return (m.x1, m.v1);
+    }
+    let (s2, s3) = (s * s, s * s * s);
+    let x = (2.0 * s3 - 3.0 * s2 + 1.0) * m.x0
+        + (s3 - 2.0 * s2 + s) * h * m.v0
+        + (3.0 * s2 - 2.0 * s3) * m.x1
+        + (s3 - s2) * h * m.v1;
+    let v = (6.0 * s2 - 6.0 * s) * (m.x0 - m.x1) / h + (3.0 * s2 - 4.0 * s + 1.0) * m.v0 + (3.0 * s2 - 2.0 * s) * m.v1;
+    (x, v)
+}
+
 fn at_row(e: CoreError, i: usize) -> CoreError {
     match e {
         CoreError::InvalidArgument { name, value, bound } => {
@@ -127,7 +148,15 @@ pub fn replay(
     let mut start = 0;
     while start < n {
         let end = (start + window).min(n);
-        let s0 = log.start(p, start);
+        let mut s0 = log.start(p, start);
+        if let (0, Some([pa, pb])) = (start, model.p_start) {
+            for (name, value) in [("p_start[0]", pa), ("p_start[1]", pb)] {
+                if !(value.is_finite() && value > 0.0) {
+                    return Err(CoreError::arg(name, value, "a pressure > 0 Pa absolute"));
+                }
+            }
+            (s0.p_a, s0.p_b) = (pa, pb);
+        }
         out.push(s0.to_array());
         match method {
             Method::Plant => {
@@ -166,7 +195,25 @@ pub fn replay(
                     let m = Motion::linear(log.x[i], log.v[i], log.x[i + 1], log.v[i + 1]);
                     if ok {
                         m.check(p).map_err(|e| at_row(e, i))?;
-                        ok = c.step_unchecked(&log.input(i), &m, substeps).is_ok();
+                        // Each RK4 substep sees the motion linear between
+                        // points of the cubic Hermite through the samples:
+                        // x and v consistent (v = dx/dt), not both linear.
+                        // Against a stop (|x| >= L/2) v jumps at the contact
+                        // and the Hermite would overshoot: linear there.
+                        let u = log.input(i);
+                        let smooth = m.x0.abs().max(m.x1.abs()) < p.half_stroke();
+                        let mut a = (m.x0, m.v0);
+                        for k in 1..=substeps {
+                            let sk = k as f64 / substeps as f64;
+                            let b = if smooth {
+                                hermite(&m, log.dt, sk)
+                            } else {
+                                (m.x0 + (m.x1 - m.x0) * sk, m.v0 + (m.v1 - m.v0) * sk)
+                            };
+                            let sub = Motion::linear(a.0, a.1, b.0, b.1);
+                            ok = ok && sub.check(p).is_ok() && c.step_unchecked(&u, &sub, 1).is_ok();
+                            a = b;
+                        }
                         diverged |= !ok;
                     }
                     if i + 1 < end {
@@ -236,7 +283,7 @@ mod tests {
         let col = |f: fn(&State) -> f64| s.iter().map(f).collect::<Vec<_>>();
         let (x, v, pa, pb) = (col(|s| s.x), col(|s| s.v), col(|s| s.p_a), col(|s| s.p_b));
         let log = LogView { dt, area_a: &aa, area_b: &ab, f_ext: None, x: &x, v: &v, p_a: &pa, p_b: &pb };
-        let m = Model { params: p.clone(), tau: Some(2e-3) };
+        let m = Model { params: p.clone(), tau: Some(2e-3), p_start: None };
         let (out, bad) = replay(&m, &log, Method::Plant, 4, 10_000).unwrap();
         assert!(!bad);
         for (o, s) in out.iter().zip(&s) {
@@ -248,9 +295,10 @@ mod tests {
         // The chambers with the logged motion: close to the pressures, not bitwise.
         let (c, _) = replay(&m, &log, Method::Chambers, 4, 10_000).unwrap();
         let worst = c.iter().zip(&s).map(|(o, s)| ((o[2] - s.p_a) / s.p_a).abs()).fold(0.0, f64::max);
-        assert!(worst < 1e-3, "{worst}");
+        let at = c.iter().zip(&s).position(|(o, s)| ((o[2] - s.p_a) / s.p_a).abs() == worst).unwrap();
+        assert!(worst < 1e-3, "{worst} at {at}: x {} v {} v_prev {}", x[at], v[at], v[at.max(1) - 1]);
         let batch = replay_batch(
-            &[m.clone(), Model { params: Params::with(&[("damping", 50.0)]).unwrap(), tau: None }],
+            &[m.clone(), Model { params: Params::with(&[("damping", 50.0)]).unwrap(), tau: None, p_start: None }],
             &log,
             Method::Plant,
             4,
@@ -260,5 +308,12 @@ mod tests {
         .unwrap();
         assert_eq!(batch[0].0, out);
         assert_ne!(batch[1].0, out);
+        // A start given for the pressures replaces the log's first sample only.
+        let moved = Model { p_start: Some([pa[0] + 1e3, pb[0]]), ..m.clone() };
+        let (o, _) = replay(&moved, &log, Method::Chambers, 4, 10_000).unwrap();
+        assert_eq!(o[0][2], pa[0] + 1e3);
+        assert!((o[1][2] - c[1][2]).abs() > 1.0);
+        let bad = Model { p_start: Some([f64::NAN, pb[0]]), ..m.clone() };
+        assert!(replay(&bad, &log, Method::Plant, 4, 50).is_err());
     }
 }

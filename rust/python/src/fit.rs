@@ -14,8 +14,8 @@ use crate::params::PyParams;
 ///
 /// The logged valve commands are held (zero-order hold) from each sample
 /// to the next; ``method="plant"`` drives the whole plant from the commands,
-/// ``method="chambers"`` the chambers with the logged x and v (linear between
-/// samples) as input. Every ``window`` samples the replay restarts from the
+/// ``method="chambers"`` the chambers with the logged x and v (the cubic
+/// Hermite through the samples) as input. Every ``window`` samples the replay restarts from the
 /// logged state (multiple shooting), the actual valve areas carried on.
 ///
 /// Args:
@@ -28,12 +28,15 @@ use crate::params::PyParams;
 ///     substeps (int): RK4 steps per sample.
 ///     window (int): samples per shooting window, >= 2.
 ///     threads (int): threads to use, >= 1.
+///     p_start (list[tuple[float, float] | None] | None): per set, the
+///         pressures (P_a, P_b), Pa absolute, the replay starts from instead
+///         of the log's first sample (None: as logged).
 ///
 /// Returns:
 ///     tuple[numpy.ndarray, list[bool]]: (x, v, p_a, p_b) per set and sample,
 ///     shape (sets, samples, 4), and per set whether a window diverged.
 #[pyfunction]
-#[pyo3(signature = (params, taus, dt, area_a, area_b, x, v, p_a, p_b, f_ext, method, substeps, window, threads))]
+#[pyo3(signature = (params, taus, dt, area_a, area_b, x, v, p_a, p_b, f_ext, method, substeps, window, threads, p_start=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn _replay<'py>(
     py: Python<'py>,
@@ -51,6 +54,7 @@ pub fn _replay<'py>(
     #[pyo3(from_py_with = arg_int)] substeps: i64,
     #[pyo3(from_py_with = arg_int)] window: i64,
     #[pyo3(from_py_with = arg_int)] threads: i64,
+    p_start: Option<&Bound<'py, PyList>>,
 ) -> PyResult<(Bound<'py, PyArray3<f64>>, Vec<bool>)> {
     let method = match method.as_str() {
         "plant" | "replay" => Method::Plant,
@@ -64,11 +68,28 @@ pub fn _replay<'py>(
             params.len()
         )));
     }
+    if let Some(ps) = p_start {
+        if ps.len() != params.len() {
+            return Err(input_error(format!(
+                "argument 'p_start': {} starts for {} parameter sets (one per set)",
+                ps.len(),
+                params.len()
+            )));
+        }
+    }
     let mut models = Vec::with_capacity(params.len());
-    for (p, tau) in params.iter().zip(taus.iter()) {
+    for (k, (p, tau)) in params.iter().zip(taus.iter()).enumerate() {
         let p = p.cast::<PyParams>().map_err(|_| input_error("argument 'params': a list of ActuatorParams"))?;
         let tau = if tau.is_none() { None } else { Some(crate::convert::real(&tau, "taus")?) };
-        models.push(Model { params: p.get().0.clone(), tau });
+        let start = match p_start.map(|ps| ps.get_item(k)).transpose()? {
+            Some(s) if !s.is_none() => {
+                let (pa, pb): (Bound<'py, PyAny>, Bound<'py, PyAny>) =
+                    s.extract().map_err(|_| input_error("argument 'p_start': per set a pair (p_a, p_b) or None"))?;
+                Some([crate::convert::real(&pa, "p_start")?, crate::convert::real(&pb, "p_start")?])
+            }
+            _ => None,
+        };
+        models.push(Model { params: p.get().0.clone(), tau, p_start: start });
     }
     let cols = [
         real_vec(area_a, Some("area_a"))?,
