@@ -158,3 +158,22 @@ def test_the_fit_command_writes_findings_first(tmp_path):
     assert d["free"] == ["discharge_coeff", "valve_time_constant"]
     assert (out / "fit.png").stat().st_size > 0
     assert main(["fit", str(tmp_path / "missing.csv"), "--out", str(out)]) != 0
+
+
+def test_the_recovery_study_quick(tmp_path):
+    from pneuctl.cli import main
+    from pneuctl.studies.recovery import clopper_pearson
+
+    assert main(["fit-recovery", "--quick", "--out", str(tmp_path)]) == 0
+    md = (tmp_path / "recovery.md").read_text()
+    assert md.index("## Findings") < md.index("## Details")
+    d = json.loads((tmp_path / "recovery.json").read_text())
+    assert d["seeds"] == 3 and d["intervals"] == 12
+    assert set(d["per_parameter"]) == {"discharge_coeff", "dead_length", "polytropic_n", "valve_time_constant"}
+    for p in d["per_parameter"].values():
+        lo, hi = p["clopper_pearson"]
+        assert lo <= p["coverage"] <= hi
+    # The exact interval: 18 of 20 gives [0.683, 0.988] (scipy's beta quantiles), 0 and n the one-sided ends.
+    lo, hi = clopper_pearson(18, 20)
+    assert abs(lo - 0.6830) < 1e-3 and abs(hi - 0.9877) < 1e-3
+    assert clopper_pearson(0, 5)[0] == 0.0 and clopper_pearson(5, 5)[1] == 1.0

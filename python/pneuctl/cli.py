@@ -246,6 +246,13 @@ def _fit(a: argparse.Namespace) -> int:
     return 0
 
 
+def _fit_recovery(a: argparse.Namespace) -> int:
+    from .studies.recovery import recovery
+
+    recovery(3 if a.quick else a.seeds, a.out, duration=1.5 if a.quick else 3.0)
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     """The ``pneuctl`` argument parser (every option typed, with its bound)."""
     # The studies' own names and bounds, read when the parser is built (importing pneuctl.cli imports no study).
@@ -355,6 +362,15 @@ def parser() -> argparse.ArgumentParser:
     ft.add_argument("--no-plots", action="store_true", help="skip the plots (no matplotlib needed)")
     ft.set_defaults(func=_fit, parser=ft)
     # ---- end fit
+
+    # ---- fit-recovery: the 95 % intervals of pneuctl.fit against a known truth
+    fr = sub.add_parser("fit-recovery", help="fit synthetic bench logs of known parameters; write recovery.md "
+                                             "(coverage per parameter, Clopper-Pearson) and recovery.json")
+    fr.add_argument("--seeds", type=integer(2, 10000), default=50, help="seeds, 2 to 10000 (default 50)")
+    fr.add_argument("--quick", action="store_true", help="3 seeds of 1.5 s logs (a smoke run)")
+    out_option(fr)
+    fr.set_defaults(func=_fit_recovery, parser=fr)
+    # ---- end fit-recovery
     return ap
 
 
