@@ -116,6 +116,25 @@ def test_bad_logs_are_refused_naming_column_and_row():
         pneuctl.fit(lg, method="magic")
 
 
+class _LyingLength:
+    def __len__(self) -> int:
+        return 10**18
+
+
+@pytest.mark.parametrize("log", [float("nan"), None, 3, "log.csv", np.zeros(10**6), _LyingLength(), {"t": []}])
+def test_a_log_of_the_wrong_type_is_a_type_error_naming_the_argument(log):
+    # found by tests/fuzz_api.py: these used to escape as a bare TypeError ('float' object is not
+    # iterable), a MemoryError or an out-of-memory kill from iterating a huge array
+    with pytest.raises(pneuctl.PneuctlTypeError, match=r"argument 'log': a pneuctl.Log or a list of them, not "):
+        pneuctl.fit(log)
+
+
+def test_a_list_with_something_else_than_logs_names_the_item():
+    lg = bench_log(0, duration=1.0)
+    with pytest.raises(pneuctl.PneuctlTypeError, match=r"argument 'log': item 1 is not a pneuctl.Log but a float"):
+        pneuctl.fit([lg, 1.5])
+
+
 def test_replay_method_fits_friction_and_the_result_round_trips(tmp_path):
     truth = ActuatorParams(damping=40.0)
     lg = experiments.chirp(truth, duration=2.0).log

@@ -34,7 +34,7 @@ import numpy.typing as npt
 
 from . import _core
 from ._core import ActuatorParams
-from .errors import InputError, PneuctlWarning
+from .errors import InputError, PneuctlTypeError, PneuctlWarning
 from .log import Log
 
 F64 = npt.NDArray[np.float64]
@@ -221,7 +221,7 @@ def _slowest_time_constant(p: ActuatorParams, tau: float | None, method: str) ->
 
 def _check_log(log: Log, p: ActuatorParams, tau: float | None, method: str, i: int) -> float:
     if not isinstance(log, Log):
-        raise InputError(f"argument 'log': a pneuctl.Log (or a list of them), got {type(log).__name__}")
+        raise PneuctlTypeError(f"argument 'log': item {i} is not a pneuctl.Log but a {type(log).__name__}")
     if not log.uniform:
         raise InputError(f"log {i}, column 't': unevenly sampled; resample it explicitly (log.resample(rate))")
     duration = float(log.t[-1] - log.t[0])
@@ -377,7 +377,12 @@ def fit(log: Log | Sequence[Log], params0: ActuatorParams | None = None, *,
     """
     from scipy.optimize import least_squares  # scipy only when fitting (the library imports without it)
 
-    logs = [log] if isinstance(log, Log) else list(log)
+    if isinstance(log, Log):
+        logs = [log]
+    elif isinstance(log, (list, tuple)):
+        logs = list(log)
+    else:  # not iterated: a lying __len__ or a huge array is refused by its type, before any work
+        raise PneuctlTypeError(f"argument 'log': a pneuctl.Log or a list of them, not {type(log).__name__}")
     if not logs:
         raise InputError("argument 'log': no logs given")
     p0 = ActuatorParams() if params0 is None else params0
