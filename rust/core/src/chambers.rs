@@ -31,7 +31,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{bounded, fmt_g, CoreError, Result};
-use crate::model::{chamber_lengths, check_state, force, valve_flow, State, V_MAX};
+use crate::model::{chamber_rates, check_state, force, State, V_MAX};
 use crate::params::Params;
 use crate::plant::{check_area, hold, Input, ValveLag, T_MAX};
 use crate::snapshot::Snapshot;
@@ -117,16 +117,11 @@ pub fn clamp_motion(p: &Params, x: f64, v: f64) -> (f64, f64) {
 /// as given: clamp first with [`clamp_motion`]) and pressures `(P_a, P_b)`
 /// (Pa) with the valve areas of `u` (m^2): `Ṗ_a = (n R T/A_a ṁ_a - n v P_a)/l_a`,
 /// `Ṗ_b = (n R T/A_b ṁ_b + n v P_b)/l_b` with V_a = A_a l_a, V_b = A_b l_b
-/// (Eqs. (9), (14)) and ṁ from the valve flow (4). Pa/s, the same
-/// expressions as the plant's (bitwise its Ṗ_a, Ṗ_b).
+/// (Eqs. (9), (14)) and ṁ from the valve flow (4). Pa/s: the plant's
+/// own function, [`chamber_rates`], so bitwise its Ṗ_a, Ṗ_b.
 #[inline]
 pub fn pressure_rates(p: &Params, x: f64, v: f64, p_a: f64, p_b: f64, u: &Input) -> [f64; 2] {
-    let mdot_a = valve_flow(p, p_a, u.area_a);
-    let mdot_b = valve_flow(p, p_b, u.area_b);
-    let (l_a, l_b) = chamber_lengths(p, x);
-    let (ia, ib) = (1.0 / l_a, 1.0 / l_b);
-    let nv = p.n * v;
-    [(p.nrt_a * mdot_a - nv * p_a) * ia, (p.nrt_b * mdot_b + nv * p_b) * ib]
+    chamber_rates(p, x, v, p_a, p_b, u.area_a, u.area_b).0
 }
 
 /// The two chambers of the cylinder with their valves, stepped with the

@@ -307,6 +307,30 @@ pub fn valve_flow(p: &Params, p_c: f64, a_v: f64) -> f64 {
     }
 }
 
+/// The chambers' rates at piston `(x, v)` (m, m/s, used as given) and
+/// pressures `(P_a, P_b)` (Pa) with signed valve areas `(A_v,a, A_v,b)`
+/// (m^2): Eq. (3), polytropic, `Ṗ = n R T ṁ / V - n P V̇ / V` with
+/// V_a = A_a l_a, V̇_a = A_a v, V_b = A_b l_b, V̇_b = -A_b v (Eqs. (9),
+/// (14)), i.e. `Ṗ_a = (n R T/A_a ṁ_a - n v P_a)/l_a`,
+/// `Ṗ_b = (n R T/A_b ṁ_b + n v P_b)/l_b` (one reciprocal per chamber
+/// length; n R T/A folded in [`Params`]), and ṁ from the valve flow (4).
+/// Returns `([Ṗ_a, Ṗ_b], [ṁ_a, ṁ_b])`, Pa/s and kg/s. The one place these
+/// equations are written: the plant (with the piston) and the chamber-only
+/// component both call it.
+// Inlined into the plant's RK4 stages like `valve_flow` (see there).
+#[allow(clippy::inline_always)]
+#[inline(always)]
+pub fn chamber_rates(p: &Params, x: f64, v: f64, p_a: f64, p_b: f64, area_a: f64, area_b: f64) -> ([f64; 2], [f64; 2]) {
+    let mdot_a = valve_flow(p, p_a, area_a);
+    let mdot_b = valve_flow(p, p_b, area_b);
+    let (l_a, l_b) = chamber_lengths(p, x);
+    // One reciprocal per chamber length; x is known early, so the division
+    // stays off the pressures' dependency chain.
+    let (ia, ib) = (1.0 / l_a, 1.0 / l_b);
+    let nv = p.n * v;
+    ([(p.nrt_a * mdot_a - nv * p_a) * ia, (p.nrt_b * mdot_b + nv * p_b) * ib], [mdot_a, mdot_b])
+}
+
 /// Eq. (1): actuator force `F = P_a A_a - P_b A_b - P_atm A_r`, N.
 #[inline]
 pub fn force(p: &Params, s: &State) -> f64 {

@@ -11,7 +11,7 @@ use nalgebra::{Vector2, Vector4};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{bounded, fmt_g, CoreError, Result};
-use crate::model::{chamber_lengths, check_initial_state, check_state, force, valve_flow, State};
+use crate::model::{chamber_rates, check_initial_state, check_state, force, State};
 use crate::params::Params;
 use crate::rk4::{weigh, Stage};
 
@@ -222,24 +222,14 @@ struct Rates {
 ///
 /// - ẋ = v
 /// - M v̇ = F - B v - F_coul - F_ext - F_wall - F_stop, F from (1)
-/// - Eq. (3), polytropic: Ṗ = n R T ṁ / V - n P V̇ / V with V_a = A_a l_a,
-///   V̇_a = A_a v, V_b = A_b l_b, V̇_b = -A_b v (Eqs. (9), (14)), i.e.
-///   `Ṗ_a = (n R T/A_a ṁ_a - n v P_a)/l_a`, `Ṗ_b = (n R T/A_b ṁ_b + n v P_b)/l_b`
-///   (one reciprocal per chamber length; n R T/A folded in [`Params`]).
+/// - Eq. (3), polytropic, for the chambers: [`chamber_rates`] (the
+///   chamber-only component's equations, the same function).
 // Measured: without forced inlining the RK4 stages stay calls (spills around
 // the flow evaluation, ~30 % slower closed loop); see BENCHMARKS.md.
 #[allow(clippy::inline_always)]
 #[inline(always)]
 fn rates(p: &Params, x: f64, v: f64, p_a: f64, p_b: f64, t: f64, u: &Input, wall: Option<&Wall>) -> Rates {
-    let mdot_a = valve_flow(p, p_a, u.area_a);
-    let mdot_b = valve_flow(p, p_b, u.area_b);
-    let (l_a, l_b) = chamber_lengths(p, x);
-    // One reciprocal per chamber length; x is known early, so the division
-    // stays off the pressures' dependency chain.
-    let (ia, ib) = (1.0 / l_a, 1.0 / l_b);
-    let nv = p.n * v;
-    let dp_a = (p.nrt_a * mdot_a - nv * p_a) * ia;
-    let dp_b = (p.nrt_b * mdot_b + nv * p_b) * ib;
+    let ([dp_a, dp_b], [mdot_a, mdot_b]) = chamber_rates(p, x, v, p_a, p_b, u.area_a, u.area_b);
     let f = force(p, &State::new(x, v, p_a, p_b));
     let dv = (f - resisting_force(p, x, v, t, u.f_ext, wall)) * p.inv_m;
     Rates { dx: v, dv, dp_a, dp_b, mdot_a, mdot_b }
