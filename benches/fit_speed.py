@@ -48,7 +48,8 @@ def main() -> None:
         res = pneuctl.fit(lg, p0, free=free, valve_time_constant=1.5e-3, threads=a.threads, method=a.method,
                           window=0.5 if a.method == "replay" else None)
     wall = time.perf_counter() - t0
-    print(f"{len(lg)} samples, {len(free)} free ({a.method}), threads={a.threads}: {wall:.2f} s wall, {res.nfev} evaluations")
+    print(f"{len(lg)} samples, {len(free)} free ({a.method}), threads={a.threads}: {wall:.2f} s wall, "
+          f"{res.nfev} evaluations")
     for n, v, s in zip(res.free, res.values, res.stderr, strict=True):
         print(f"  {n} = {v:.6g} ± {s:.2g}")
     for w in said:
