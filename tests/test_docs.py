@@ -72,9 +72,9 @@ def test_page_code_runs(page: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPa
 
 #: The modules the API page documents by a members list (``::: pneuctl.gym``).
 MODULE_ENTRIES = ("plotting", "studies.scenarios", "studies.reproduce", "studies.bench", "studies.contact", "gym",
-                  "interop")
+                  "interop", "mujoco")
 #: Modules every one of whose public names (``__all__``) the page lists.
-WHOLE_MODULES = ("gym", "interop")
+WHOLE_MODULES = ("gym", "interop", "mujoco")
 
 
 def documented_members(module: str) -> list[str]:
@@ -86,10 +86,11 @@ def documented_members(module: str) -> list[str]:
 
 
 @pytest.mark.parametrize("module", WHOLE_MODULES)
-def test_api_page_lists_every_public_name_of_gym_and_interop(module: str) -> None:
+def test_api_page_lists_every_public_name_of_gym_interop_and_mujoco(module: str) -> None:
     import importlib
 
-    pytest.importorskip({"gym": "gymnasium", "interop": "control"}[module])
+    if module != "mujoco":  # pneuctl.mujoco imports without its extra (it raises on use)
+        pytest.importorskip({"gym": "gymnasium", "interop": "control"}[module])
     exported = importlib.import_module(f"pneuctl.{module}").__all__
     assert sorted(documented_members(module)) == sorted(exported)
 
