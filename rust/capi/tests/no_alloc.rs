@@ -5,20 +5,46 @@
 #![allow(clippy::borrow_as_ptr)]
 
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::ptr;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use pneuctl::*;
 
 struct Counting;
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+thread_local! {
+    // Counted on the measuring thread only, while armed: the test harness's
+    // own threads allocate whenever they like (a process-wide counter saw
+    // 4 allocations in about 1 run of 8). `const` initialisers: touching
+    // these from inside the allocator neither allocates nor recurses.
+    static ARMED: Cell<bool> = const { Cell::new(false) };
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn note_allocation() {
+    let _ = ARMED.try_with(|armed| {
+        if armed.get() {
+            let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+        }
+    });
+}
 
 // SAFETY: forwards to the system allocator, only counting.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        note_allocation();
         // SAFETY: the caller's layout, forwarded.
         unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        note_allocation();
+        // SAFETY: the caller's layout, forwarded.
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        note_allocation();
+        // SAFETY: `p` came from this allocator with `layout`, as the caller guarantees.
+        unsafe { System.realloc(p, layout, new_size) }
     }
     unsafe fn dealloc(&self, p: *mut u8, layout: Layout) {
         // SAFETY: `p` came from `alloc` with this layout.
@@ -56,7 +82,8 @@ fn a_closed_loop_allocates_nothing() {
         assert_eq!(pneuctl_plant_new(p, 1e-4, ptr::null(), ptr::null_mut(), 0, &mut plant), ok);
         assert_eq!(pneuctl_plant_set_valve_lag(plant, 1.6e-3), ok);
         assert_eq!(pneuctl_reference_sine(0.04, 0.5, 0.0, 0.0, ptr::null_mut(), 0, &mut x_ref), ok);
-        let before = ALLOCATIONS.load(Ordering::SeqCst);
+        ALLOCATIONS.with(|c| c.set(0));
+        ARMED.with(|a| a.set(true));
         let (mut s, mut m, mut f_meas, mut r) =
             (PneuctlState { x: 0.0, v: 0.0, p_a: 0.0, p_b: 0.0 }, 0.0_f64, 0.0, [0.0; 4]);
         for i in 0..1000 {
@@ -73,7 +100,8 @@ fn a_closed_loop_allocates_nothing() {
             assert_eq!(pneuctl_plant_step(plant, applied[0], applied[1], 0.0, 10, ptr::null_mut()), ok);
             m = m.max(ms.x.abs());
         }
-        assert_eq!(ALLOCATIONS.load(Ordering::SeqCst) - before, 0, "the step calls allocated");
+        ARMED.with(|a| a.set(false));
+        assert_eq!(ALLOCATIONS.with(Cell::get), 0, "the step calls allocated");
         assert!(m > 0.02, "the loop moved the piston (max |x| = {m} m)");
         pneuctl_reference_destroy(x_ref);
         pneuctl_plant_destroy(plant);
@@ -82,4 +110,14 @@ fn a_closed_loop_allocates_nothing() {
         pneuctl_smc_destroy(c);
         pneuctl_params_destroy(p);
     }
+}
+
+#[test]
+fn the_counter_sees_allocations_on_its_thread() {
+    ALLOCATIONS.with(|c| c.set(0));
+    ARMED.with(|a| a.set(true));
+    let v = std::hint::black_box(vec![1.0_f64; 16]);
+    ARMED.with(|a| a.set(false));
+    assert_eq!(v.len(), 16);
+    assert!(ALLOCATIONS.with(Cell::get) >= 1, "the counter missed an allocation");
 }
