@@ -190,9 +190,10 @@ def test_bad_options_are_refused(kwargs: dict[str, Any], match: str) -> None:
         rt.Loop(100.0, **kwargs)
 
 
-def test_the_default_spin_follows_the_scheduling() -> None:
-    assert rt.Loop(1000.0).spin_us == 50.0
-    # under a real-time priority: 200 us, a quarter period at most (the priority applies when the loop runs)
+def test_the_default_spin_is_200_us_capped_at_a_quarter_period() -> None:
+    # with or without a real-time priority (the priority applies when the loop runs)
+    assert rt.Loop(1000.0).spin_us == 200.0
+    assert rt.Loop(10_000.0).spin_us == 25.0
     assert rt.Loop(1000.0, priority=10).spin_us == 200.0
     assert rt.Loop(10_000.0, priority=10).spin_us == 25.0
     assert rt.Loop(1000.0, priority=10, spin_us=0.0).spin_us == 0.0

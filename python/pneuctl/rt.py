@@ -58,12 +58,11 @@ MAX_RATE_HZ: float = _core._Pacer.MAX_RATE_HZ
 MAX_DURATION = 1e7
 #: Records an endless loop's ring keeps by default (the last 2**18 ticks: 4.4 min at 1 kHz, 4.5 MB).
 DEFAULT_CAPACITY = 1 << 18
-#: Default spin before each deadline, us: covers a stock kernel's wake-up latency on an idle core.
-DEFAULT_SPIN_US = 50.0
-#: Default spin under a real-time priority, us (a quarter period at most): a SCHED_FIFO thread is not
-#: preempted while it spins, and on the shared VM measured (BENCHMARKS.md) 1 % of wake-ups came more than
-#: 50 us late: with 50 us its 1 kHz p99 was 2.6-68 us, with 200 us 0.1-26 us.
-DEFAULT_SPIN_US_RT = 200.0
+#: Default spin before each deadline, us (a quarter period at most), with or without a real-time priority:
+#: 1 % of this VM's wake-ups came more than 50 us late (BENCHMARKS.md). At 1 kHz on the idle machine, without
+#: a priority, the runner's p99 was 19.5 us with a 50 us spin and 0.1-0.3 us with 100-300 us (time.sleep's
+#: 123-206 us); under SCHED_FIFO, loaded, 2.6-68 us with 50 us and 0.1-26 us with 200 us.
+DEFAULT_SPIN_US = 200.0
 
 OnOverrun = Literal["skip", "catch_up", "raise"]
 
@@ -175,12 +174,11 @@ class Loop:
             (duration in s, within (0, 1e7]; at least one tick); None: until
             the caller breaks out or Ctrl-C.
         spin_us (float | None): spin before each deadline, us, within
-            [0, 1e6]. Default (None): 50, or with a ``priority`` (or in a
-            thread already under SCHED_FIFO/SCHED_RR) 200 capped at a quarter
-            period. 0: sleep only (the wake-up latency is then the kernel's);
-            on a loaded machine without a priority, spinning costs the loop
-            its scheduler credit (measured: p99 0.5-0.9x time.sleep's with
-            50 us, parity with 0).
+            [0, 1e6]. Default (None): 200, capped at a quarter period.
+            0: sleep only (the wake-up latency is then the kernel's); on a
+            loaded machine without a priority, spinning costs the loop its
+            scheduler credit (measured: p99 0.5-0.9x time.sleep's with 50 us,
+            parity with 0): use 0 there.
         on_overrun (str): when a body runs past the next deadline: "skip"
             (default: the deadlines already past are skipped, counted in
             ``missed``; the next tick is the next one on the grid, so ``k``
@@ -378,10 +376,11 @@ def _restore_loop(rate_hz: float, config: dict[str, Any]) -> Loop:
 
 
 def _default_spin(rate_hz: float, priority: int | None) -> float:
-    """The spin a loop takes by default, us (see ``Loop``'s ``spin_us``)."""
-    rt_policy = priority is not None or (
-        hasattr(os, "sched_getscheduler") and os.sched_getscheduler(0) in (os.SCHED_FIFO, os.SCHED_RR))
-    return min(DEFAULT_SPIN_US_RT, 0.25e6 / rate_hz) if rt_policy else DEFAULT_SPIN_US
+    """The spin a loop takes by default, us (see ``Loop``'s ``spin_us``):
+    the same with a priority or without one (``priority`` is kept for the
+    callers that pass it)."""
+    del priority
+    return min(DEFAULT_SPIN_US, 0.25e6 / rate_hz)
 
 
 def _check_priority(priority: object) -> int | None:
